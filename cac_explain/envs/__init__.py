@@ -1,0 +1,29 @@
+"""Tasks with names: Meta-World, DeepMind Control, Gymnasium MuJoCo and Gymnasium-Robotics.
+
+`make("metaworld/hammer-v3", seed=0)` gives a `Task`: a Gymnasium env with float32 flat
+observations, actions in [-1, 1], `action_names` / `observation_names`, `info["success"]` where
+the suite has one, `info["reward_components"]`, the MuJoCo `model` / `data`, and
+`get_physics_state` / `set_physics_state` for replays.
+See docs/tasks.md for the id scheme and the observation layouts.
+"""
+
+from cac_explain.envs.base import (
+    REWARD_COMPONENTS_KEY,
+    SUCCESS_KEY,
+    PhysicsState,
+    Task,
+    TaskSpec,
+)
+from cac_explain.envs.registry import UnknownTaskError, list_tasks, make, task_spec
+
+__all__ = [
+    "REWARD_COMPONENTS_KEY",
+    "SUCCESS_KEY",
+    "PhysicsState",
+    "Task",
+    "TaskSpec",
+    "UnknownTaskError",
+    "list_tasks",
+    "make",
+    "task_spec",
+]

@@ -1,0 +1,89 @@
+"""Task ids `SUITE/NAME`: which module builds them, the static catalog, and lookup errors."""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+
+from cac_explain.envs.base import Task, TaskSpec
+
+# Suite prefix -> module with `make(name, seed=, render=)` and `task_ids()`. Imported on demand, so
+# that one suite's import cost (or absence) never touches the others.
+SUITE_MODULES: dict[str, str] = {
+    "metaworld": "cac_explain.envs.metaworld",
+    "dmc": "cac_explain.envs.dmc",
+    "gym": "cac_explain.envs.gym_mujoco",
+    "robotics": "cac_explain.envs.robotics",
+}
+
+
+class UnknownTaskError(KeyError):
+    """A task id that no suite knows; `suggestions` holds the closest known ids."""
+
+    def __init__(self, task_id: str, suggestions: list[str]) -> None:
+        self.task_id = task_id
+        self.suggestions = suggestions
+        hint = f"; did you mean {', '.join(suggestions)}?" if suggestions else ""
+        self.message = (
+            f"unknown task id {task_id!r}{hint} (ids are SUITE/NAME with SUITE one of "
+            f"{', '.join(SUITE_MODULES)}; `cac-explain tasks` lists them)"
+        )
+        super().__init__(self.message)
+
+    def __str__(self) -> str:
+        # KeyError would print the message quoted, as if it were the missing key.
+        return self.message
+
+
+def make(task_id: str, *, seed: int | None = None, render: bool = False) -> Task:
+    """Build a task: `seed` seeds its first reset and action space, `render` enables rgb_array."""
+    suite, _, name = task_id.partition("/")
+    if suite not in SUITE_MODULES or not name:
+        raise _unknown(task_id)
+    module = importlib.import_module(SUITE_MODULES[suite])
+    try:
+        return module.make(name, seed=seed, render=render)
+    except KeyError as error:
+        if isinstance(error, UnknownTaskError):
+            raise
+        raise _unknown(task_id) from None
+
+
+def list_tasks() -> list[TaskSpec]:
+    """Every listed task, from the static catalog (no env is built)."""
+    from cac_explain.envs._catalog import CATALOG
+
+    return [TaskSpec(*row[:2], *row[2:4], tuple(row[4]), *row[5:]) for row in CATALOG]
+
+
+def task_spec(task_id: str) -> TaskSpec:
+    """The catalog row of a listed task; other registered `gym/` ids are built to describe them."""
+    for spec in list_tasks():
+        if spec.task_id == task_id:
+            return spec
+    task = make(task_id)
+    try:
+        return task.task_spec
+    finally:
+        task.close()
+
+
+def listed_task_ids() -> list[str]:
+    """The ids of every listed task, from the suite modules' own lists (no suite is imported)."""
+    ids: list[str] = []
+    for module_name in SUITE_MODULES.values():
+        ids += importlib.import_module(module_name).task_ids()
+    return ids
+
+
+def _unknown(task_id: str) -> UnknownTaskError:
+    known = listed_task_ids()
+    close = difflib.get_close_matches(task_id, known, n=5, cutoff=0.6)
+    if not close:
+        # A bare name ("hammer-v3") or a wrong suite prefix: match on the part after the slash.
+        name = task_id.rpartition("/")[2]
+        by_name = {known_id.partition("/")[2]: known_id for known_id in known}
+        close = [
+            by_name[match] for match in difflib.get_close_matches(name, by_name, n=5, cutoff=0.6)
+        ]
+    return UnknownTaskError(task_id, close)
