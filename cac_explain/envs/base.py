@@ -363,7 +363,12 @@ def sensor_names(model: Any, sensor_ids: Sequence[int] | None = None) -> list[st
     for sensor_id in range(model.nsensor) if sensor_ids is None else sensor_ids:
         sensor_name = _name(model, mujoco.mjtObj.mjOBJ_SENSOR, sensor_id, "sensor")
         dim = int(model.sensor_dim[sensor_id])
-        names += component_names(sensor_name, dim)
+        # 3-dimensional MuJoCo sensors (accelerometer, gyro, force, torque, ...) are xyz vectors.
+        names += (
+            [f"{sensor_name} {axis}" for axis in "xyz"]
+            if dim == 3
+            else component_names(sensor_name, dim)
+        )
     return names
 
 
@@ -374,11 +379,9 @@ def body_names(model: Any) -> list[str]:
 
 
 def component_names(prefix: str, dim: int) -> list[str]:
-    """`prefix` alone for scalars, `prefix x/y/z` for 3-vectors, `prefix[i]` otherwise."""
+    """`prefix` alone for scalars, `prefix[i]` otherwise."""
     if dim == 1:
         return [prefix]
-    if dim == 3:
-        return [f"{prefix} {axis}" for axis in ("x", "y", "z")]
     return [f"{prefix}[{i}]" for i in range(dim)]
 
 
