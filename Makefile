@@ -1,0 +1,26 @@
+# `make serve` and `make test` each do all set-up first (scripts/setup.sh), then their job.
+VENV ?= .venv
+BIN := $(VENV)/bin
+PYTEST_ARGS ?=
+
+.PHONY: setup serve test test-slow lint bench
+
+setup:
+	@bash scripts/setup.sh
+
+serve: setup
+	$(BIN)/cac-explain serve $(ARGS)
+
+test: setup
+	$(BIN)/ruff check cac_explain tests benchmarks
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+test-slow: setup
+	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS)
+
+lint: setup
+	$(BIN)/ruff check cac_explain tests benchmarks
+	$(BIN)/ruff format --check cac_explain tests benchmarks
+
+bench: setup
+	$(BIN)/python benchmarks/causal_discovery.py
