@@ -23,6 +23,7 @@ import math
 from collections.abc import Iterator, Sequence
 
 import numpy as np
+import scipy.linalg
 import torch
 from sklearn.linear_model import lars_path_gram
 
@@ -220,8 +221,7 @@ def _regress_out(residuals: np.ndarray, remaining: list[int], root: int) -> None
     if vanished.any():
         names = [remaining[k] for k in np.flatnonzero(vanished)]
         raise DegenerateDataError(
-            f"columns {names} are (almost) exact linear functions of earlier columns in the order",
-            names,
+            f"columns {names} are (almost) exact linear functions of other columns", names
         )
     residuals[remaining] = rest / std[:, None]
 
@@ -302,6 +302,12 @@ def _search_root(
     is_candidate = np.isin(idx, candidates)
     residual_var = 1.0 - corr * corr
     np.fill_diagonal(residual_var, 1.0)
+    collinear_pairs = np.argwhere(np.triu(residual_var < 1e-10, 1))
+    if len(collinear_pairs):
+        later = sorted({int(idx[j]) for _, j in collinear_pairs})
+        raise DegenerateDataError(
+            f"columns {later} are (almost) exact linear functions of other columns", later
+        )
     scale = 1.0 / np.sqrt(np.maximum(residual_var, 1e-300))
     np.fill_diagonal(scale, 0.0)  # r_i|i is not used; a zero scale keeps it finite
 
@@ -397,13 +403,14 @@ def adaptive_lasso_adjacency(
             predictors = [q for q in predictors if prior[target, q] != 0]
         if not predictors:
             continue
-        B[target, predictors] = _adaptive_lasso_row(cov, gram, n, predictors, target)
+        B[target, predictors] = _adaptive_lasso_row(centered, cov, gram, predictors, target)
     return B
 
 
 def _adaptive_lasso_row(
-    cov: np.ndarray, gram: np.ndarray, n: int, predictors: list[int], target: int
+    centered: np.ndarray, cov: np.ndarray, gram: np.ndarray, predictors: list[int], target: int
 ) -> np.ndarray:
+    n = centered.shape[0]
     g = gram[np.ix_(predictors, predictors)]
     g_y = gram[predictors, target]
     yy = gram[target, target]
@@ -426,9 +433,10 @@ def _adaptive_lasso_row(
     coef = np.zeros(len(predictors))
     if kept.any():
         kept_vars = np.asarray(predictors)[kept]
-        coef[kept] = _solve_normal_equations(
-            cov[np.ix_(kept_vars, kept_vars)], cov[kept_vars, target]
-        )
+        # The returned coefficients come from the data, not the Gram matrix: observation columns
+        # of a robot are nearly collinear, and normal equations would square their condition.
+        q, r = np.linalg.qr(centered[:, kept_vars])
+        coef[kept] = scipy.linalg.solve_triangular(r, q.T @ centered[:, target])
     return coef
 
 

@@ -3,7 +3,7 @@
 The data of one causal step is a matrix with one row per transition and the columns
 ``[observation..., action..., reward]`` (the layout of the official ACE code). DirectLiNGAM runs on
 it; the reward row of the adjacency matrix, restricted to the action columns, becomes the weight
-vector by ``softmax(row) * dim_A`` (as in ACE), so the weights are positive and average 1 and
+vector by ``softmax(row) * dim_A`` (as in ACE), so the weights are non-negative, average 1, and
 uniform weights (all 1) give plain SAC.
 
 Degenerate data never reaches the agent as NaN: constant columns are dropped (their coefficients
@@ -70,7 +70,7 @@ class ColumnLayout:
 class CausalWeights:
     """The outcome of one causal step."""
 
-    weights: np.ndarray  # (n_actions,), positive, mean 1
+    weights: np.ndarray  # (n_actions,), non-negative, mean 1
     action_coefficients: np.ndarray  # reward row of B over the action columns
     observation_coefficients: np.ndarray  # reward row of B over the observation columns
     n_samples: int
@@ -104,7 +104,7 @@ class CausalWeights:
 
 
 def weights_from_reward_row(action_coefficients: np.ndarray) -> np.ndarray:
-    """ACE's transform: ``softmax(B_{a->r}) * dim_A`` (positive, averaging 1)."""
+    """ACE's transform: ``softmax(B_{a->r}) * dim_A`` (non-negative, averaging 1)."""
     row = np.asarray(action_coefficients, dtype=np.float64)
     z = np.exp(row - row.max())
     return z / z.sum() * row.size

@@ -12,7 +12,6 @@ from cac_explain import __version__
 # Sub-command modules are imported lazily, so `cac-explain tasks` never pays for torch or FastAPI.
 COMMANDS: dict[str, str] = {
     "tasks": "cac_explain.cli.tasks",
-    "causal": "cac_explain.cli.causal",
 }
 
 
