@@ -8,8 +8,14 @@ PYTEST_ARGS ?=
 setup:
 	@bash scripts/setup.sh
 
+# Until the dashboard lands (issue 6) there is no `serve` command; say so and show what exists.
 serve: setup
-	$(BIN)/cac-explain serve $(ARGS)
+	@if $(BIN)/cac-explain serve --help >/dev/null 2>&1; then \
+		$(BIN)/cac-explain serve $(ARGS); \
+	else \
+		echo "cac-explain serve is not built yet; the commands that exist:"; \
+		$(BIN)/cac-explain --help; \
+	fi
 
 test: setup
 	$(BIN)/ruff check cac_explain tests benchmarks
