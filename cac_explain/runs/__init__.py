@@ -1,0 +1,41 @@
+"""The on-disk run format (see docs/run-format.md): the trainer writes, everything else reads.
+
+``RunWriter`` appends records and saves safetensors checkpoints crash-safely; ``open_run`` reads a
+run, also while it grows; nothing here imports the trainer.
+"""
+
+from cac_explain.runs.errors import (
+    CorruptCheckpointError,
+    CorruptRunError,
+    IncompleteRunError,
+    InvalidRecordError,
+    RunExistsError,
+    RunLockedError,
+    RunStoreError,
+    StepOrderError,
+)
+from cac_explain.runs.layout import FORMAT_VERSION, STREAMS
+from cac_explain.runs.reader import Run, find_runs, open_run
+from cac_explain.runs.records import CorruptLine
+from cac_explain.runs.run_info import package_versions
+from cac_explain.runs.writer import ResumeState, RunWriter
+
+__all__ = [
+    "FORMAT_VERSION",
+    "STREAMS",
+    "CorruptCheckpointError",
+    "CorruptLine",
+    "CorruptRunError",
+    "IncompleteRunError",
+    "InvalidRecordError",
+    "ResumeState",
+    "Run",
+    "RunExistsError",
+    "RunLockedError",
+    "RunStoreError",
+    "RunWriter",
+    "StepOrderError",
+    "find_runs",
+    "open_run",
+    "package_versions",
+]

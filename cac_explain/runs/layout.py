@@ -1,0 +1,97 @@
+"""Names inside a run directory and the atomic-replace primitive every whole-file write uses."""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+FORMAT_VERSION = 1
+RUN_FILE = "run.json"
+LOCK_FILE = ".writer.lock"
+STREAMS = ("timeline", "eval", "train")
+CHECKPOINT_DIR = "checkpoints"
+RESUME_DIR = "resume"
+
+_POLICY_NAME = re.compile(r"^policy-(\d{9})\.safetensors$")
+_RESUME_NAME = re.compile(r"^state-(\d{9})\.json$")
+
+
+def stream_path(run_dir: Path, stream: str) -> Path:
+    if stream not in STREAMS:
+        raise ValueError(f"unknown record stream {stream!r}; the streams are {STREAMS}")
+    return run_dir / f"{stream}.jsonl"
+
+
+def policy_path(run_dir: Path, step: int) -> Path:
+    return run_dir / CHECKPOINT_DIR / f"policy-{step:09d}.safetensors"
+
+
+def resume_paths(run_dir: Path, step: int) -> tuple[Path, Path]:
+    """The (tensors, json) pair of the resume state at ``step``; the json is written last."""
+    stem = run_dir / RESUME_DIR / f"state-{step:09d}"
+    return stem.with_suffix(".safetensors"), stem.with_suffix(".json")
+
+
+def _steps_matching(folder: Path, pattern: re.Pattern[str]) -> list[tuple[int, Path]]:
+    if not folder.is_dir():
+        return []
+    found = []
+    for entry in folder.iterdir():
+        match = pattern.match(entry.name)
+        if match:
+            found.append((int(match.group(1)), entry))
+    return sorted(found)
+
+
+def policy_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
+    return _steps_matching(run_dir / CHECKPOINT_DIR, _POLICY_NAME)
+
+
+def resume_markers(run_dir: Path) -> list[tuple[int, Path]]:
+    """(step, json path) of every resume state whose json was written, oldest first."""
+    return _steps_matching(run_dir / RESUME_DIR, _RESUME_NAME)
+
+
+def temp_path_for(path: Path) -> Path:
+    # Hidden and pid-tagged: readers' name patterns never match it, and resume can sweep it.
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+def is_temp_file(path: Path) -> bool:
+    return path.name.startswith(".") and ".tmp-" in path.name
+
+
+def fsync_directory(folder: Path) -> None:
+    """Make a rename or unlink in ``folder`` durable (the entry lives in the directory)."""
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Have ``write`` fill a temp file, fsync it, then rename it over ``path``.
+
+    A reader sees either the old file or the complete new one; a crash leaves at most a hidden
+    temp file behind.
+    """
+    temp = temp_path_for(path)
+    try:
+        write(temp)
+        fd = os.open(temp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(temp, path)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+    fsync_directory(path.parent)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    atomic_write(path, lambda temp: temp.write_bytes(data))

@@ -1,0 +1,199 @@
+"""Reading a run, also while its trainer is still writing it: ``open_run`` and ``find_runs``."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import torch
+
+from cac_explain.runs.checkpoints import load_tensors
+from cac_explain.runs.layout import RUN_FILE, STREAMS, policy_checkpoints, policy_path, stream_path
+from cac_explain.runs.records import CorruptLine, StreamTail
+from cac_explain.runs.run_info import read_run_info
+
+# Timeline fields that hold one value per named dimension; each becomes ``field[name]`` columns.
+_ACTION_FIELDS = ("weights", "action_coefficients")
+_OBSERVATION_FIELDS = ("observation_coefficients",)
+
+
+def _flatten(record: Mapping[str, Any], dimensions: Mapping[str, Sequence[str]]) -> dict[str, Any]:
+    """One DataFrame row: per-dimension lists and dicts spread into ``field[key]`` columns."""
+    row: dict[str, Any] = {}
+    for key, value in record.items():
+        names = dimensions.get(key)
+        if names is not None and isinstance(value, list) and len(value) == len(names):
+            row.update({f"{key}[{name}]": item for name, item in zip(names, value, strict=True)})
+        elif isinstance(value, dict):
+            row.update({f"{key}[{name}]": item for name, item in value.items()})
+        else:
+            row[key] = value
+    return row
+
+
+def _frame(
+    records: Sequence[Mapping[str, Any]], dimensions: Mapping[str, Sequence[str]]
+) -> pd.DataFrame:
+    rows = [_flatten(record, dimensions) for record in records]
+    frame = pd.DataFrame.from_records(rows) if rows else pd.DataFrame({"step": []})
+    frame["step"] = frame["step"].astype("int64")
+    dimension_columns = [f"{key}[{name}]" for key, names in dimensions.items() for name in names]
+    for column in dimension_columns:
+        if column in frame.columns:
+            frame[column] = frame[column].astype("float64")
+        elif not rows and column.startswith("weights["):
+            frame[column] = pd.Series(dtype="float64")
+    return frame
+
+
+class Run:
+    """A run directory as DataFrames and checkpoints; ``refresh()`` takes in what was appended.
+
+    Corrupt complete lines in a stream are skipped and listed in ``warnings`` (``strict=True``
+    raises CorruptRunError instead); a last line without its newline is an append in flight and
+    is read on a later ``refresh()``.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, strict: bool = False) -> None:
+        self.path = Path(path)
+        self.run_info: dict[str, Any] = read_run_info(self.path)
+        self.strict = strict
+        self._tails = {
+            stream: StreamTail(
+                stream,
+                stream_path(self.path, stream),
+                self.action_names,
+                self.observation_names,
+                strict=strict,
+            )
+            for stream in STREAMS
+        }
+        self._frames: dict[str, pd.DataFrame] = {}
+        self.checkpoints: list[tuple[int, Path]] = []
+        self.refresh()
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.path)!r}, task_id={self.task_id!r}, algo={self.algo!r})"
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """Every hyperparameter of the run (``run.json["config"]``)."""
+        return self.run_info["config"]
+
+    @property
+    def task_id(self) -> str:
+        return self.run_info["task_id"]
+
+    @property
+    def algo(self) -> str:
+        return self.run_info["algo"]
+
+    @property
+    def seed(self) -> int | None:
+        return self.run_info.get("seed")
+
+    @property
+    def action_names(self) -> list[str]:
+        return self.run_info["action_names"]
+
+    @property
+    def observation_names(self) -> list[str]:
+        return self.run_info["observation_names"]
+
+    @property
+    def warnings(self) -> list[CorruptLine]:
+        """The corrupt lines skipped so far, in stream order."""
+        return [line for tail in self._tails.values() for line in tail.corrupt_lines]
+
+    def refresh(self) -> bool:
+        """Read only what was appended since the last read; True if anything changed."""
+        changed = False
+        for stream, tail in self._tails.items():
+            if tail.read_new():
+                self._frames.pop(stream, None)
+                changed = True
+        checkpoints = policy_checkpoints(self.path)
+        if checkpoints != self.checkpoints:
+            self.checkpoints = checkpoints
+            changed = True
+        return changed
+
+    def records(self, stream: str) -> list[dict[str, Any]]:
+        """The raw records of "timeline", "eval" or "train", as written."""
+        if stream not in self._tails:
+            raise ValueError(f"unknown record stream {stream!r}; the streams are {STREAMS}")
+        return list(self._tails[stream].records)
+
+    def _cached_frame(self, stream: str, dimensions: Mapping[str, Sequence[str]]) -> pd.DataFrame:
+        if stream not in self._frames:
+            self._frames[stream] = _frame(self._tails[stream].records, dimensions)
+        return self._frames[stream].copy()
+
+    @property
+    def timeline(self) -> pd.DataFrame:
+        """One row per causal interval; per-dimension values in ``weights[<action>]``,
+        ``action_coefficients[<action>]`` and ``observation_coefficients[<observation>]``."""
+        dimensions = {key: self.action_names for key in _ACTION_FIELDS}
+        dimensions.update({key: self.observation_names for key in _OBSERVATION_FIELDS})
+        return self._cached_frame("timeline", dimensions)
+
+    @property
+    def metrics(self) -> pd.DataFrame:
+        """Evaluation records, one row per evaluation; dict fields become ``field[key]``."""
+        return self._cached_frame("eval", {})
+
+    @property
+    def train_scalars(self) -> pd.DataFrame:
+        """Training scalars (losses, alpha, entropy, steps/s), one row per record."""
+        return self._cached_frame("train", {})
+
+    def timeline_long(self) -> pd.DataFrame:
+        """The timeline with one row per (step, dimension): step, dimension, kind, weight,
+        coefficient. Actions have both; observations only a coefficient (weight is NaN)."""
+        rows = []
+        for record in self._tails["timeline"].records:
+            step = record["step"]
+            action_coefficients = record.get("action_coefficients")
+            for i, name in enumerate(self.action_names):
+                coefficient = action_coefficients[i] if action_coefficients else None
+                rows.append((step, name, "action", record["weights"][i], coefficient))
+            for i, coefficient in enumerate(record.get("observation_coefficients") or []):
+                rows.append((step, self.observation_names[i], "observation", None, coefficient))
+        frame = pd.DataFrame(rows, columns=["step", "dimension", "kind", "weight", "coefficient"])
+        return frame.astype(
+            {"step": "int64", "weight": "float64", "coefficient": "float64", "kind": "category"}
+        )
+
+    def nearest_checkpoint(self, step: int) -> tuple[int, Path] | None:
+        """The policy checkpoint closest to ``step`` (the earlier one on a tie); None if none."""
+        if not self.checkpoints:
+            return None
+        return min(self.checkpoints, key=lambda item: (abs(item[0] - step), item[0]))
+
+    def load_policy_tensors(self, step: int) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+        """The policy tensors saved at ``step`` and their header metadata."""
+        path = policy_path(self.path, step)
+        if not path.exists():
+            steps = [s for s, _ in self.checkpoints]
+            raise LookupError(f"{self.path} has no policy checkpoint at step {step} (has {steps})")
+        return load_tensors(path)
+
+
+def open_run(path: str | os.PathLike[str], *, strict: bool = False) -> Run:
+    """Open the run in ``path`` (see ``Run``); IncompleteRunError if ``run.json`` is unusable."""
+    return Run(path, strict=strict)
+
+
+def find_runs(folder: str | os.PathLike[str]) -> list[Path]:
+    """Every run directory (one holding ``run.json``) in or under ``folder``, sorted."""
+    found = []
+    for current, subfolders, files in os.walk(folder):
+        if RUN_FILE in files:
+            found.append(Path(current))
+            subfolders.clear()  # a run's own folders hold checkpoints, not runs
+        else:
+            subfolders[:] = [name for name in subfolders if not name.startswith(".")]
+    return sorted(found)

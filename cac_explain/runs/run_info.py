@@ -1,0 +1,100 @@
+"""``run.json``: what was trained, how, and with which software; written once, never changed."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import platform
+from collections.abc import Mapping, Sequence
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from cac_explain.runs.errors import IncompleteRunError, RunStoreError
+from cac_explain.runs.layout import FORMAT_VERSION, RUN_FILE
+from cac_explain.runs.records import to_json_value
+
+# Distributions whose versions decide whether a run can be reproduced.
+RECORDED_DISTRIBUTIONS = (
+    "torch",
+    "numpy",
+    "mujoco",
+    "gymnasium",
+    "metaworld",
+    "lingam",
+    "safetensors",
+    "cac-explain",
+)
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions (``None`` where a distribution is absent) and the Python version."""
+    versions: dict[str, str | None] = {"python": platform.python_version()}
+    for distribution in RECORDED_DISTRIBUTIONS:
+        try:
+            versions[distribution] = importlib.metadata.version(distribution)
+        except importlib.metadata.PackageNotFoundError:
+            versions[distribution] = None
+    return versions
+
+
+def _dimension_names(kind: str, names: Sequence[str]) -> list[str]:
+    names = list(names)
+    if not all(isinstance(name, str) and name for name in names):
+        raise ValueError(f"{kind} names must be non-empty strings, got {names}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"{kind} names must be unique (they name DataFrame columns), got {names}")
+    return names
+
+
+def build_run_info(
+    *,
+    task_id: str,
+    algo: str,
+    config: Mapping[str, Any],
+    seed: int,
+    action_names: Sequence[str],
+    observation_names: Sequence[str],
+) -> dict[str, Any]:
+    actions = _dimension_names("action", action_names)
+    if not actions:
+        raise ValueError("a run needs at least one action name")
+    return {
+        "format_version": FORMAT_VERSION,
+        "task_id": task_id,
+        "algo": algo,
+        "seed": int(seed),
+        "config": to_json_value(dict(config)),
+        "action_names": actions,
+        "observation_names": _dimension_names("observation", observation_names),
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "versions": package_versions(),
+    }
+
+
+def encode_run_info(run_info: Mapping[str, Any]) -> bytes:
+    return (json.dumps(run_info, indent=2, ensure_ascii=False, allow_nan=False) + "\n").encode()
+
+
+def read_run_info(run_dir: Path) -> dict[str, Any]:
+    """The parsed ``run.json`` of ``run_dir``; IncompleteRunError if it is missing or unreadable."""
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no such run directory")
+    path = run_dir / RUN_FILE
+    try:
+        run_info = json.loads(path.read_bytes())
+    except FileNotFoundError:
+        raise IncompleteRunError(f"{path} is missing: not a run, or one being created") from None
+    except ValueError as error:
+        raise IncompleteRunError(f"{path} is not valid JSON: {error}") from error
+    required = ("format_version", "task_id", "algo", "config", "action_names", "observation_names")
+    missing = [key for key in required if not isinstance(run_info, dict) or key not in run_info]
+    if missing:
+        raise IncompleteRunError(f"{path} lacks {missing}")
+    version = run_info["format_version"]
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise RunStoreError(
+            f"{path} has format version {version!r}; this cac-explain reads "
+            f"versions up to {FORMAT_VERSION}"
+        )
+    return run_info
