@@ -27,8 +27,10 @@ from cac_explain.causal.direct_lingam import (
     constant_columns,
 )
 
-Method = Literal["directlingam", "lingam"]
-METHODS: tuple[str, ...] = ("directlingam", "lingam")
+Method = Literal["directlingam", "lingam", "ace"]
+# "ace" reproduces the official ACE code: lingam on the raw columns, constant ones included (which
+# on Meta-World yields lingam's identity order and so the regression of r on every column).
+METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace")
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,8 @@ def causal_weights(
     bad_rows = int((~np.isfinite(data).all(axis=1)).sum())
     if bad_rows:
         return fallback(f"{bad_rows} of {n_samples} transitions contain NaN or inf")
+    if method == "ace":
+        return _ace_causal_weights(data, layout, reward_as_sink, start)
     constant = np.flatnonzero(constant_columns(data)) if n_samples else np.arange(0)
     dropped = tuple(int(c) for c in constant)
     if layout.reward_column in dropped:
@@ -214,3 +218,26 @@ def _reward_row(
         return adaptive_lasso_adjacency(data, order, [reward])[reward], None
     model = DirectLiNGAM(rows=[reward]).fit(data)
     return model.adjacency_matrix_[reward], list(model.causal_order_)
+
+
+def _ace_causal_weights(
+    data: np.ndarray, layout: ColumnLayout, reward_as_sink: bool, start: float
+) -> CausalWeights:
+    row, order = _reward_row(data, "lingam", reward_as_sink)
+    reason = None
+    if not np.isfinite(row).all():
+        reason = "lingam on the raw columns returned a non-finite reward row"
+        row = np.zeros_like(row)
+    action_coefficients = row[layout.action_columns]
+    return CausalWeights(
+        weights=weights_from_reward_row(action_coefficients),
+        action_coefficients=action_coefficients,
+        observation_coefficients=row[: layout.n_observations],
+        n_samples=data.shape[0],
+        seconds=time.perf_counter() - start,
+        method="ace",
+        reward_as_sink=reward_as_sink,
+        fallback_reason=reason,
+        causal_order=tuple(order),
+        reward_position=order.index(layout.reward_column),
+    )

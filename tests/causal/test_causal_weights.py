@@ -127,3 +127,26 @@ def test_record_is_json_serialisable():
     assert record["weights"] == pytest.approx(result.weights.tolist())
     assert record["causal_order"] == list(result.causal_order)
     assert record["reward_position"] == result.causal_order.index(6)
+
+
+def test_ace_method_reproduces_lingam_on_raw_columns():
+    import warnings
+
+    import lingam
+
+    t = random_action_transitions("metaworld/hammer-v3", 300, seed=1)
+    layout = ColumnLayout(39, 4)
+    data = layout.stack(t.observations, t.actions, t.rewards)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reference = lingam.DirectLiNGAM().fit(data)
+    result = causal_weights(data, layout, method="ace")
+    np.testing.assert_array_equal(
+        result.action_coefficients, reference.adjacency_matrix_[-1, layout.action_columns]
+    )
+    assert result.causal_order == tuple(range(44))  # constant columns: lingam's identity order
+    assert result.dropped_columns == ()
+    # ...which makes its reward row, in effect, the sink regression on the varying columns (BIC's
+    # noise variance still counts the constant columns as predictors, a small-n difference).
+    sink = causal_weights(data, layout, reward_as_sink=True)
+    np.testing.assert_allclose(result.action_coefficients, sink.action_coefficients, atol=5e-3)
