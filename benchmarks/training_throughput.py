@@ -1,0 +1,235 @@
+"""Training throughput: our SAC/CAC update against a plain fp32 PyTorch SAC update, in one run.
+
+    .venv/bin/python benchmarks/training_throughput.py [--quick] [--threads N]
+
+The reference is written here, CleanRL style (two separate critic MLPs, plain Adam, no
+autocast), and does the same algorithmic work per update as ours: critics, actor and temperature
+every update, target critics every 2 updates. Both sample from the same replay buffer of
+Meta-World hammer's sizes (39 observations, 4 actions). Variants run in interleaved rounds so that
+load from other processes on the shared cores hits all of them alike; each figure is the median
+over rounds.
+Last line of output: one JSON object with every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from cac_explain.agents import CausalSAC, ReplayBuffer, SACConfig
+
+OBS_DIM, ACT_DIM = 39, 4  # metaworld/hammer-v3
+SIZES = ((512, 512), (256, 256))  # (hidden width, batch size); 512/512 is paper Table 1
+
+
+# --------------------------------------------------------------------------- plain fp32 reference
+class ReferenceSoftQ(nn.Module):
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(OBS_DIM + ACT_DIM, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(),
+            nn.Linear(hidden, 1),
+        )
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], 1))
+
+
+class ReferenceActor(nn.Module):
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.trunk = nn.Sequential(
+            nn.Linear(OBS_DIM, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU()
+        )
+        self.mean = nn.Linear(hidden, ACT_DIM)
+        self.log_std = nn.Linear(hidden, ACT_DIM)
+
+    def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.trunk(obs)
+        log_std = -5.0 + 0.5 * 7.0 * (torch.tanh(self.log_std(h)) + 1)
+        normal = torch.distributions.Normal(self.mean(h), log_std.exp())
+        u = normal.rsample()
+        action = torch.tanh(u)
+        log_prob = normal.log_prob(u) - torch.log(1 - action.pow(2) + 1e-6)
+        return action, log_prob.sum(1, keepdim=True)
+
+
+class ReferenceSAC:
+    """SAC as most PyTorch code writes it (CleanRL's sac_continuous_action.py)."""
+
+    def __init__(self, hidden: int, gamma: float = 0.99, tau: float = 0.005) -> None:
+        self.actor = ReferenceActor(hidden)
+        self.qf1, self.qf2 = ReferenceSoftQ(hidden), ReferenceSoftQ(hidden)
+        self.qf1_target, self.qf2_target = ReferenceSoftQ(hidden), ReferenceSoftQ(hidden)
+        self.qf1_target.load_state_dict(self.qf1.state_dict())
+        self.qf2_target.load_state_dict(self.qf2.state_dict())
+        self.q_optimizer = torch.optim.Adam(
+            list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=3e-4
+        )
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
+        self.log_alpha = torch.tensor(np.log(0.1), requires_grad=True)
+        self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=3e-4)
+        self.target_entropy = -ACT_DIM
+        self.gamma, self.tau, self.step = gamma, tau, 0
+
+    def update(self, obs, actions, rewards, next_obs, terminated) -> None:
+        alpha = self.log_alpha.exp().item()
+        with torch.no_grad():
+            next_action, next_log_pi = self.actor.sample(next_obs)
+            min_q_next = (
+                torch.min(
+                    self.qf1_target(next_obs, next_action), self.qf2_target(next_obs, next_action)
+                )
+                - alpha * next_log_pi
+            )
+            target = rewards.flatten() + (1 - terminated.flatten()) * self.gamma * min_q_next.view(
+                -1
+            )
+        qf1_loss = nn.functional.mse_loss(self.qf1(obs, actions).view(-1), target)
+        qf2_loss = nn.functional.mse_loss(self.qf2(obs, actions).view(-1), target)
+        self.q_optimizer.zero_grad()
+        (qf1_loss + qf2_loss).backward()
+        self.q_optimizer.step()
+
+        pi, log_pi = self.actor.sample(obs)
+        min_q_pi = torch.min(self.qf1(obs, pi), self.qf2(obs, pi))
+        actor_loss = (alpha * log_pi - min_q_pi).mean()
+        self.actor_optimizer.zero_grad()
+        actor_loss.backward()
+        self.actor_optimizer.step()
+
+        # CleanRL samples the actor again here; reusing log_pi keeps the work equal to ours.
+        alpha_loss = (-self.log_alpha.exp() * (log_pi.detach() + self.target_entropy)).mean()
+        self.alpha_optimizer.zero_grad()
+        alpha_loss.backward()
+        self.alpha_optimizer.step()
+
+        self.step += 1
+        if self.step % 2 == 0:
+            for net, target_net in ((self.qf1, self.qf1_target), (self.qf2, self.qf2_target)):
+                for param, target_param in zip(
+                    net.parameters(), target_net.parameters(), strict=True
+                ):
+                    target_param.data.copy_(
+                        self.tau * param.data + (1 - self.tau) * target_param.data
+                    )
+
+
+# --------------------------------------------------------------------------- measurements
+def filled_replay(seed: int = 0, transitions: int = 20_000) -> ReplayBuffer:
+    rng = np.random.default_rng(seed)
+    replay = ReplayBuffer(transitions, OBS_DIM, ACT_DIM)
+    for _ in range(transitions):
+        replay.add(
+            rng.standard_normal(OBS_DIM),
+            rng.uniform(-1, 1, ACT_DIM),
+            rng.standard_normal(),
+            rng.standard_normal(OBS_DIM),
+            rng.random() < 0.01,
+        )
+    return replay
+
+
+def updates_per_second(update: Callable[[], None], seconds: float) -> float:
+    count, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        update()
+        count += 1
+    return count / elapsed
+
+
+def update_throughput(args: argparse.Namespace) -> dict:
+    """Updates/s of reference, ours in fp32 and ours with bf16 autocast, at each size."""
+    replay = filled_replay()
+    generator = torch.Generator().manual_seed(0)
+    results = {}
+    for hidden, batch_size in SIZES:
+        reference = ReferenceSAC(hidden)
+        ours = {
+            bf16: CausalSAC(
+                OBS_DIM,
+                ACT_DIM,
+                SACConfig(hidden_sizes=(hidden, hidden), batch_size=batch_size, bf16=bf16),
+                seed=0,
+            )
+            for bf16 in (False, True)
+        }
+        ours[True].set_causal_weights(np.array([2.0, 1.0, 0.5, 0.5]))  # CAC's work, not SAC's
+        variants = {
+            "reference_fp32": lambda ref=reference, b=batch_size: ref.update(
+                *replay.sample(b, generator)
+            ),
+            "ours_fp32": lambda a=ours[False], b=batch_size: a.update(replay.sample(b, generator)),
+            "ours_bf16": lambda a=ours[True], b=batch_size: a.update(replay.sample(b, generator)),
+        }
+        for update in variants.values():
+            updates_per_second(update, args.warmup)
+        rounds: dict[str, list[float]] = {name: [] for name in variants}
+        for _ in range(args.rounds):
+            for name, update in variants.items():
+                rounds[name].append(updates_per_second(update, args.seconds))
+        medians = {name: statistics.median(rates) for name, rates in rounds.items()}
+        key = f"h{hidden}_b{batch_size}"
+        results[key] = {
+            **{f"{name}_updates_per_s": round(rate, 2) for name, rate in medians.items()},
+            "speedup_bf16_vs_reference": round(medians["ours_bf16"] / medians["reference_fp32"], 2),
+            "speedup_fp32_vs_reference": round(medians["ours_fp32"] / medians["reference_fp32"], 2),
+        }
+        row = results[key]
+        print(
+            f"{hidden:>6} {batch_size:>6} {row['reference_fp32_updates_per_s']:>10.1f}"
+            f" {row['ours_fp32_updates_per_s']:>10.1f} {row['ours_bf16_updates_per_s']:>10.1f}"
+            f" {row['speedup_fp32_vs_reference']:>9.2f}x {row['speedup_bf16_vs_reference']:>9.2f}x",
+            flush=True,
+        )
+    return {"updates": results}
+
+
+# The end-to-end measurements (env steps/s of CAC vs SAC on hammer-v3, the causal step's share
+# of wall time) join this list once cac_explain.training exists.
+MEASUREMENTS: list[Callable[[argparse.Namespace], dict]] = [update_throughput]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short run (noisier figures)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: all)")
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    args.warmup, args.seconds, args.rounds = (0.5, 0.7, 3) if args.quick else (2.0, 2.0, 5)
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
+        f"obs {OBS_DIM}, act {ACT_DIM}; median of {args.rounds} interleaved rounds of "
+        f"{args.seconds}s"
+    )
+    print(
+        f"{'hidden':>6} {'batch':>6} {'ref fp32':>10} {'ours fp32':>10} {'ours bf16':>10}"
+        f" {'fp32/ref':>10} {'bf16/ref':>10}   (updates/s)"
+    )
+    summary = {
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "quick": args.quick,
+    }
+    for measurement in MEASUREMENTS:
+        summary.update(measurement(args))
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()

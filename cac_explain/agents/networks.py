@@ -1,0 +1,210 @@
+"""Networks: the policy (standalone, enough to roll out a checkpoint) and the twin critics.
+
+Both critics live in one `TwinCritic` whose weights are shaped (2, in, out): one batched matmul
+(`torch.baddbmm`) runs both, which halves the number of kernel launches and gives the matmul unit
+bigger blocks of work; this is one of the reasons our update is several times faster than two
+separate `nn.Sequential` critics on this CPU.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
+LOG_2 = math.log(2.0)
+
+DISTRIBUTIONS = ("tanh_gaussian", "deterministic")
+
+
+def tanh_gaussian_log_prob_per_dim(
+    pre_tanh: torch.Tensor, noise: torch.Tensor, log_std: torch.Tensor
+) -> torch.Tensor:
+    """log pi(a_i | s) for each action dimension i of a = tanh(u), u = mean + std * noise.
+
+    Per dimension, not summed: CAC weights each term before the sum (Eq. 2.1). (u - mean) / std is
+    `noise` exactly, so the Gaussian term needs no division. log(1 - tanh(u)^2) is computed as
+    2 (log 2 - u - softplus(-2u)), which stays finite where tanh(u) rounds to +-1.
+    """
+    gaussian = -0.5 * noise.square() - log_std - LOG_SQRT_2PI
+    tanh_correction = 2.0 * (LOG_2 - pre_tanh - nn.functional.softplus(-2.0 * pre_tanh))
+    return gaussian - tanh_correction
+
+
+def sample_tanh_gaussian(
+    mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reparameterised a = tanh(mean + std * noise) and its per-dimension log-probabilities."""
+    pre_tanh = mean + log_std.exp() * noise
+    return torch.tanh(pre_tanh), tanh_gaussian_log_prob_per_dim(pre_tanh, noise, log_std)
+
+
+def _init_linear_(weight: torch.Tensor, bias: torch.Tensor, fan_in: int, generator) -> None:
+    # nn.Linear's default initialisation, drawn from our generator so an agent is seeded alone.
+    bound = 1.0 / math.sqrt(fan_in)
+    weight.uniform_(-bound, bound, generator=generator)
+    bias.uniform_(-bound, bound, generator=generator)
+
+
+class Policy(nn.Module):
+    """The actor: an MLP from observation to action in [-1, 1].
+
+    `distribution="tanh_gaussian"` (SAC, CAC): the head gives mean and log std of a Gaussian that
+    tanh squashes; `"deterministic"` (TD3): the head gives the action through tanh.
+    This class is all a renderer needs to act from a checkpoint (`from_state_dict`).
+    """
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden_sizes: tuple[int, ...],
+        distribution: str = "tanh_gaussian",
+        log_std_min: float = -5.0,
+        log_std_max: float = 2.0,
+        algo: str = "sac",
+        generator: torch.Generator | None = None,
+    ) -> None:
+        super().__init__()
+        if distribution not in DISTRIBUTIONS:
+            raise ValueError(f"distribution must be one of {DISTRIBUTIONS}, got {distribution!r}")
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.distribution = distribution
+        self.log_std_min, self.log_std_max = float(log_std_min), float(log_std_max)
+        self.algo = algo
+        widths = (self.obs_dim, *self.hidden_sizes)
+        layers: list[nn.Module] = []
+        for fan_in, fan_out in itertools.pairwise(widths):
+            layers += [nn.Linear(fan_in, fan_out), nn.ReLU()]
+        self.trunk = nn.Sequential(*layers)
+        head_out = 2 * self.act_dim if distribution == "tanh_gaussian" else self.act_dim
+        self.head = nn.Linear(widths[-1], head_out)
+        with torch.no_grad():
+            for module in [*self.trunk, self.head]:
+                if isinstance(module, nn.Linear):
+                    _init_linear_(module.weight, module.bias, module.in_features, generator)
+
+    def config(self) -> dict[str, Any]:
+        """JSON-able description; with `state_dict()` it rebuilds the policy."""
+        return {
+            "algo": self.algo,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "hidden_sizes": list(self.hidden_sizes),
+            "activation": "relu",
+            "distribution": self.distribution,
+            "log_std_min": self.log_std_min,
+            "log_std_max": self.log_std_max,
+        }
+
+    @classmethod
+    def from_state_dict(
+        cls,
+        tensors: dict[str, torch.Tensor],
+        config: dict[str, Any],
+        device: torch.device | str = "cpu",
+    ) -> Policy:
+        """A policy from `Agent.policy_state_dict()` and `Agent.policy_config()`, in eval mode."""
+        if config.get("activation", "relu") != "relu":
+            raise ValueError(f"unsupported activation {config['activation']!r}")
+        policy = cls(
+            obs_dim=config["obs_dim"],
+            act_dim=config["act_dim"],
+            hidden_sizes=tuple(config["hidden_sizes"]),
+            distribution=config["distribution"],
+            log_std_min=config.get("log_std_min", -5.0),
+            log_std_max=config.get("log_std_max", 2.0),
+            algo=config.get("algo", "sac"),
+        )
+        policy.load_state_dict(tensors)
+        return policy.to(device).eval()
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(mean, log_std) of the pre-tanh Gaussian; (tanh action, None) when deterministic."""
+        # fp32 from here on, also under bf16 autocast: log-probabilities need the precision.
+        out = self.head(self.trunk(obs)).float()
+        if self.distribution == "deterministic":
+            return torch.tanh(out), None
+        mean, raw_log_std = out.chunk(2, dim=-1)
+        log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (
+            torch.tanh(raw_log_std) + 1.0
+        )
+        return mean, log_std
+
+    @torch.no_grad()
+    def act_tensor(
+        self,
+        obs: torch.Tensor,
+        deterministic: bool = True,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Actions for a batch of observations (fp32, no autocast: acting is not the hot path)."""
+        mean, log_std = self(obs)
+        if self.distribution == "deterministic":
+            if not deterministic:
+                raise ValueError("a deterministic policy samples no actions; the agent adds noise")
+            return mean
+        if deterministic:
+            return torch.tanh(mean)
+        noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        return torch.tanh(mean + log_std.exp() * noise)
+
+    def act(
+        self,
+        obs: np.ndarray,
+        deterministic: bool = True,
+        generator: torch.Generator | None = None,
+    ) -> np.ndarray:
+        """Action(s) in [-1, 1] for obs of shape (obs_dim,) or (B, obs_dim)."""
+        device = self.head.weight.device
+        obs_t = torch.as_tensor(obs, dtype=torch.float32, device=device)
+        single = obs_t.dim() == 1
+        actions = self.act_tensor(obs_t.unsqueeze(0) if single else obs_t, deterministic, generator)
+        actions = actions.cpu().numpy()
+        return actions[0] if single else actions
+
+
+class TwinCritic(nn.Module):
+    """Two Q(s, a) MLPs evaluated together: forward gives Q values shaped (2, B)."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden_sizes: tuple[int, ...],
+        generator: torch.Generator | None = None,
+        n_critics: int = 2,
+    ) -> None:
+        super().__init__()
+        widths = (obs_dim + act_dim, *hidden_sizes, 1)
+        self.weights = nn.ParameterList()
+        self.biases = nn.ParameterList()
+        for fan_in, fan_out in itertools.pairwise(widths):
+            weight = torch.empty(n_critics, fan_in, fan_out)
+            bias = torch.empty(n_critics, 1, fan_out)
+            _init_linear_(weight, bias, fan_in, generator)
+            self.weights.append(nn.Parameter(weight))
+            self.biases.append(nn.Parameter(bias))
+        self.n_critics = n_critics
+
+    def forward(
+        self, obs: torch.Tensor, action: torch.Tensor, detach_params: bool = False
+    ) -> torch.Tensor:
+        """Q values (n_critics, B). `detach_params`: gradients reach the action but no critic
+        weight, which saves the weight-gradient matmuls in the actor's backward pass."""
+        x = torch.cat([obs, action], dim=-1).expand(self.n_critics, -1, -1)
+        last = len(self.weights) - 1
+        for i, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            if detach_params:
+                weight, bias = weight.detach(), bias.detach()
+            x = torch.baddbmm(bias, x, weight)
+            if i < last:
+                x = torch.relu(x)
+        # fp32 Q values under autocast too: the TD error and the losses are computed in fp32.
+        return x.squeeze(-1).float()

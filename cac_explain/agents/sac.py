@@ -1,0 +1,265 @@
+"""CAC: SAC with the causal policy-reward entropy (paper Eq. 2.1, E.1). SAC is w = ones.
+
+    H_c(pi(.|s)) = -E_a[ sum_i w_i log pi(a_i|s) ],   w = B_{a->r|s} (mean 1)
+
+The per-dimension log-probabilities of the tanh-squashed Gaussian (tanh correction included) are
+multiplied by w before the sum, in all three places the entropy appears:
+  (c) the soft Bellman target   y = r + gamma (1 - d) (min_j Q'_j(s', a')
+                                                    - alpha sum_i w_i log pi(a'_i|s'))
+  (a) the actor loss            E[ alpha sum_i w_i log pi(a_i|s) - min_j Q_j(s, a) ]
+  (b) the temperature loss      E[ alpha (-sum_i w_i log pi(a_i|s) - target_entropy) ]
+Order per update as in the ACE code (pytorch_sac): critics, then actor and temperature, then every
+`target_update_interval` updates a Polyak step of the target critics.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+import torch
+
+from cac_explain.agents.base import (
+    bf16_autocast,
+    make_adam,
+    make_generator,
+    polyak_update_,
+    resolve_device,
+    scalars,
+)
+from cac_explain.agents.config import SACConfig
+from cac_explain.agents.networks import Policy, TwinCritic, sample_tanh_gaussian
+from cac_explain.agents.replay import Batch
+from cac_explain.agents.state import (
+    AgentState,
+    check_compatible,
+    load_module_tensors,
+    load_optimizer_tensors,
+    module_tensors,
+    optimizer_tensors,
+)
+
+
+def causal_log_prob(log_prob_per_dim: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """sum_i w_i log pi(a_i|s): the weighted log-probability whose negative mean is H_c."""
+    return (log_prob_per_dim * weights).sum(-1)
+
+
+class CausalSAC:
+    """SAC with causal action weights. `causal=False` is plain SAC: the weights stay ones."""
+
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: SACConfig | None = None,
+        *,
+        causal: bool = True,
+        device: torch.device | str = "cpu",
+        seed: int = 0,
+    ) -> None:
+        self.config = cfg = config or SACConfig()
+        self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
+        self.causal = causal
+        self.algo = "cac" if causal else "sac"
+        self.device = resolve_device(device)
+        # Initial weights come from a CPU generator: the same seed gives the same network anywhere.
+        init_generator = torch.Generator().manual_seed(int(seed))
+        self.generator = make_generator(seed, self.device)  # action sampling and update noise
+
+        self.actor = Policy(
+            self.obs_dim,
+            self.act_dim,
+            cfg.hidden_sizes,
+            distribution="tanh_gaussian",
+            log_std_min=cfg.log_std_min,
+            log_std_max=cfg.log_std_max,
+            algo=self.algo,
+            generator=init_generator,
+        ).to(self.device)
+        self.critic = TwinCritic(
+            self.obs_dim, self.act_dim, cfg.hidden_sizes, generator=init_generator
+        ).to(self.device)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.log_alpha = torch.tensor(
+            math.log(cfg.initial_alpha), device=self.device, requires_grad=cfg.autotune_alpha
+        )
+        self.target_entropy = (
+            float(cfg.target_entropy) if cfg.target_entropy is not None else -float(self.act_dim)
+        )
+        self.causal_weights = torch.ones(self.act_dim, device=self.device)
+
+        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.critic_lr, self.device)
+        self.actor_optimizer = make_adam(self.actor.parameters(), cfg.actor_lr, self.device)
+        self.alpha_optimizer = (
+            make_adam([self.log_alpha], cfg.alpha_lr, self.device) if cfg.autotune_alpha else None
+        )
+        self._critic_params = list(self.critic.parameters())
+        self._critic_target_params = list(self.critic_target.parameters())
+        self._noise: torch.Tensor | None = None
+        self.num_updates = 0
+
+    # ----------------------------------------------------------------------------- interface
+    def set_causal_weights(self, weights: np.ndarray) -> None:
+        """Use `weights` (shape (act_dim,), non-negative, mean 1) from the next update on."""
+        if not self.causal:
+            raise ValueError("plain SAC keeps uniform weights; build CausalSAC(causal=True)")
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (self.act_dim,):
+            raise ValueError(f"causal weights must have shape ({self.act_dim},), got {w.shape}")
+        if not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise ValueError(f"causal weights must be finite and non-negative, got {w}")
+        # Mean 1 keeps H_c on the scale of the usual entropy, so target_entropy = -dim_A still fits.
+        if not math.isclose(float(w.mean()), 1.0, abs_tol=1e-3):
+            raise ValueError(f"causal weights must average 1, got mean {w.mean():.6f}")
+        self.causal_weights.copy_(torch.as_tensor(w, dtype=torch.float32))
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Action(s) in [-1, 1] for obs (obs_dim,) or (B, obs_dim); samples from the agent's
+        generator unless `deterministic` (then tanh(mean))."""
+        return self.actor.act(obs, deterministic=deterministic, generator=self.generator)
+
+    @property
+    def alpha(self) -> float:
+        return float(self.log_alpha.detach().exp())
+
+    # ----------------------------------------------------------------------------- update
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One gradient step of the critics, the actor and the temperature on `batch`."""
+        noise = self._draw_noise(batch.obs.shape[0])
+
+        # Policy evaluation with the causal soft Bellman target (Eq. E.1).
+        target_q = self.soft_bellman_target(batch, noise[0])
+        with bf16_autocast(self.device, self.config.bf16):
+            q = self.critic(batch.obs, batch.actions)
+        critic_loss = (q - target_q).square().mean(1).sum()  # MSE of each critic, summed
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_optimizer.step()
+
+        # Policy optimisation with the causal entropy (Eq. 2.1), against the updated critics.
+        losses = self.policy_losses(batch, noise[1])
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        if self.alpha_optimizer is not None:
+            self.alpha_optimizer.zero_grad(set_to_none=True)
+            # The two graphs share no parameter (each loss detaches the other's input): one
+            # backward pass fills both gradients.
+            (losses["actor_loss"] + losses["alpha_loss"]).backward()
+            self.alpha_optimizer.step()
+        else:
+            losses["actor_loss"].backward()
+        self.actor_optimizer.step()
+
+        self.num_updates += 1
+        if self.num_updates % self.config.target_update_interval == 0:
+            polyak_update_(self._critic_target_params, self._critic_params, self.config.tau)
+
+        return scalars(
+            critic_loss=critic_loss,
+            actor_loss=losses["actor_loss"],
+            alpha_loss=losses["alpha_loss"],
+            alpha=losses["alpha"],
+            entropy=-losses["log_prob_per_dim"].sum(-1).mean(),
+            weighted_entropy=-losses["causal_log_prob"].mean(),
+            q_mean=q.mean(),
+            target_q_mean=target_q.mean(),
+        )
+
+    @torch.no_grad()
+    def soft_bellman_target(self, batch: Batch, noise: torch.Tensor) -> torch.Tensor:
+        """y = r + gamma (1 - terminated) (min_j Q'_j(s', a') - alpha sum_i w_i log pi(a'_i|s'))."""
+        alpha = self.log_alpha.exp()
+        with bf16_autocast(self.device, self.config.bf16):
+            next_mean, next_log_std = self.actor(batch.next_obs)
+        next_action, next_log_prob_per_dim = sample_tanh_gaussian(next_mean, next_log_std, noise)
+        next_causal_log_prob = causal_log_prob(next_log_prob_per_dim, self.causal_weights)
+        with bf16_autocast(self.device, self.config.bf16):
+            next_q = self.critic_target(batch.next_obs, next_action).amin(0)
+        soft_value = next_q - alpha * next_causal_log_prob
+        return batch.rewards + self.config.gamma * (1.0 - batch.terminated) * soft_value
+
+    def policy_losses(self, batch: Batch, noise: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Actor loss and temperature loss, both with the weighted log-probability."""
+        alpha = self.log_alpha.detach().exp()
+        with bf16_autocast(self.device, self.config.bf16):
+            mean, log_std = self.actor(batch.obs)
+        action, log_prob_per_dim = sample_tanh_gaussian(mean, log_std, noise)
+        weighted = causal_log_prob(log_prob_per_dim, self.causal_weights)
+        with bf16_autocast(self.device, self.config.bf16):
+            # Critic weights detached: the actor's gradient flows through Q into the action only.
+            q_pi = self.critic(batch.obs, action, detach_params=True).amin(0)
+        actor_loss = (alpha * weighted - q_pi).mean()
+        # d/d log_alpha = alpha (H_c - target): alpha grows while H_c is below the target.
+        alpha_loss = (self.log_alpha.exp() * (-weighted.detach() - self.target_entropy)).mean()
+        return {
+            "actor_loss": actor_loss,
+            "alpha_loss": alpha_loss,
+            "alpha": alpha,
+            "log_prob_per_dim": log_prob_per_dim.detach(),
+            "causal_log_prob": weighted.detach(),
+        }
+
+    def _draw_noise(self, batch_size: int) -> torch.Tensor:
+        """Standard-normal noise (2, B, act_dim) for the target's and the actor's actions, drawn
+        into one reused tensor."""
+        shape = (2, batch_size, self.act_dim)
+        if self._noise is None or self._noise.shape != shape:
+            self._noise = torch.empty(shape, device=self.device)
+        return self._noise.normal_(generator=self.generator)
+
+    # ----------------------------------------------------------------------------- checkpoints
+    def policy_state_dict(self) -> dict[str, torch.Tensor]:
+        """The actor's tensors only: with `policy_config()`, enough for `Policy.from_state_dict`."""
+        return {k: v.detach().cpu().clone() for k, v in self.actor.state_dict().items()}
+
+    def policy_config(self) -> dict[str, Any]:
+        return self.actor.config()
+
+    def state_dict(self) -> AgentState:
+        """Networks, targets, optimizers, temperature, weights, RNG and counters."""
+        tensors = {
+            **module_tensors(self.actor, "actor"),
+            **module_tensors(self.critic, "critic"),
+            **module_tensors(self.critic_target, "critic_target"),
+            "log_alpha": self.log_alpha.detach().clone().reshape(1),
+            "causal_weights": self.causal_weights.clone(),
+            "generator_state": self.generator.get_state().clone(),
+        }
+        optimizer_groups = {}
+        for name, optimizer in self._optimizers().items():
+            optimizer_state, optimizer_groups[name] = optimizer_tensors(optimizer, name)
+            tensors.update(optimizer_state)
+        meta = {
+            "algo": self.algo,
+            "obs_dim": self.obs_dim,
+            "act_dim": self.act_dim,
+            "config": self.config.to_dict(),
+            "num_updates": self.num_updates,
+            "optimizer_param_groups": optimizer_groups,
+        }
+        return AgentState(tensors=tensors, meta=meta)
+
+    def load_state_dict(self, state: AgentState) -> None:
+        meta, tensors = state.meta, state.tensors
+        check_compatible(meta, self.algo, self.obs_dim, self.act_dim)
+        load_module_tensors(self.actor, tensors, "actor")
+        load_module_tensors(self.critic, tensors, "critic")
+        load_module_tensors(self.critic_target, tensors, "critic_target")
+        with torch.no_grad():
+            self.log_alpha.copy_(tensors["log_alpha"].reshape(()))
+        self.causal_weights.copy_(tensors["causal_weights"])
+        self.generator.set_state(tensors["generator_state"].cpu())
+        for name, optimizer in self._optimizers().items():
+            load_optimizer_tensors(optimizer, tensors, meta["optimizer_param_groups"][name], name)
+        self.num_updates = int(meta["num_updates"])
+
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        optimizers = {
+            "critic_optimizer": self.critic_optimizer,
+            "actor_optimizer": self.actor_optimizer,
+        }
+        if self.alpha_optimizer is not None:
+            optimizers["alpha_optimizer"] = self.alpha_optimizer
+        return optimizers
