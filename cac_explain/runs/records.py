@@ -58,7 +58,7 @@ def _is_number(value: Any) -> bool:
 def _check_dimension_list(
     record: Mapping[str, Any], key: str, names: Sequence[str], *, required: bool
 ) -> None:
-    if key not in record and not required:
+    if not required and record.get(key) is None:
         return
     values = record.get(key)
     if not isinstance(values, list):
@@ -147,25 +147,31 @@ class StreamTail:
         complete_end = data.rfind(b"\n") + 1
         if complete_end == 0:
             return changed
+        # Parsed into locals first: a strict reader that raises keeps its state, and can retry.
+        records: list[dict[str, Any]] = []
+        corrupt_lines: list[CorruptLine] = []
+        line_number = self._lines_read
         for raw in data[:complete_end].split(b"\n")[:-1]:
-            self._lines_read += 1
-            self._take_line(raw)
+            line_number += 1
+            previous_step = records[-1]["step"] if records else self.last_step
+            try:
+                records.append(self._parse(raw, previous_step))
+            except (ValueError, InvalidRecordError) as error:
+                reason = f"unreadable record ({error})"
+                if self.strict:
+                    raise CorruptRunError(self.path, line_number, reason) from error
+                corrupt_lines.append(CorruptLine(self.path, line_number, reason))
+        self.records += records
+        self.corrupt_lines += corrupt_lines
+        self._lines_read = line_number
         self._offset += complete_end
         return True
 
-    def _take_line(self, raw: bytes) -> None:
-        try:
-            record = json.loads(raw)
-            validate_record(self.stream, record, self.action_names, self.observation_names)
-            previous = self.last_step
-            if previous is not None and record["step"] <= previous:
-                raise InvalidRecordError(
-                    f"step {record['step']} does not increase on the previous step {previous}"
-                )
-        except (ValueError, InvalidRecordError) as error:
-            reason = f"unreadable record ({error})"
-            if self.strict:
-                raise CorruptRunError(self.path, self._lines_read, reason) from error
-            self.corrupt_lines.append(CorruptLine(self.path, self._lines_read, reason))
-            return
-        self.records.append(record)
+    def _parse(self, raw: bytes, previous_step: int | None) -> dict[str, Any]:
+        record = json.loads(raw)
+        validate_record(self.stream, record, self.action_names, self.observation_names)
+        if previous_step is not None and record["step"] <= previous_step:
+            raise InvalidRecordError(
+                f"step {record['step']} does not increase on the previous step {previous_step}"
+            )
+        return record

@@ -72,6 +72,11 @@ def _lock(run_dir: Path) -> int:
     return fd
 
 
+def _check_keep_resume_states(keep_resume_states: int) -> None:
+    if keep_resume_states < 1:
+        raise ValueError(f"keep_resume_states must be at least 1, got {keep_resume_states}")
+
+
 def _float_dtype_names(tensors: Mapping[str, torch.Tensor], dtype: torch.dtype | None) -> str:
     if dtype is not None:
         return str(dtype).removeprefix("torch.")
@@ -94,8 +99,6 @@ class RunWriter:
         warnings: Sequence[CorruptLine] = (),
     ) -> None:
         """Use ``RunWriter.create`` or ``RunWriter.resume``; this takes an already locked run."""
-        if keep_resume_states < 1:
-            raise ValueError(f"keep_resume_states must be at least 1, got {keep_resume_states}")
         self.path = run_dir
         self.run_info = run_info
         self.keep_resume_states = keep_resume_states
@@ -130,6 +133,7 @@ class RunWriter:
         sync_every_append: bool = False,
     ) -> RunWriter:
         """Start a new run in ``path``, which must not exist or be an empty directory."""
+        _check_keep_resume_states(keep_resume_states)
         run_dir = Path(path)
         if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
             raise RunExistsError(f"{run_dir} is not empty; resume it, or choose a new directory")
@@ -170,6 +174,7 @@ class RunWriter:
         resume states after it are deleted. With no resume state at all, the run is emptied back to
         its ``run.json`` and ``None`` is returned: the trainer starts again at step 0.
         """
+        _check_keep_resume_states(keep_resume_states)
         run_dir = Path(path)
         run_info = read_run_info(run_dir)
         lock_fd = _lock(run_dir)

@@ -2,6 +2,8 @@
 
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -210,6 +212,19 @@ def test_strict_reading_raises_on_a_corrupt_middle_line(tmp_path):
     assert caught.value.line == 2
 
 
+def test_a_strict_refresh_that_raises_can_be_retried(tmp_path):
+    with new_writer(tmp_path / "run") as writer:
+        writer.append_timeline(timeline_record(1))
+    run = open_run(tmp_path / "run", strict=True)
+    stream = tmp_path / "run" / "timeline.jsonl"
+    with stream.open("a") as handle:
+        handle.write(json.dumps(timeline_record(2)) + "\n" + "not json\n")
+    for _ in range(2):
+        with pytest.raises(CorruptRunError, match=r"timeline\.jsonl:3:"):
+            run.refresh()
+        assert [r["step"] for r in run.records("timeline")] == [1]
+
+
 def test_a_record_out_of_step_order_on_disk_is_reported(tmp_path):
     with new_writer(tmp_path / "run") as writer:
         writer.append_train(train_record(10))
@@ -286,3 +301,20 @@ def test_dimension_names_must_be_unique(tmp_path):
             action_names=["a", "a"],
             observation_names=[],
         )
+
+
+def test_a_fallback_record_may_leave_the_coefficients_out(tmp_path):
+    with new_writer(tmp_path / "run") as writer:
+        fallback = {"step": 1, "weights": [1.0] * 4, "fallback_reason": "constant reward"}
+        writer.append_timeline({**fallback, "observation_coefficients": None})
+    timeline = open_run(tmp_path / "run").timeline
+    assert timeline["fallback_reason"].iloc[0] == "constant reward"
+    assert timeline["weights[gripper effort]"].iloc[0] == 1.0
+
+
+def test_importing_the_package_does_not_import_the_run_store():
+    code = "import sys, cac_explain; print('pandas' in sys.modules, 'torch' in sys.modules)"
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.split() == ["False", "False"]
