@@ -12,6 +12,7 @@ from cac_explain import __version__
 # Sub-command modules are imported lazily, so `cac-explain tasks` never pays for torch or FastAPI.
 COMMANDS: dict[str, str] = {
     "tasks": "cac_explain.cli.tasks",
+    "train": "cac_explain.cli.train",
 }
 
 
@@ -33,7 +34,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.run(args) or 0)
+    return int(args.handler(args) or 0)
 
 
 if __name__ == "__main__":

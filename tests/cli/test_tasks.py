@@ -15,7 +15,7 @@ def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     parser = argparse.ArgumentParser(prog="cac-explain")
     tasks.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(argv)
-    assert args.run(args) == 0
+    assert args.handler(args) == 0
     return capsys.readouterr().out
 
 

@@ -1,0 +1,319 @@
+"""The loop of Algorithm 1: collect, store, causal discovery every I steps, update, evaluate,
+checkpoint; resumable from the newest checkpoint of its run directory.
+
+Steps are counted in environment steps. With `s` steps done:
+* every `causal_interval` steps the N_c newest transitions give new causal weights (CAC applies
+  them from the next update on; SAC and TD3 only record them);
+* after `learning_starts` steps, `updates_per_step` gradient updates follow each env step;
+* every `eval_every` steps, `eval_episodes` deterministic episodes;
+* every `checkpoint_every` steps (and at the end), a policy checkpoint and a resume state.
+
+The causal step runs inline: it takes ~0.2 s (5 ms with the reward as a sink) every 5000 steps,
+under 0.5% of the wall time of the updates in between, and inline keeps runs reproducible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
+from cac_explain.causal import ColumnLayout, causal_weights
+from cac_explain.envs import SUCCESS_KEY, make
+from cac_explain.runs import RunWriter
+from cac_explain.training.config import TrainConfig
+from cac_explain.training.evaluation import evaluate
+
+_SEED_STRIDE = 1_000_003
+_EVAL_SEED_OFFSET = 2**30
+
+
+def episode_seed(run_seed: int, episode: int, evaluation: bool = False) -> int:
+    """Seed of a training or evaluation episode: distinct, reproducible, below 2**31."""
+    return (run_seed * _SEED_STRIDE + (_EVAL_SEED_OFFSET if evaluation else 0) + episode) % 2**31
+
+
+@dataclass
+class Progress:
+    """What a progress display shows after each logged interval."""
+
+    step: int
+    total_steps: int
+    steps_per_s: float
+    success_rate: float | None
+    mean_return: float | None
+    weights: dict[str, float] | None
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    steps: int
+    wall_seconds: float
+    causal_seconds: float
+    last_eval: dict[str, Any] | None
+
+
+class Trainer:
+    """Trains one run. `Trainer(config, run_dir).run()` starts it; `Trainer.resume(run_dir)`
+    continues it after a crash or an interrupt from its newest checkpoint."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        run_dir: str | Path,
+        *,
+        on_progress: Callable[[Progress], None] | None = None,
+        _writer: RunWriter | None = None,
+    ) -> None:
+        self.config = config
+        self.on_progress = on_progress
+        self.device = resolve_device(config.device)
+        if config.torch_threads and self.device.type == "cpu":
+            torch.set_num_threads(config.torch_threads)
+        self.task = make(config.task_id, seed=episode_seed(config.seed, 0))
+        self.eval_task = make(config.task_id, seed=episode_seed(config.seed, 0, evaluation=True))
+        obs_dim = self.task.observation_space.shape[0]
+        act_dim = self.task.action_space.shape[0]
+        self.layout = ColumnLayout(obs_dim, act_dim)
+        self.agent = make_agent(
+            config.algo,
+            obs_dim,
+            act_dim,
+            config.agent_config(),
+            device=self.device,
+            seed=config.seed,
+        )
+        self.replay = ReplayBuffer(
+            min(config.replay_capacity, config.total_steps), obs_dim, act_dim, self.device
+        )
+        self.sample_generator = torch.Generator(device=self.device)
+        self.sample_generator.manual_seed(config.seed + 1)
+        self.rng = np.random.default_rng(config.seed)  # warm-up actions
+        self.writer = _writer or RunWriter.create(
+            run_dir,
+            task_id=config.task_id,
+            algo=config.algo,
+            config=config.to_dict(),
+            seed=config.seed,
+            action_names=self.task.action_names,
+            observation_names=self.task.observation_names,
+        )
+        self.run_dir = self.writer.path
+        self.step = 0
+        self.episode = 0
+        self.causal_seconds = 0.0
+        self.current_weights = np.ones(act_dim)
+        self.last_eval: dict[str, Any] | None = None
+        self.last_checkpoint_step = -1
+
+    @classmethod
+    def resume(
+        cls,
+        run_dir: str | Path,
+        *,
+        total_steps: int | None = None,
+        on_progress: Callable[[Progress], None] | None = None,
+    ) -> Trainer:
+        """Continue a run; `total_steps` extends (or shortens) its budget from run.json."""
+        writer, state = RunWriter.resume(run_dir)
+        try:
+            config = TrainConfig.from_dict(writer.config)
+            if total_steps is not None:
+                config = dataclasses.replace(config, total_steps=total_steps)
+            trainer = cls(config, run_dir, on_progress=on_progress, _writer=writer)
+            if state is not None:
+                trainer._load_state(state.tensors, state.extra)
+        except BaseException:
+            writer.close()
+            raise
+        return trainer
+
+    # ------------------------------------------------------------------------------ the loop
+    def run(self) -> TrainResult:
+        config = self.config
+        start_time = time.perf_counter()
+        window_start, window_step = start_time, self.step
+        episode_returns: list[float] = []
+        episode_successes: list[bool] = []
+        observation, episode_return, episode_success = self._start_episode()
+        scalars: dict[str, float] = {}
+        try:
+            while self.step < config.total_steps:
+                if self.step < config.learning_starts:
+                    action = self.rng.uniform(-1.0, 1.0, self.layout.n_actions).astype(np.float32)
+                else:
+                    action = self.agent.act(observation)
+                next_observation, reward, terminated, truncated, info = self.task.step(action)
+                self.replay.add(observation, action, reward, next_observation, terminated)
+                self.step += 1
+                episode_return += reward
+                episode_success = episode_success or bool(info.get(SUCCESS_KEY, False))
+                if terminated or truncated:
+                    episode_returns.append(episode_return)
+                    episode_successes.append(episode_success)
+                    self.episode += 1
+                    observation, episode_return, episode_success = self._start_episode()
+                else:
+                    observation = next_observation
+
+                if self.step % config.causal_interval == 0:
+                    self._causal_step()
+                if self.step > config.learning_starts:
+                    for _ in range(config.updates_per_step):
+                        batch = self.replay.sample(
+                            self.agent.config.batch_size, self.sample_generator
+                        )
+                        scalars = self.agent.update(batch)
+                if self.step % config.train_log_every == 0:
+                    now = time.perf_counter()
+                    steps_per_s = (self.step - window_step) / max(now - window_start, 1e-9)
+                    window_start, window_step = now, self.step
+                    self._log_train(scalars, steps_per_s, episode_returns, episode_successes)
+                    episode_returns, episode_successes = [], []
+                    self._report(steps_per_s)
+                if config.eval_episodes and self.step % config.eval_every == 0:
+                    self.last_eval = evaluate(
+                        self.agent,
+                        self.eval_task,
+                        config.eval_episodes,
+                        episode_seed(config.seed, 0, evaluation=True),
+                    )
+                    self.writer.append_eval({"step": self.step, **self.last_eval})
+                if self.step % config.checkpoint_every == 0 or self.step == config.total_steps:
+                    self.checkpoint()
+        except KeyboardInterrupt:
+            # An interrupt keeps everything up to the current step.
+            self.checkpoint()
+            raise
+        finally:
+            self.writer.close()
+        return TrainResult(
+            run_dir=self.run_dir,
+            steps=self.step,
+            wall_seconds=time.perf_counter() - start_time,
+            causal_seconds=self.causal_seconds,
+            last_eval=self.last_eval,
+        )
+
+    def _start_episode(self) -> tuple[np.ndarray, float, bool]:
+        observation, _ = self.task.reset(seed=episode_seed(self.config.seed, self.episode))
+        return observation, 0.0, False
+
+    # ------------------------------------------------------------------------------ pieces
+    def _causal_step(self) -> None:
+        config = self.config
+        applies = config.algo == "cac"
+        if not (applies or config.record_causal_weights):
+            return
+        observations, actions, rewards = self.replay.newest(config.causal_samples)
+        data = self.layout.stack(observations, actions, rewards)
+        result = causal_weights(
+            data,
+            self.layout,
+            method="ace" if config.causal_prior == "raw" else config.causal_method,
+            reward_as_sink=config.causal_prior == "sink",
+        )
+        self.causal_seconds += result.seconds
+        if applies:
+            self.agent.set_causal_weights(result.weights)
+            self.current_weights = result.weights
+        self.writer.append_timeline({"step": self.step, "applied": applies, **result.to_record()})
+
+    def _log_train(
+        self,
+        scalars: dict[str, float],
+        steps_per_s: float,
+        episode_returns: list[float],
+        episode_successes: list[bool],
+    ) -> None:
+        record: dict[str, Any] = {
+            "step": self.step,
+            "steps_per_s": steps_per_s,
+            "episodes": self.episode,
+            "updates": self.agent.num_updates,
+            "causal_seconds_total": self.causal_seconds,
+            **scalars,
+        }
+        if episode_returns:
+            record["episode_return"] = float(np.mean(episode_returns))
+            if self.task.has_success:
+                record["episode_success"] = float(np.mean(episode_successes))
+        self.writer.append_train(record)
+
+    def _report(self, steps_per_s: float) -> None:
+        if self.on_progress is None:
+            return
+        weights = None
+        if self.config.algo == "cac":
+            weights = dict(zip(self.task.action_names, self.current_weights.tolist(), strict=True))
+        self.on_progress(
+            Progress(
+                step=self.step,
+                total_steps=self.config.total_steps,
+                steps_per_s=steps_per_s,
+                success_rate=None if self.last_eval is None else self.last_eval["success_rate"],
+                mean_return=None if self.last_eval is None else self.last_eval["mean_return"],
+                weights=weights,
+            )
+        )
+
+    # ------------------------------------------------------------------------------ checkpoints
+    def checkpoint(self) -> None:
+        """A policy checkpoint and a resume state at the current step (once per step)."""
+        if self.step <= self.last_checkpoint_step:
+            return
+        self.writer.save_policy(
+            self.step, self.agent.policy_state_dict(), {"policy": self.agent.policy_config()}
+        )
+        agent_state = self.agent.state_dict()
+        tensors = {f"agent.{k}": v for k, v in agent_state.tensors.items()}
+        tensors.update({f"replay.{k}": v for k, v in self.replay.state_dict().items()})
+        tensors["sample_generator"] = self.sample_generator.get_state()
+        extra = {
+            "step": self.step,
+            "episode": self.episode,
+            "causal_seconds": self.causal_seconds,
+            "current_weights": self.current_weights.tolist(),
+            "agent_meta": agent_state.meta,
+            "numpy_rng": _jsonable_rng_state(self.rng.bit_generator.state),
+            "last_eval": self.last_eval,
+        }
+        self.writer.save_resume_state(self.step, tensors, extra)
+        self.last_checkpoint_step = self.step
+
+    def _load_state(self, tensors: dict[str, torch.Tensor], extra: dict[str, Any]) -> None:
+        def part(prefix: str) -> dict[str, torch.Tensor]:
+            return {k[len(prefix) :]: v for k, v in tensors.items() if k.startswith(prefix)}
+
+        self.agent.load_state_dict(AgentState(tensors=part("agent."), meta=extra["agent_meta"]))
+        self.replay.load_state_dict(part("replay."))
+        self.sample_generator.set_state(tensors["sample_generator"])
+        self.rng.bit_generator.state = _rng_state_from_json(extra["numpy_rng"])
+        self.step = int(extra["step"])
+        self.episode = int(extra["episode"])
+        self.causal_seconds = float(extra["causal_seconds"])
+        self.current_weights = np.asarray(extra["current_weights"], dtype=np.float64)
+        self.last_eval = extra.get("last_eval")
+        self.last_checkpoint_step = self.step
+
+
+def _jsonable_rng_state(state: dict[str, Any]) -> dict[str, Any]:
+    # PCG64's 128-bit integers exceed what JSON readers elsewhere keep exactly: store as strings.
+    inner = state["state"]
+    return {
+        **state,
+        "state": {"state": str(inner["state"]), "inc": str(inner["inc"])},
+    }
+
+
+def _rng_state_from_json(state: dict[str, Any]) -> dict[str, Any]:
+    inner = state["state"]
+    return {**state, "state": {"state": int(inner["state"]), "inc": int(inner["inc"])}}
