@@ -91,9 +91,9 @@ class Trainer:
             device=self.device,
             seed=config.seed,
         )
-        self.replay = ReplayBuffer(
-            min(config.replay_capacity, config.total_steps), obs_dim, act_dim, self.device
-        )
+        # The full capacity even for short runs (untouched pages cost no memory), so a resumed run
+        # may extend its budget without re-laying the ring.
+        self.replay = ReplayBuffer(config.replay_capacity, obs_dim, act_dim, self.device)
         self.sample_generator = torch.Generator(device=self.device)
         self.sample_generator.manual_seed(config.seed + 1)
         self.rng = np.random.default_rng(config.seed)  # warm-up actions

@@ -1,0 +1,148 @@
+"""The training loop end to end: real envs, real run directories, small networks."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from cac_explain import open_run
+from cac_explain.agents import Policy
+from cac_explain.training import Trainer, preset_config
+
+TINY = {"hidden_sizes": [32, 32], "batch_size": 32}
+
+
+def tiny_config(task_id="gym/Pendulum-v1", algo="cac", **overrides):
+    values = dict(
+        task_id=task_id,
+        algo=algo,
+        total_steps=600,
+        learning_starts=100,
+        causal_interval=200,
+        causal_samples=200,
+        eval_every=300,
+        eval_episodes=1,
+        checkpoint_every=300,
+        train_log_every=100,
+        agent=TINY,
+    )
+    values.update(overrides)
+    return preset_config("paper", **values)
+
+
+def test_short_cac_run_writes_every_record_kind(tmp_path):
+    result = Trainer(tiny_config(), tmp_path / "run").run()
+    assert result.steps == 600
+    run = open_run(tmp_path / "run")
+    assert run.task_id == "gym/Pendulum-v1" and run.algo == "cac"
+    assert run.config["causal_interval"] == 200 and run.config["agent"]["hidden_sizes"] == [32, 32]
+    assert run.timeline["step"].tolist() == [200, 400, 600]
+    weights = run.timeline[[f"weights[{name}]" for name in run.action_names]].to_numpy()
+    np.testing.assert_allclose(weights.mean(axis=1), 1.0)
+    assert run.timeline["applied"].all()
+    assert run.metrics["step"].tolist() == [300, 600]
+    assert np.isfinite(run.metrics["mean_return"]).all()
+    assert run.train_scalars["step"].tolist() == [100, 200, 300, 400, 500, 600]
+    assert {"critic_loss", "actor_loss", "alpha"} <= set(run.train_scalars.columns)
+    assert [step for step, _ in run.checkpoints] == [300, 600]
+
+
+def test_checkpoints_load_and_act_in_the_task(tmp_path):
+    Trainer(tiny_config(total_steps=300), tmp_path / "run").run()
+    run = open_run(tmp_path / "run")
+    tensors, metadata = run.load_policy_tensors(300)
+    policy = Policy.from_state_dict(tensors, metadata["policy"])
+    from cac_explain.envs import make
+
+    task = make(run.task_id, seed=0)
+    observation, _ = task.reset()
+    action = policy.act(observation, deterministic=True)
+    assert action.shape == task.action_space.shape and np.all(np.abs(action) <= 1.0)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_baselines_record_but_do_not_apply_causal_weights(tmp_path, algo):
+    Trainer(tiny_config(algo=algo, total_steps=400), tmp_path / algo).run()
+    run = open_run(tmp_path / algo)
+    assert run.timeline["step"].tolist() == [200, 400]
+    assert not run.timeline["applied"].any()
+
+
+def test_metaworld_run_names_its_dimensions(tmp_path):
+    config = tiny_config(
+        "metaworld/reach-v3", total_steps=200, causal_interval=100, causal_samples=100,
+        eval_every=200, checkpoint_every=200, learning_starts=50,
+    )  # fmt: skip
+    Trainer(config, tmp_path / "reach").run()
+    run = open_run(tmp_path / "reach")
+    assert run.action_names[-1] == "gripper effort"
+    assert "weights[gripper effort]" in run.timeline.columns
+    assert run.metrics["success_rate"].between(0, 1).all()
+    assert run.timeline["dropped_columns"].map(len).min() > 0  # the absent second object
+
+
+def test_resume_of_a_finished_run_extends_it(tmp_path):
+    Trainer(tiny_config(total_steps=300), tmp_path / "run").run()
+    trainer = Trainer.resume(tmp_path / "run", total_steps=600)
+    assert trainer.step == 300
+    trainer.run()
+    run = open_run(tmp_path / "run")
+    assert run.timeline["step"].tolist() == [200, 400, 600]
+    assert run.metrics["step"].tolist() == [300, 600]
+
+
+def train_command(run_dir, *extra):
+    return [
+        sys.executable, "-m", "cac_explain", "train", "gym/Pendulum-v1", "--run", str(run_dir),
+        "--steps", "1500", "--learning-starts", "100", "--causal-interval", "100",
+        "--causal-samples", "100", "--eval-every", "500", "--eval-episodes", "1",
+        "--checkpoint-every", "300", "--train-log-every", "100", "--hidden", "32,32",
+        "--batch-size", "32", "--no-progress", *extra,
+    ]  # fmt: skip
+
+
+def test_sigkill_then_resume_gives_a_continuous_timeline(tmp_path):
+    run_dir = tmp_path / "run"
+    process = subprocess.Popen(train_command(run_dir), stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    try:
+        while time.monotonic() < deadline:
+            markers = list((run_dir / "resume").glob("state-*.json")) if run_dir.exists() else []
+            if markers and (run_dir / "timeline.jsonl").read_text().count("\n") >= 5:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail("the trainer wrote no checkpoint in time")
+    finally:
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait()
+    interrupted = open_run(run_dir)
+    assert len(interrupted.timeline) >= 5  # readable after the kill, records past the checkpoint
+
+    finished = subprocess.run(
+        train_command(run_dir, "--resume"), capture_output=True, text=True, timeout=300
+    )
+    assert finished.returncode == 0, finished.stderr
+    assert json.loads(finished.stdout.strip().splitlines()[-1])["steps"] == 1500
+    run = open_run(run_dir)
+    assert run.timeline["step"].tolist() == list(range(100, 1501, 100))
+    assert run.metrics["step"].tolist() == [500, 1000, 1500]
+    assert run.train_scalars["step"].tolist() == list(range(100, 1501, 100))
+    assert [s for s, _ in run.checkpoints] == list(range(300, 1501, 300))
+    assert not run.warnings
+
+
+def test_unknown_task_is_a_clear_cli_error(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "cac_explain", "train", "metaworld/hamer-v3", "--run",
+         str(tmp_path / "x"), "--no-progress"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "hammer-v3" in result.stderr  # the suggestion
+    assert not (tmp_path / "x").exists()
