@@ -81,7 +81,7 @@ class Policy(nn.Module):
         widths = (self.obs_dim, *self.hidden_sizes)
         layers: list[nn.Module] = []
         for fan_in, fan_out in itertools.pairwise(widths):
-            layers += [nn.Linear(fan_in, fan_out), nn.ReLU()]
+            layers += [nn.Linear(fan_in, fan_out), nn.ReLU(inplace=True)]
         self.trunk = nn.Sequential(*layers)
         head_out = 2 * self.act_dim if distribution == "tanh_gaussian" else self.act_dim
         self.head = nn.Linear(widths[-1], head_out)
@@ -205,6 +205,6 @@ class TwinCritic(nn.Module):
                 weight, bias = weight.detach(), bias.detach()
             x = torch.baddbmm(bias, x, weight)
             if i < last:
-                x = torch.relu(x)
+                x = torch.relu_(x)  # in place: one activation buffer less per layer
         # fp32 Q values under autocast too: the TD error and the losses are computed in fp32.
         return x.squeeze(-1).float()

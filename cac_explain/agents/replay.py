@@ -79,8 +79,8 @@ class ReplayBuffer:
     def sample(self, batch_size: int, generator: torch.Generator | None = None) -> Batch:
         """A uniform mini-batch (with replacement) as tensors on `device`.
 
-        The tensors are reused by the next `sample` call of the same batch size: consume (update)
-        before sampling again.
+        `generator` lives on the buffer's device. The tensors are reused by the next `sample`
+        call of the same batch size: consume (update) before sampling again.
         """
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")

@@ -35,9 +35,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--causal-samples", type=int, help="N_c: newest transitions used (5000)")
     parser.add_argument(
         "--causal-prior",
-        choices=("order", "sink", "raw"),
-        help="order: DirectLiNGAM order on varying columns; sink: reward declared a sink; "
-        "raw: the ACE code's lingam on raw columns (default: order)",
+        choices=("sink", "order", "raw"),
+        help="sink: the reward is declared a sink (r_t comes after s_t, a_t); order: DirectLiNGAM "
+        "orders the varying columns, reward included; raw: the ACE code's lingam on raw columns "
+        "(default: sink)",
     )
     parser.add_argument(
         "--causal-method", choices=("directlingam", "lingam"), help="default: directlingam"

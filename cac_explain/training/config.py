@@ -10,10 +10,13 @@ from cac_explain.agents import SACConfig, TD3Config
 from cac_explain.causal import METHODS
 
 ALGOS = ("cac", "sac", "td3")
-# order: DirectLiNGAM on the varying columns finds an order, the reward row follows from it.
-# sink: the reward is declared a sink (prior knowledge): the row regresses r on every column.
-# raw: the ACE code's computation, lingam on the raw columns (slow; constant columns included).
-CAUSAL_PRIORS = ("order", "sink", "raw")
+# sink: the reward is declared a sink (prior knowledge): its row regresses r_t on every varying
+#   column. r_t is computed after s_t and a_t, so it cannot cause them (the time order that
+#   Theorem B.4 uses to orient a -> r); this is also what the ACE code computes on Meta-World.
+# order: DirectLiNGAM searches an order of the varying columns, the reward's included, which may
+#   place r_t before some of s_t (impossible in time) and so drop parents of the reward.
+# raw: the ACE code's computation itself, lingam on the raw columns (slow).
+CAUSAL_PRIORS = ("sink", "order", "raw")
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,7 @@ class TrainConfig:
     causal_interval: int = 5000  # I
     causal_samples: int = 5000  # N_c: the newest transitions form the local buffer D_c
     causal_method: str = "directlingam"
-    causal_prior: str = "order"
+    causal_prior: str = "sink"
     # SAC and TD3 runs record the weights causal discovery finds on their data too (not applied),
     # so their behaviour can be explained and compared with CAC's.
     record_causal_weights: bool = True

@@ -250,3 +250,24 @@ def test_bf16_autocast_losses_are_close_to_fp32():
     for key in ("critic_loss", "actor_loss", "alpha_loss", "entropy", "q_mean"):
         assert bf16[key] == pytest.approx(fp32[key], rel=0.05, abs=0.02), key
     assert bf16["alpha"] == pytest.approx(fp32["alpha"], rel=1e-4)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+@pytest.mark.parametrize("algo", ["cac", "td3"])
+def test_agents_run_on_cuda(algo):
+    from cac_explain.agents import TD3Config
+
+    config = (SACConfig if algo == "cac" else TD3Config)(hidden_sizes=(64, 64), batch_size=32)
+    agent = make_agent(algo, OBS_DIM, ACT_DIM, config, device="cuda", seed=0)
+    replay = ReplayBuffer(64, OBS_DIM, ACT_DIM, device="cuda")
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        obs = rng.standard_normal(OBS_DIM)
+        replay.add(obs, agent.act(obs), 1.0, obs, False)
+    generator = torch.Generator(device="cuda").manual_seed(0)
+    for _ in range(2):
+        assert all(np.isfinite(v) for v in agent.update(replay.sample(32, generator)).values())
+    policy = Policy.from_state_dict(agent.policy_state_dict(), agent.policy_config())
+    np.testing.assert_allclose(
+        policy.act(np.zeros(OBS_DIM)), agent.act(np.zeros(OBS_DIM), True), atol=1e-5
+    )
