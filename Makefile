@@ -18,15 +18,15 @@ serve: setup
 	fi
 
 test: setup
-	$(BIN)/ruff check cac_explain tests benchmarks
+	$(BIN)/ruff check cac_explain tests benchmarks scripts
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 test-slow: setup
 	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS)
 
 lint: setup
-	$(BIN)/ruff check cac_explain tests benchmarks
-	$(BIN)/ruff format --check cac_explain tests benchmarks
+	$(BIN)/ruff check cac_explain tests benchmarks scripts
+	$(BIN)/ruff format --check cac_explain tests benchmarks scripts
 
 bench: setup
 	$(BIN)/python benchmarks/causal_discovery.py
