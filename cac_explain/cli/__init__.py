@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 
 from cac_explain import __version__
 
-# Sub-command modules are imported lazily, so `cac-explain tasks` never pays for torch or FastAPI.
-COMMANDS: dict[str, str] = {
-    "tasks": "cac_explain.cli.tasks",
-    "train": "cac_explain.cli.train",
-}
+
+def command_modules() -> list[str]:
+    """Every module of this package is one sub-command (it defines `register(subparsers)`).
+    Their top-level imports stay light: the heavy ones happen inside the command's handler, so
+    `cac-explain tasks` never pays for torch or FastAPI."""
+    return sorted(
+        f"{__name__}.{module.name}"
+        for module in pkgutil.iter_modules(__path__)
+        if not module.name.startswith("_")
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -23,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"cac-explain {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module_name in COMMANDS.values():
+    for module_name in command_modules():
         importlib.import_module(module_name).register(subparsers)
     return parser
 
