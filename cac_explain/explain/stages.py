@@ -1,0 +1,276 @@
+"""Training stages: spans of the causal-weight timeline where the weight vector holds steady.
+
+``detect_stages(run)`` splits the timeline at change points of the weight vector (see
+``changepoints``) and describes each stage by its mean weights, what changed against the stage
+before, the dimensions it favours, and what the task's progress signals (success rate, reward
+components, return) did meanwhile, read from the evaluation records.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from cac_explain.explain.changepoints import find_change_points
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+# A weight moving by less than this (weights average 1) is not called a change in the sentence.
+MIN_WEIGHT_CHANGE = 0.05
+# A progress signal is mentioned when it moved by at least this share of its range over the run.
+MIN_PROGRESS_SHARE = 0.05
+MAX_DIMENSIONS_IN_SENTENCE = 2
+SUCCESS_SIGNAL = "success_rate"
+RETURN_SIGNAL = "mean_return"
+REWARD_COMPONENT_PREFIX = "reward_components["
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One training stage.
+
+    ``start_step`` is where the data of its first causal interval begins (the previous stage's
+    ``end_step``; for the first stage, one interval before its first record), ``end_step`` the step
+    of its last record, so the stages tile the timeline without gaps. ``changes`` maps each action
+    dimension to (mean weight of the previous stage, mean weight of this one); the first stage
+    compares against uniform weights, the agent's weights before its first causal step.
+    ``progress`` maps each progress signal to (its value at the last evaluation at or before
+    ``start_step``, or the stage's first evaluation, -> its last evaluation in the stage).
+    """
+
+    start_step: int
+    end_step: int
+    mean_weights: dict[str, float]
+    changes: dict[str, tuple[float, float]]
+    dominant: list[str]
+    progress: dict[str, tuple[float, float]]
+    sentence: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types (tuples become two-element lists)."""
+        values = asdict(self)
+        values["changes"] = {name: list(pair) for name, pair in self.changes.items()}
+        values["progress"] = {name: list(pair) for name, pair in self.progress.items()}
+        return values
+
+
+def _as_run(run: Run | str | os.PathLike[str]) -> Run:
+    from cac_explain.runs import Run, open_run
+
+    return run if isinstance(run, Run) else open_run(run)
+
+
+def weight_matrix(run: Run) -> tuple[np.ndarray, np.ndarray]:
+    """The timeline's steps (n,) and weights (n, actions), in ``run.action_names`` order."""
+    timeline = run.timeline
+    columns = [f"weights[{name}]" for name in run.action_names]
+    return timeline["step"].to_numpy(dtype=np.int64), timeline[columns].to_numpy(dtype=float)
+
+
+def _first_window_start(run: Run, steps: np.ndarray) -> int:
+    interval = run.config.get("causal_interval") if isinstance(run.config, dict) else None
+    if not isinstance(interval, int) or interval <= 0:
+        interval = int(np.median(np.diff(steps))) if len(steps) > 1 else int(steps[0])
+    return max(0, int(steps[0]) - interval)
+
+
+def signal_label(signal: str) -> str:
+    """How a progress signal reads in a sentence: ``reward_components[grasp_success]`` ->
+    ``grasp success``."""
+    if signal == SUCCESS_SIGNAL:
+        return "success rate"
+    if signal == RETURN_SIGNAL:
+        return "return"
+    if signal.startswith(REWARD_COMPONENT_PREFIX):
+        signal = signal[len(REWARD_COMPONENT_PREFIX) : -1]
+    return signal.replace("_", " ")
+
+
+def format_step(step: int) -> str:
+    """12000 -> 12k, 1500000 -> 1.5M: step counts as a paper writes them."""
+    if abs(step) >= 1_000_000:
+        return f"{step / 1_000_000:.3g}M"
+    if abs(step) >= 1_000:
+        return f"{step / 1_000:.3g}k"
+    return str(step)
+
+
+def format_value(value: float) -> str:
+    """Two decimals for weights and rates, whole numbers for returns."""
+    if abs(value) >= 10:
+        return f"{value:.0f}"
+    text = f"{value:.2f}"
+    return text[:-1] if text.endswith("0") else text
+
+
+def progress_signals(metrics: pd.DataFrame) -> list[str]:
+    """The evaluation columns that measure task progress, success first."""
+    signals = [SUCCESS_SIGNAL] if SUCCESS_SIGNAL in metrics else []
+    signals += sorted(c for c in metrics.columns if c.startswith(REWARD_COMPONENT_PREFIX))
+    if RETURN_SIGNAL in metrics:
+        signals.append(RETURN_SIGNAL)
+    return [s for s in signals if pd.to_numeric(metrics[s], errors="coerce").notna().any()]
+
+
+def _stage_progress(
+    metrics: pd.DataFrame, signals: list[str], start_step: int, end_step: int
+) -> dict[str, tuple[float, float]]:
+    progress: dict[str, tuple[float, float]] = {}
+    for signal in signals:
+        series = pd.to_numeric(metrics[signal], errors="coerce")
+        known = metrics.loc[series.notna(), "step"].to_numpy()
+        values = series.dropna().to_numpy(dtype=float)
+        before = np.flatnonzero(known <= start_step)
+        inside = np.flatnonzero((known > start_step) & (known <= end_step))
+        if len(inside) == 0 and len(before) == 0:
+            continue
+        first = before[-1] if len(before) else inside[0]
+        last = inside[-1] if len(inside) else first
+        progress[signal] = (float(values[first]), float(values[last]))
+    return progress
+
+
+def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float]:
+    ranges = {}
+    for signal in signals:
+        series = pd.to_numeric(metrics[signal], errors="coerce").dropna()
+        ranges[signal] = float(series.max() - series.min())
+    return ranges
+
+
+def _weight_clause(changes: dict[str, tuple[float, float]], dominant: list[str]) -> str:
+    moved = sorted(
+        (
+            name
+            for name, (before, after) in changes.items()
+            if abs(after - before) >= MIN_WEIGHT_CHANGE
+        ),
+        key=lambda name: -abs(changes[name][1] - changes[name][0]),
+    )[:MAX_DIMENSIONS_IN_SENTENCE]
+    if not moved:
+        favoured = f" ({', '.join(dominant)} highest)" if dominant else ""
+        return f"weights steady{favoured}"
+    parts = []
+    for name in moved:
+        before, after = changes[name]
+        direction = "up" if after > before else "down"
+        parts.append(f"{name} {direction} {format_value(before)} -> {format_value(after)}")
+    return ", ".join(parts)
+
+
+def _progress_clause(
+    progress: dict[str, tuple[float, float]], ranges: dict[str, float]
+) -> str | None:
+    """Success rate if the suite has one, plus the signal that moved most for its range."""
+
+    def share(signal: str) -> float:
+        before, after = progress[signal]
+        return abs(after - before) / ranges[signal] if ranges[signal] > 0 else 0.0
+
+    chosen = [SUCCESS_SIGNAL] if SUCCESS_SIGNAL in progress else []
+    others = [s for s in progress if s != SUCCESS_SIGNAL and share(s) >= MIN_PROGRESS_SHARE]
+    components = [s for s in others if s.startswith(REWARD_COMPONENT_PREFIX)]
+    # A named reward component says more than the return it sums into.
+    candidates = components or others
+    if candidates:
+        chosen.append(max(candidates, key=share))
+    if not chosen:
+        return None
+    parts = []
+    for signal in chosen:
+        before, after = progress[signal]
+        label = signal_label(signal)
+        if share(signal) < MIN_PROGRESS_SHARE:
+            parts.append(f"{label} held at {format_value(after)}")
+        else:
+            verb = "rose" if after > before else "fell"
+            parts.append(f"{label} {verb} {format_value(before)} -> {format_value(after)}")
+    return " and ".join(parts)
+
+
+def _sentence(
+    start_step: int,
+    end_step: int,
+    changes: dict[str, tuple[float, float]],
+    dominant: list[str],
+    progress: dict[str, tuple[float, float]],
+    ranges: dict[str, float],
+) -> str:
+    span = f"{format_step(start_step)}-{format_step(end_step)} steps"
+    sentence = f"{span}: {_weight_clause(changes, dominant)}"
+    progress_clause = _progress_clause(progress, ranges)
+    if progress_clause:
+        sentence += f" while {progress_clause}"
+    return sentence
+
+
+def detect_stages(
+    run: Run | str | os.PathLike[str],
+    *,
+    max_stages: int = 6,
+    min_intervals: int | None = None,
+    penalty: float | None = None,
+) -> list[Stage]:
+    """The training stages of ``run`` (a Run or a run directory), in step order.
+
+    ``min_intervals`` (default: 2, or a twentieth of the timeline if longer) is the fewest causal
+    intervals a stage spans, so one noisy causal step cannot make a stage of its own;
+    ``max_stages`` caps how many stages a timeline is cut into; ``penalty`` overrides the BIC
+    penalty per change point (in units of the noise variance). An empty timeline has no stages.
+    """
+    run = _as_run(run)
+    steps, weights = weight_matrix(run)
+    if len(steps) == 0:
+        return []
+    if min_intervals is None:
+        min_intervals = max(2, len(steps) // 20)
+    change_points = find_change_points(
+        weights, max_segments=max_stages, min_size=min_intervals, penalty=penalty
+    )
+    bounds = [0, *change_points, len(steps)]
+
+    metrics = run.metrics
+    signals = progress_signals(metrics) if len(metrics) else []
+    ranges = _signal_ranges(metrics, signals)
+    names = run.action_names
+    # Before its first causal step the agent weighs every dimension alike, at the average weight
+    # (1 for the softmax * dim_A transform).
+    previous_means = np.full(len(names), float(np.mean(weights)))
+    start_step = _first_window_start(run, steps)
+
+    stages = []
+    for first, stop in itertools.pairwise(bounds):
+        means = weights[first:stop].mean(axis=0)
+        end_step = int(steps[stop - 1])
+        average = float(means.mean())
+        dominant = [names[i] for i in np.argsort(-means, kind="stable") if means[i] > average]
+        changes = {
+            name: (float(before), float(after))
+            for name, before, after in zip(names, previous_means, means, strict=True)
+        }
+        progress = _stage_progress(metrics, signals, start_step, end_step) if signals else {}
+        stages.append(
+            Stage(
+                start_step=start_step,
+                end_step=end_step,
+                mean_weights={name: float(value) for name, value in zip(names, means, strict=True)},
+                changes=changes,
+                dominant=dominant,
+                progress=progress,
+                sentence=_sentence(start_step, end_step, changes, dominant, progress, ranges),
+            )
+        )
+        previous_means = means
+        start_step = end_step
+    return stages
+
+
+def describe_stages(run: Run | str | os.PathLike[str], **options: Any) -> list[str]:
+    """One sentence per stage (``detect_stages`` with the same options)."""
+    return [stage.sentence for stage in detect_stages(run, **options)]

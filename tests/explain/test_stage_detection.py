@@ -1,0 +1,120 @@
+"""Stage detection finds planted change points and says what happened in each stage."""
+
+import json
+
+import numpy as np
+import pytest
+from planted_timelines import HAMMER_ACTIONS, INTERVAL, write_staged_run
+
+from cac_explain import open_run
+from cac_explain.explain import Stage, describe_stages, detect_stages, find_change_points
+from cac_explain.runs import RunWriter
+
+
+def piecewise(means, lengths, noise, seed=0):
+    rng = np.random.default_rng(seed)
+    rows = np.vstack([np.tile(m, (n, 1)) for m, n in zip(means, lengths, strict=True)])
+    return rows + rng.normal(0.0, noise, rows.shape)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_planted_change_points_are_found_exactly(seed):
+    means = np.array([[1.5, 0.8, 0.9, 0.8], [0.7, 1.3, 1.2, 0.8], [1.2, 0.7, 0.6, 1.5]])
+    values = piecewise(means, [25, 40, 30], noise=0.1, seed=seed)
+    assert find_change_points(values) == [25, 65]
+
+
+def test_a_change_in_one_dimension_alone_is_found():
+    means = np.array([[1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.4]])
+    assert find_change_points(piecewise(means, [30, 30], noise=0.08)) == [30]
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_stationary_noise_has_no_change_point(seed):
+    values = np.random.default_rng(seed).normal(1.0, 0.1, (120, 4))
+    assert find_change_points(values) == []
+
+
+def test_noise_free_steps_and_short_series():
+    means = np.array([[1.5, 0.5], [0.5, 1.5], [1.0, 1.0]])
+    assert find_change_points(piecewise(means, [5, 5, 5], noise=0.0)) == [5, 10]
+    assert find_change_points(np.ones((3, 2))) == []
+    assert find_change_points(np.ones((0, 2))) == []
+
+
+def test_min_size_and_max_segments_bound_the_split():
+    means = np.array([[1.5, 0.5], [0.5, 1.5]] * 4)
+    values = piecewise(means, [6] * 8, noise=0.02)
+    assert len(find_change_points(values, max_segments=3)) == 2
+    assert all(np.diff([0, *find_change_points(values, min_size=10), 48]) >= 10)
+
+
+def test_hammer_like_run_has_three_stages_with_the_right_story(tmp_path):
+    run = open_run(write_staged_run(tmp_path / "run"))
+    stages = detect_stages(run)
+    assert [(s.start_step, s.end_step) for s in stages] == [
+        (0, 8 * INTERVAL),
+        (8 * INTERVAL, 22 * INTERVAL),
+        (22 * INTERVAL, 32 * INTERVAL),
+    ]
+    grasp, move, hammer = stages
+    assert grasp.dominant == ["gripper effort"]
+    assert set(move.dominant) == {"end-effector dx", "end-effector dy"}
+    assert hammer.dominant[0] == "gripper effort"
+    before, after = move.changes["gripper effort"]
+    assert before == pytest.approx(grasp.mean_weights["gripper effort"])
+    assert after == pytest.approx(move.mean_weights["gripper effort"])
+    assert before > 1.5 and after < 0.8
+    # The first stage is compared with the uniform weights the agent starts from.
+    assert grasp.changes["gripper effort"][0] == pytest.approx(1.0, abs=0.02)
+    assert set(grasp.progress) == {
+        "success_rate",
+        "reward_components[grasp_success]",
+        "reward_components[near_object]",
+        "mean_return",
+    }
+    assert hammer.progress["success_rate"][1] == pytest.approx(1.0)
+    assert move.progress["success_rate"][0] == pytest.approx(grasp.progress["success_rate"][1])
+
+
+def test_sentences_name_the_moves_and_the_progress(tmp_path):
+    sentences = describe_stages(write_staged_run(tmp_path / "run"))
+    assert len(sentences) == 3
+    assert sentences[0].startswith("0-40k steps: gripper effort up 1.0 -> 1.7")
+    assert "while success rate rose 0.0 -> 0.05 and grasp success rose" in sentences[0]
+    assert sentences[1].startswith("40k-110k steps: gripper effort down 1.7 -> 0.6")
+    assert "near object" not in " ".join(sentences)  # it never moved
+    assert sentences[2].startswith(
+        "110k-160k steps: gripper effort up 0.62 -> 1.8, end-effector dx down"
+    )
+    assert sentences[2].endswith("while success rate rose 0.46 -> 1.0 and return rose 1936 -> 4100")
+
+
+def test_to_dict_is_plain_json(tmp_path):
+    stage = detect_stages(write_staged_run(tmp_path / "run"))[0]
+    assert isinstance(stage, Stage)
+    decoded = json.loads(json.dumps(stage.to_dict()))
+    assert decoded["changes"]["gripper effort"] == list(stage.changes["gripper effort"])
+    assert set(decoded) == {
+        "start_step", "end_step", "mean_weights", "changes", "dominant", "progress", "sentence",
+    }  # fmt: skip
+    with pytest.raises(AttributeError):
+        stage.start_step = 1
+
+
+def test_run_without_evaluations_or_timeline(tmp_path):
+    sentences = describe_stages(write_staged_run(tmp_path / "run", with_eval=False))
+    assert len(sentences) == 3 and "while" not in sentences[0]
+    with RunWriter.create(
+        tmp_path / "empty", task_id="t", algo="cac", config={}, seed=0,
+        action_names=HAMMER_ACTIONS, observation_names=[],
+    ):  # fmt: skip
+        pass
+    assert detect_stages(tmp_path / "empty") == []
+
+
+def test_uniform_weights_are_one_steady_stage(tmp_path):
+    path = write_staged_run(tmp_path / "sac", np.ones((1, 4)), [12], noise=0.0, with_eval=False)
+    (stage,) = detect_stages(path)
+    assert stage.dominant == []
+    assert stage.sentence == "0-60k steps: weights steady"
