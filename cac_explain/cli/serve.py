@@ -1,0 +1,105 @@
+"""`cac-explain serve [RUN_OR_FOLDER ...]`: the dashboard for runs, live while they train."""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import socket
+import sys
+from pathlib import Path
+
+# The shipped demo runs live in the repository's checkpoints/ folder (see README).
+DEFAULT_RUNS = Path(__file__).resolve().parents[2] / "checkpoints"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "serve",
+        help="open the dashboard (causal weights, stages, scene) for one or more runs",
+        description="Serve the dashboard for run directories, or folders scanned for runs. "
+        "Runs still being trained update live. API docs at /docs.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument(
+        "runs",
+        nargs="*",
+        type=Path,
+        metavar="RUN_OR_FOLDER",
+        help=f"run directories or folders holding runs (default: {DEFAULT_RUNS})",
+    )
+    parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    parser.add_argument("--port", type=int, default=8000, help="port (0: any free one)")
+    parser.add_argument("--open", action="store_true", help="open the page in a web browser")
+    parser.set_defaults(handler=run)
+
+
+def _error(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _listening_socket(host: str, port: int) -> socket.socket:
+    """Bound here rather than in uvicorn so the real port (for --port 0) is known up front."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+def run(args: argparse.Namespace) -> int:
+    from cac_explain.runs import find_runs
+
+    if not args.runs:
+        if not DEFAULT_RUNS.is_dir() or not find_runs(DEFAULT_RUNS):
+            return _error(
+                f"no shipped runs in {DEFAULT_RUNS}; pass a run directory or a folder of runs: "
+                "cac-explain serve RUN_OR_FOLDER"
+            )
+    for source in args.runs:
+        if not source.is_dir():
+            return _error(f"{source} is not a directory")
+        if not find_runs(source):
+            return _error(f"no runs (directories with a run.json) in {source}")
+    sources = args.runs or [DEFAULT_RUNS]
+
+    try:
+        sock = _listening_socket(args.host, args.port)
+    except OSError as error:
+        return _error(f"cannot listen on {args.host}:{args.port}: {error.strerror or error}")
+
+    import uvicorn
+
+    from cac_explain.server import create_app
+
+    port = sock.getsockname()[1]
+    shown_host = f"[{args.host}]" if ":" in args.host else args.host
+    url = f"http://{shown_host}:{port}/"
+
+    class Server(uvicorn.Server):
+        async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+            await super().startup(sockets)
+            if self.started:  # runs are open and the socket accepts: now the address is true
+                print(f"cac-explain serve: {url} (API docs: {url}docs)", flush=True)
+                if args.open:
+                    import webbrowser
+
+                    webbrowser.open(url)
+
+    if not _is_loopback(args.host):
+        print(f"warning: listening on {args.host}: others on the network can see these runs")
+    # Open event streams would hold shutdown forever; after a second uvicorn cancels them.
+    config = uvicorn.Config(create_app(sources), log_level="warning", timeout_graceful_shutdown=1)
+    Server(config).run(sockets=[sock])
+    return 0

@@ -1,0 +1,68 @@
+"""The FastAPI app: API routers, the dashboard's static files, plotly.js from its package."""
+
+from __future__ import annotations
+
+import asyncio
+import secrets
+from collections.abc import AsyncIterator, Sequence
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+from cac_explain import __version__
+from cac_explain.server.routers import checkpoints, events, metrics, runs, timeline
+from cac_explain.server.state import RunRegistry
+
+# web/ sits beside the package in the repository (the project runs from an editable install).
+WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+
+
+def plotly_js_path() -> Path:
+    """The plotly.min.js that the installed plotly package ships: the page works offline."""
+    import plotly
+
+    return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+
+
+def create_app(run_paths: Sequence[str | Path], *, poll_interval: float = 0.5) -> FastAPI:
+    """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan)."""
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        # Opening runs reads their files: off the event loop, before the first request.
+        registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
+        app.state.registry = registry
+        registry.start()
+        try:
+            yield
+        finally:
+            await registry.stop()
+
+    app = FastAPI(
+        title="cac-explain dashboard",
+        version=__version__,
+        summary="Causal weights of CAC runs over training, with the scene at each stage.",
+        lifespan=lifespan,
+    )
+    # ETags of cached responses include this, so a restarted server never answers 304 for a
+    # version number that meant other data before.
+    app.state.boot_id = secrets.token_hex(4)
+    for router in (runs.router, timeline.router, metrics.router, checkpoints.router):
+        app.include_router(router)
+    app.include_router(events.router)
+
+    plotly_js = plotly_js_path()
+
+    @app.get("/", include_in_schema=False)
+    def index() -> FileResponse:
+        return FileResponse(WEB_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @app.get("/vendor/plotly.min.js", include_in_schema=False)
+    def plotly_bundle() -> FileResponse:
+        return FileResponse(plotly_js, media_type="text/javascript")
+
+    app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    return app

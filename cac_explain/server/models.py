@@ -1,0 +1,118 @@
+"""Response models of the dashboard API: what each endpoint promises, shown in /docs."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+
+class ErrorMessage(BaseModel):
+    detail: str = Field(description="what was wrong with the request, in words")
+
+
+class RunSummary(BaseModel):
+    id: str = Field(description="opaque id of the run on this server; use it in every other URL")
+    name: str = Field(description="the run directory's name")
+    task_id: str
+    algo: str
+    seed: int | None
+    action_names: list[str]
+    total_steps: int | None = Field(description="the configured length of the run")
+    last_step: int | None = Field(description="the newest step written to any stream")
+    intervals: int = Field(description="causal intervals on the timeline so far")
+    evaluations: int
+    checkpoints: int
+    version: int = Field(description="bumped each time the run grows; see /api/events")
+    error: str | None = Field(description="why the run could not be read lately, if it could not")
+
+
+class RunDetail(RunSummary):
+    observation_names: list[str]
+    reward_component_names: list[str] = Field(description="the task's progress signals")
+    config: dict
+    created: str | None
+    warnings: list[str] = Field(description="corrupt lines the reader skipped")
+
+
+class Timeline(BaseModel):
+    """Column-oriented: one list per dimension, aligned with ``steps`` (ready for plot traces)."""
+
+    steps: list[int]
+    action_names: list[str]
+    weights: dict[str, list[float]] = Field(description="action name -> weight per interval")
+    applied: list[bool | None] = Field(description="whether the agent used the interval's weights")
+    fallback_reasons: list[str | None] = Field(description="why an interval fell back to uniform")
+
+
+class EvalMetrics(BaseModel):
+    steps: list[int]
+    mean_return: list[float | None]
+    success_rate: list[float | None] = Field(description="null where the suite has no success")
+    reward_components: dict[str, list[float | None]] = Field(
+        description="progress signal name -> mean over the evaluation episodes"
+    )
+
+
+class Checkpoint(BaseModel):
+    step: int
+
+
+class Stage(BaseModel):
+    index: int
+    start_step: int
+    end_step: int
+    dominant: list[str] = Field(description="the action dimensions that lead this stage")
+    sentence: str = Field(description="what happens in this stage, in words")
+
+
+class StageList(BaseModel):
+    source: Literal["detected", "none"] = Field(
+        description="'detected': stages found by cac_explain.explain; 'none': no detector "
+        "installed or too few intervals, so the slider steps through the intervals alone"
+    )
+    reason: str | None = Field(description="why there are no detected stages")
+    stages: list[Stage]
+
+
+class DimensionWeight(BaseModel):
+    name: str
+    weight: float
+    coefficient: float | None = Field(description="the reward row of the adjacency, this action")
+
+
+class ObservationCoefficient(BaseModel):
+    name: str
+    coefficient: float
+
+
+class EvalPoint(BaseModel):
+    step: int
+    mean_return: float | None
+    success_rate: float | None
+
+
+class IntervalView(BaseModel):
+    """Everything the panels show at one slider position."""
+
+    step: int
+    index: int = Field(description="position of the interval on the timeline, from 0")
+    weights: list[DimensionWeight]
+    top_observations: list[ObservationCoefficient] = Field(
+        description="the observation -> reward coefficients largest in magnitude, largest first"
+    )
+    n_samples: int | None
+    method: str | None
+    fallback_reason: str | None
+    evaluation: EvalPoint | None = Field(description="the latest evaluation at or before step")
+    checkpoint_step: int | None = Field(description="the policy checkpoint nearest to step")
+    stage: Stage | None = Field(description="the detected stage holding step, if any")
+
+
+class RunEvent(BaseModel):
+    """The data of one server-sent event."""
+
+    kind: Literal["run", "runs"] = Field(
+        description="'run': a run grew (summary attached); 'runs': the list of runs changed"
+    )
+    run: RunSummary | None = None

@@ -1,0 +1,337 @@
+"""The runs a server shows: opened once, refreshed incrementally, snapshots shared by requests.
+
+Request handlers never touch a ``Run`` directly: ``Run.refresh()`` mutates it, and handlers run in
+threads. Each refresh that finds something new builds an immutable ``Snapshot`` (numpy arrays and
+record tuples) and swaps it in with one assignment, so a handler reads a consistent view without a
+lock. Serialised responses are cached per snapshot version; a new version drops them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import re
+import threading
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cac_explain.runs import Run, RunStoreError, find_runs, open_run
+from cac_explain.runs.layout import RUN_FILE
+from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
+
+log = logging.getLogger(__name__)
+
+# Enough for every endpoint of a few hundred slider positions; beyond it the cache starts over.
+_MAX_CACHED_RESPONSES = 2048
+# A slow SSE client must not make the server hold an ever-growing backlog for it.
+_MAX_QUEUED_EVENTS = 256
+
+
+def _as_float(value: Any) -> float:
+    return float("nan") if value is None else float(value)
+
+
+def _matrix(records: Sequence[dict[str, Any]], field: str, width: int) -> np.ndarray:
+    """One row per record; NaN where a record lacks the field (optional coefficients)."""
+    matrix = np.full((len(records), width), np.nan)
+    for row, record in enumerate(records):
+        values = record.get(field)
+        if values is not None and len(values) == width:
+            matrix[row] = [_as_float(value) for value in values]
+    return matrix
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One consistent view of a run, rebuilt only when the run grew."""
+
+    version: int
+    timeline_records: tuple[dict[str, Any], ...]
+    steps: np.ndarray
+    weights: np.ndarray
+    action_coefficients: np.ndarray
+    observation_coefficients: np.ndarray
+    eval_records: tuple[dict[str, Any], ...]
+    eval_steps: np.ndarray
+    checkpoint_steps: tuple[int, ...]
+    last_train_step: int | None
+    stages: tuple[Stage, ...]
+    stage_reason: str | None
+
+    @classmethod
+    def of(cls, run: Run, version: int) -> Snapshot:
+        timeline = tuple(run.records("timeline"))
+        evaluations = tuple(run.records("eval"))
+        train = run.records("train")
+        stages, stage_reason = detect_stages(run, len(timeline))
+        return cls(
+            version=version,
+            timeline_records=timeline,
+            steps=np.array([record["step"] for record in timeline], dtype=np.int64),
+            weights=_matrix(timeline, "weights", len(run.action_names)),
+            action_coefficients=_matrix(timeline, "action_coefficients", len(run.action_names)),
+            observation_coefficients=_matrix(
+                timeline, "observation_coefficients", len(run.observation_names)
+            ),
+            eval_records=evaluations,
+            eval_steps=np.array([record["step"] for record in evaluations], dtype=np.int64),
+            checkpoint_steps=tuple(step for step, _ in run.checkpoints),
+            last_train_step=train[-1]["step"] if train else None,
+            stages=tuple(stages),
+            stage_reason=stage_reason,
+        )
+
+    @property
+    def last_step(self) -> int | None:
+        lasts = [
+            int(steps[-1])
+            for steps in (self.steps, self.eval_steps, np.array(self.checkpoint_steps))
+            if len(steps)
+        ]
+        if self.last_train_step is not None:
+            lasts.append(self.last_train_step)
+        return max(lasts) if lasts else None
+
+    def interval_index(self, step: int) -> int | None:
+        index = int(np.searchsorted(self.steps, step))
+        return index if index < len(self.steps) and self.steps[index] == step else None
+
+    def nearest_interval_step(self, step: int) -> int | None:
+        if not len(self.steps):
+            return None
+        return int(self.steps[np.argmin(np.abs(self.steps - step))])
+
+    def latest_evaluation(self, step: int) -> dict[str, Any] | None:
+        index = int(np.searchsorted(self.eval_steps, step, side="right")) - 1
+        return self.eval_records[index] if index >= 0 else None
+
+    def nearest_checkpoint(self, step: int) -> int | None:
+        """Same rule as ``Run.nearest_checkpoint``: the earlier one on a tie."""
+        if not self.checkpoint_steps:
+            return None
+        return min(self.checkpoint_steps, key=lambda s: (abs(s - step), s))
+
+    def stage_at(self, step: int) -> Stage | None:
+        return next((s for s in self.stages if s.start_step <= step <= s.end_step), None)
+
+    def reward_component_names(self) -> list[str]:
+        names: dict[str, None] = {}
+        for record in self.eval_records:
+            names.update(dict.fromkeys(record.get("reward_components") or {}))
+        return list(names)
+
+
+def detect_stages(run: Run, intervals: int) -> tuple[list[Stage], str | None]:
+    """Stages from ``cac_explain.explain`` when it is installed; else none, and why."""
+    try:
+        from cac_explain.explain import detect_stages as detect
+    except ImportError:
+        return [], "stage detection (cac_explain.explain) is not installed"
+    if intervals == 0:
+        return [], "no causal intervals yet"
+    try:
+        found = detect(run)
+    except Exception as error:  # a detector failure costs the bands, not the whole timeline
+        log.exception("stage detection failed for %s", run.path)
+        return [], f"stage detection failed: {error}"
+    stages = [
+        Stage(
+            index=index,
+            start_step=int(stage.start_step),
+            end_step=int(stage.end_step),
+            dominant=[str(name) for name in stage.dominant],
+            sentence=str(stage.sentence),
+        )
+        for index, stage in enumerate(found)
+    ]
+    return stages, None if stages else "the detector found no stages"
+
+
+class RunEntry:
+    """One served run: its reader, the current snapshot and the responses built from it."""
+
+    def __init__(self, run_id: str, path: Path) -> None:
+        self.id = run_id
+        self.path = path
+        self.error: str | None = None
+        self._refresh_lock = threading.Lock()
+        self._run: Run = open_run(path)
+        self._version = 0
+        self.snapshot = Snapshot.of(self._run, self._version)
+        self._responses: dict[tuple[Any, ...], tuple[int, bytes]] = {}
+
+    @property
+    def run(self) -> Run:
+        return self._run
+
+    def refresh(self) -> bool:
+        """Take in what the trainer appended; True if the snapshot changed."""
+        with self._refresh_lock:
+            try:
+                changed = self._run.refresh()
+            except (OSError, RunStoreError, ValueError) as error:
+                # The old snapshot stays served; the summary says what went wrong.
+                message = f"{type(error).__name__}: {error}"
+                changed, self.error = message != self.error, message
+                return changed
+            self.error = None
+            if changed:
+                self._version += 1
+                self.snapshot = Snapshot.of(self._run, self._version)
+            return changed
+
+    def cached(
+        self,
+        key: tuple[Any, ...],
+        build: Callable[[Snapshot], bytes],
+        snapshot: Snapshot | None = None,
+    ) -> tuple[int, bytes]:
+        """``build(snapshot)`` once per snapshot version and key; returns (version, bytes).
+
+        Pass the snapshot a caller already validated its arguments against (a refresh may swap
+        in a newer one meanwhile); by default the current one.
+        """
+        snapshot = snapshot or self.snapshot
+        hit = self._responses.get(key)
+        if hit is not None and hit[0] == snapshot.version:
+            return hit
+        if len(self._responses) >= _MAX_CACHED_RESPONSES:
+            self._responses.clear()
+        built = (snapshot.version, build(snapshot))
+        self._responses[key] = built
+        return built
+
+    def summary(self) -> RunSummary:
+        snapshot, run = self.snapshot, self._run
+        return RunSummary(
+            id=self.id,
+            name=self.path.name,
+            task_id=run.task_id,
+            algo=run.algo,
+            seed=run.seed,
+            action_names=run.action_names,
+            total_steps=run.config.get("total_steps"),
+            last_step=snapshot.last_step,
+            intervals=len(snapshot.steps),
+            evaluations=len(snapshot.eval_steps),
+            checkpoints=len(snapshot.checkpoint_steps),
+            version=snapshot.version,
+            error=self.error,
+        )
+
+    def detail(self) -> RunDetail:
+        run = self._run
+        return RunDetail(
+            **self.summary().model_dump(),
+            observation_names=run.observation_names,
+            reward_component_names=self.snapshot.reward_component_names(),
+            config=run.config,
+            created=run.run_info.get("created"),
+            warnings=[f"{w.file}:{w.line}: {w.reason}" for w in run.warnings],
+        )
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-.") or "run"
+
+
+class RunRegistry:
+    """The runs found in the paths given to ``serve``; new runs in a given folder join later."""
+
+    def __init__(self, sources: Iterable[str | Path], *, poll_interval: float = 0.5) -> None:
+        self.sources = [Path(source).resolve() for source in sources]
+        self.poll_interval = poll_interval
+        self.entries: dict[str, RunEntry] = {}
+        self._subscribers: set[asyncio.Queue[RunEvent]] = set()
+        self._poll_task: asyncio.Task[None] | None = None
+        self.closed = asyncio.Event()
+        self.discover()
+
+    def discover(self) -> bool:
+        """Open runs not seen before; True if any joined. Unreadable runs are skipped."""
+        known = {entry.path for entry in self.entries.values()}
+        joined = False
+        for path in self._run_paths():
+            if path in known:
+                continue
+            try:
+                entry = RunEntry(self._new_id(path), path)
+            except (OSError, RunStoreError, ValueError) as error:
+                log.warning("skipping %s: %s", path, error)
+                continue
+            self.entries[entry.id] = entry
+            known.add(path)
+            joined = True
+        return joined
+
+    def _run_paths(self) -> list[Path]:
+        paths: list[Path] = []
+        for source in self.sources:
+            if (source / RUN_FILE).is_file():
+                paths.append(source)
+            elif source.is_dir():
+                paths.extend(path.resolve() for path in find_runs(source))
+        return paths
+
+    def _new_id(self, path: Path) -> str:
+        candidates = [_slug(path.name), _slug(f"{path.parent.name}-{path.name}")]
+        for candidate in candidates:
+            if candidate not in self.entries:
+                return candidate
+        number = 2
+        while f"{candidates[0]}-{number}" in self.entries:
+            number += 1
+        return f"{candidates[0]}-{number}"
+
+    def get(self, run_id: str) -> RunEntry | None:
+        return self.entries.get(run_id)
+
+    # Live updates: a polling task refreshes every run and tells the subscribers.
+
+    def subscribe(self) -> asyncio.Queue[RunEvent]:
+        queue: asyncio.Queue[RunEvent] = asyncio.Queue(maxsize=_MAX_QUEUED_EVENTS)
+        self._subscribers.add(queue)
+        return queue
+
+    def unsubscribe(self, queue: asyncio.Queue[RunEvent]) -> None:
+        self._subscribers.discard(queue)
+
+    def _publish(self, event: RunEvent) -> None:
+        for queue in self._subscribers:
+            if queue.full():  # the client is not reading; it reloads on its next 'runs' anyway
+                queue.get_nowait()
+            queue.put_nowait(event)
+
+    def poll_once(self) -> list[RunEvent]:
+        """Refresh every run and look for new ones (blocking file reads: call it in a thread)."""
+        events = [RunEvent(kind="runs")] if self.discover() else []
+        for entry in list(self.entries.values()):
+            if entry.refresh():
+                events.append(RunEvent(kind="run", run=entry.summary()))
+        return events
+
+    async def _poll_forever(self) -> None:
+        while True:
+            await asyncio.sleep(self.poll_interval)
+            try:
+                events = await asyncio.to_thread(self.poll_once)
+            except Exception:  # one bad poll must not end live updates for every run
+                log.exception("polling the runs failed")
+                continue
+            for event in events:
+                self._publish(event)
+
+    def start(self) -> None:
+        self._poll_task = asyncio.create_task(self._poll_forever())
+
+    async def stop(self) -> None:
+        self.closed.set()
+        if self._poll_task is not None:
+            self._poll_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._poll_task
