@@ -1,0 +1,94 @@
+"""`cac-explain export RUN ...` (data, figures, recordings, videos of a run) and
+`cac-explain import-ace CSV RUN_DIR` (an ACE causal_weight.csv as a run)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+WHATS = ("timeline", "curves", "stages", "rollout")
+FORMATS = ("csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "export",
+        help="export a run's timeline, curves, stages or a rollout (CSV, Parquet, PDF, rrd, MP4)",
+        description="Export part of a run. timeline: csv | json | parquet (long format: step, "
+        "dimension, kind, weight, coefficient), pdf | svg | png (the paper figure), rrd, ace-csv. "
+        "curves: csv | json | parquet (eval and train scalars), pdf | svg | png, rrd. stages: "
+        "json | csv | parquet | txt. rollout: mp4 | gif (a checkpoint's episode with the weights "
+        "beside it), rrd (on an env_step timeline), png | pdf (a filmstrip, one frame per stage).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("run", help="the run directory")
+    parser.add_argument("--what", choices=WHATS, default="timeline", help="what to export")
+    parser.add_argument(
+        "--format", dest="fmt", choices=FORMATS, help="the file format (default: per --what)"
+    )
+    parser.add_argument("--step", type=int, help="rollout: the checkpoint nearest this step")
+    parser.add_argument(
+        "--out", help="file to write; '-' writes to stdout (default: <run>-<what>.<format>)"
+    )
+    parser.add_argument("--size", choices=("single", "double"), default="single",
+                        help="figure width: one column or the full text width")  # fmt: skip
+    parser.add_argument("--layout", choices=("long", "wide"), default="long",
+                        help="data tables: one row per (step, dimension) or per step")  # fmt: skip
+    parser.set_defaults(handler=run_export)
+
+    importer = subparsers.add_parser(
+        "import-ace",
+        help="read the official ACE code's causal_weight.csv as a run directory",
+        description="Write an ACE causal_weight.csv (columns 'Time Step', 'Causal Weights') as "
+        "a new run directory that `cac-explain export` and the dashboard read.",
+    )
+    importer.add_argument("csv", help="the causal_weight.csv file")
+    importer.add_argument("run_dir", help="the run directory to create (must not exist)")
+    importer.add_argument(
+        "--task", help="task id whose action names to use (see cac-explain tasks)"
+    )
+    importer.add_argument(
+        "--action-names", help="comma-separated action names (default: from --task, else a0..aN)"
+    )
+    importer.set_defaults(handler=run_import)
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from cac_explain import open_run
+    from cac_explain.export import default_out, export
+    from cac_explain.export.dispatch import DEFAULT_FORMATS
+
+    to_stdout = args.out == "-"
+    try:
+        run = open_run(args.run)
+        if args.what == "rollout":
+            from cac_explain.export.video import export_rollout
+
+            fmt = args.fmt or "mp4"
+            out = None if to_stdout else args.out or default_out(run, args.what, fmt)
+            result = export_rollout(run, fmt, out, step=args.step, size=args.size)
+        else:
+            fmt = args.fmt or DEFAULT_FORMATS[args.what]
+            out = None if to_stdout else args.out or default_out(run, args.what, fmt)
+            result = export(run, args.what, fmt, out, size=args.size, layout=args.layout)
+    except (ValueError, LookupError, FileNotFoundError) as error:
+        print(f"cac-explain export: {error}", file=sys.stderr)
+        return 2
+    if to_stdout:
+        sys.stdout.buffer.write(result)
+    else:
+        print(result)
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    from cac_explain.export import AceFormatError, import_ace_csv
+
+    names = [name.strip() for name in args.action_names.split(",")] if args.action_names else None
+    try:
+        path = import_ace_csv(args.csv, args.run_dir, task_id=args.task, action_names=names)
+    except (AceFormatError, ValueError, LookupError, FileNotFoundError) as error:
+        print(f"cac-explain import-ace: {error}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0

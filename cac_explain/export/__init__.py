@@ -1,0 +1,55 @@
+"""Exports of a run: data (CSV, JSON, Parquet), paper figures (PDF, SVG, PNG), Rerun recordings
+(.rrd), rollout videos (MP4, GIF), and the ACE ``causal_weight.csv`` import. See docs/export.md.
+
+Every ``export_*`` function takes a Run or a run directory and returns the bytes when ``out`` is
+None, or writes ``out`` and returns its path. Heavy libraries (matplotlib, rerun, imageio) load
+on first use, so importing this package stays cheap.
+"""
+
+from cac_explain.export.ace import AceFormatError, export_ace_csv, import_ace_csv, read_ace_csv
+from cac_explain.export.dispatch import DEFAULT_FORMATS, FORMATS, WHATS, default_out, export
+from cac_explain.export.figures import (
+    FIGURE_FORMATS,
+    curves_figure,
+    export_figure,
+    figure_bytes,
+    timeline_figure,
+)
+from cac_explain.export.rerun_export import export_rrd
+from cac_explain.export.style import OKABE_ITO, dimension_styles
+from cac_explain.export.tables import (
+    TABLE_FORMATS,
+    export_metrics,
+    export_stages,
+    export_timeline,
+    metrics_table,
+    stages_table,
+    timeline_table,
+)
+
+__all__ = [
+    "DEFAULT_FORMATS",
+    "FIGURE_FORMATS",
+    "FORMATS",
+    "OKABE_ITO",
+    "TABLE_FORMATS",
+    "WHATS",
+    "AceFormatError",
+    "curves_figure",
+    "default_out",
+    "dimension_styles",
+    "export",
+    "export_ace_csv",
+    "export_figure",
+    "export_metrics",
+    "export_rrd",
+    "export_stages",
+    "export_timeline",
+    "figure_bytes",
+    "import_ace_csv",
+    "metrics_table",
+    "read_ace_csv",
+    "stages_table",
+    "timeline_figure",
+    "timeline_table",
+]

@@ -1,0 +1,70 @@
+"""One entry point for the CLI and the dashboard: what to export, in which format."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from cac_explain.export.figures import FIGURE_FORMATS, export_figure
+from cac_explain.export.output import as_run
+from cac_explain.export.rerun_export import export_rrd
+from cac_explain.export.tables import (
+    STAGE_FORMATS,
+    TABLE_FORMATS,
+    export_metrics,
+    export_stages,
+    export_timeline,
+)
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+# What each kind of export can be written as; the first format is the default.
+FORMATS: dict[str, tuple[str, ...]] = {
+    "timeline": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "ace-csv"),
+    "curves": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd"),
+    "stages": ("json", *(f for f in STAGE_FORMATS if f != "json")),
+}
+WHATS = tuple(FORMATS)
+DEFAULT_FORMATS = {what: formats[0] for what, formats in FORMATS.items()}
+_SUFFIXES = {"ace-csv": "causal_weight.csv"}
+
+
+def default_out(run: Run, what: str, fmt: str) -> Path:
+    """``<run name>-<what>.<fmt>`` in the working directory (a shipped run may be read-only)."""
+    if fmt in _SUFFIXES:
+        return Path(f"{Path(run.path).name}-{_SUFFIXES[fmt]}")
+    return Path(f"{Path(run.path).name}-{what}.{fmt}")
+
+
+def export(
+    run: Run | str | os.PathLike[str],
+    what: str = "timeline",
+    fmt: str | None = None,
+    out: str | os.PathLike[str] | None = None,
+    *,
+    size: str = "single",
+    layout: str = "long",
+) -> bytes | Path:
+    """Export ``what`` (timeline, curves, stages) of ``run`` as ``fmt`` (see ``FORMATS``):
+    the bytes when ``out`` is None, else the path written."""
+    from cac_explain.export.ace import export_ace_csv
+
+    if what not in FORMATS:
+        raise ValueError(f"export one of {', '.join(WHATS)}; not {what!r}")
+    fmt = (fmt or DEFAULT_FORMATS[what]).lower()
+    if fmt not in FORMATS[what]:
+        raise ValueError(f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
+    run = as_run(run)
+    if fmt in FIGURE_FORMATS:
+        return export_figure(run, fmt, out, size, what=what)
+    if fmt == "rrd":
+        return export_rrd(run, out)
+    if fmt == "ace-csv":
+        return export_ace_csv(run, out)
+    if what == "stages":
+        return export_stages(run, fmt, out)
+    if what == "curves":
+        return export_metrics(run, fmt, out, layout=layout)
+    return export_timeline(run, fmt, out, layout=layout)
