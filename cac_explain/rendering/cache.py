@@ -1,0 +1,338 @@
+"""The rollout cache inside a run: recorded rollouts, their JPEG frames and a thumbnail.
+
+```
+<run>/rollouts/policy-<step:09d>-ep<k>/
+  rollout.safetensors, rollout.json        the recorded episode (see rollout.py)
+  frames-<W>x<H>-<camera>/000000.jpg ...   one JPEG per frame, plus frames.json (written last)
+  thumbnail.jpg                            the last frame, 160 px wide
+```
+
+Every piece is written into a temp directory next to its final name and renamed into place, so
+a reader (the server, another process) sees nothing or the complete piece. Temp names start with
+`.` and contain `.tmp-`, as in the run store. All paths are checked to stay inside the run.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from cac_explain.rendering.errors import (
+    CorruptRolloutError,
+    FrameIndexError,
+    NoCheckpointError,
+    NotRenderedError,
+    UnsafePathError,
+)
+from cac_explain.rendering.offscreen import DEFAULT_HEIGHT, DEFAULT_WIDTH, camera_key
+from cac_explain.rendering.rollout import Rollout, checkpoint_step_of, read_info, record_rollout
+
+ROLLOUTS_DIR = "rollouts"
+FRAMES_INFO = "frames.json"
+THUMBNAIL = "thumbnail.jpg"
+THUMBNAIL_WIDTH = 160
+JPEG_QUALITY = 85
+
+ProgressCallback = Callable[[float], None]
+"""Called with the fraction done, 0..1, as frames are rendered."""
+
+
+class RolloutCache:
+    """Rollouts of one run's checkpoints, recorded and rendered on demand, kept in the run.
+
+    Steps are checkpoint steps: a step without a checkpoint raises NoCheckpointError (a
+    KeyError); `nearest_step` maps any step (a stage of the timeline) to its checkpoint.
+    """
+
+    def __init__(self, run_path: str | os.PathLike[str], *, episode: int = 0) -> None:
+        from cac_explain.runs import open_run
+
+        if episode < 0:
+            raise ValueError(f"episode must be >= 0, got {episode}")
+        self.run = open_run(run_path)
+        self.run_path = Path(self.run.path).resolve()
+        self.episode = episode
+
+    # ------------------------------------------------------------------------------ paths
+
+    def nearest_step(self, step: int) -> int:
+        """The checkpoint step nearest `step` (the earlier on a tie), re-reading the run so new
+        checkpoints of a live run count."""
+        self.run.refresh()
+        nearest = self.run.nearest_checkpoint(step)
+        if nearest is None:
+            raise NoCheckpointError(self.run_path, step, [])
+        return int(nearest[0])
+
+    def rollout_dir(self, step: int) -> Path:
+        """`<run>/rollouts/policy-<step>-ep<k>`, for a step that has a checkpoint."""
+        step = self._checkpoint_step(step)
+        return self._inside_run(
+            self.run_path / ROLLOUTS_DIR / f"policy-{step:09d}-ep{self.episode}"
+        )
+
+    def frames_dir(
+        self,
+        step: int,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+    ) -> Path:
+        if width <= 0 or height <= 0:
+            raise ValueError(f"frame size must be positive, got {width}x{height}")
+        name = f"frames-{int(width)}x{int(height)}-{camera_key(camera)}"
+        return self._inside_run(self.rollout_dir(step) / name)
+
+    def thumbnail_path(self, step: int) -> Path:
+        return self.rollout_dir(step) / THUMBNAIL
+
+    # ---------------------------------------------------------------------------- rollouts
+
+    def get(self, step: int) -> Rollout | None:
+        """The cached rollout of `step`, or None when it was never recorded. A damaged one
+        raises CorruptRolloutError (`record` replaces it)."""
+        try:
+            return Rollout.from_files(self.rollout_dir(step))
+        except FileNotFoundError:
+            return None
+
+    def record(self, step: int, *, max_steps: int | None = None) -> Rollout:
+        """Record (or re-record) the rollout of `step` and store it; frames rendered from an
+        earlier recording go with it. `max_steps` cuts the episode short (previews, tests)."""
+        directory = self.rollout_dir(step)
+        rollout = record_rollout(self.run_path, step, episode=self.episode, max_steps=max_steps)
+        directory.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=directory.parent))
+        try:
+            rollout.to_files(staging)
+            _replace_dir(staging, directory, keep_existing=False)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        return rollout
+
+    def get_or_record(self, step: int) -> Rollout:
+        try:
+            rollout = self.get(step)
+        except CorruptRolloutError:
+            rollout = None
+        return rollout if rollout is not None else self.record(step)
+
+    # ------------------------------------------------------------------------------ frames
+
+    def render(
+        self,
+        step: int,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+        progress: ProgressCallback | None = None,
+    ) -> Path:
+        """The directory of the rollout's JPEG frames at this size and camera, recording and
+        rendering what is missing. Replays the recorded states; the policy is not re-run."""
+        target = self.frames_dir(step, width, height, camera)
+        if self._frames_info(target) is not None:
+            if progress is not None:
+                progress(1.0)
+            return target
+        rollout = self.get_or_record(step)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+        try:
+            started = time.perf_counter()
+            last_frame = _render_jpegs(rollout, staging, width, height, camera, progress)
+            info = {
+                "n_frames": rollout.length,
+                "width": width,
+                "height": height,
+                "camera": camera,
+                "checkpoint_step": rollout.checkpoint_step,
+                "episode": rollout.episode,
+                "seconds": round(time.perf_counter() - started, 3),
+                "mujoco_gl": os.environ.get("MUJOCO_GL"),
+            }
+            (staging / FRAMES_INFO).write_text(json.dumps(info, indent=1) + "\n")
+            _replace_dir(staging, target, keep_existing=True)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        if last_frame is not None and not self.thumbnail_path(step).exists():
+            self._write_thumbnail(step, last_frame)
+        return target
+
+    def frame_jpeg(
+        self,
+        step: int,
+        index: int,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+    ) -> bytes:
+        """One rendered frame as JPEG bytes, read from the cache (NotRenderedError if the frames
+        at this size and camera are not rendered yet; FrameIndexError outside the rollout)."""
+        directory = self.frames_dir(step, width, height, camera)
+        info = self._frames_info(directory)
+        if info is None:
+            raise NotRenderedError(
+                f"frames {width}x{height} ({camera_key(camera)} camera) of step {step} are not "
+                "rendered yet"
+            )
+        n_frames = int(info["n_frames"])
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < n_frames:
+            raise FrameIndexError(f"frame {index!r} outside 0..{n_frames - 1} of step {step}")
+        return (directory / frame_name(index)).read_bytes()
+
+    def frame_path(
+        self,
+        step: int,
+        index: int,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+    ) -> Path:
+        """Where `frame_jpeg` reads from, for a server that streams files itself."""
+        self.frame_jpeg(step, index, width, height, camera)  # same checks and errors
+        return self.frames_dir(step, width, height, camera) / frame_name(index)
+
+    def status(
+        self,
+        step: int,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+    ) -> dict[str, Any]:
+        """What is cached for `step`: recorded?, rendered (at this size and camera)?, n_frames,
+        the rollout's summary and the sizes rendered so far. Reads JSON only."""
+        directory = self.rollout_dir(step)
+        try:
+            summary: dict[str, Any] | None = read_info(directory)
+        except (FileNotFoundError, CorruptRolloutError):
+            summary = None
+        frames = self._frames_info(self.frames_dir(step, width, height, camera))
+        renders = []
+        if directory.is_dir():
+            for child in sorted(directory.glob("frames-*")):
+                child_info = self._frames_info(child)
+                if child_info is not None:
+                    renders.append(
+                        {k: child_info[k] for k in ("width", "height", "camera", "n_frames")}
+                    )
+        return {
+            "step": self._checkpoint_step(step),
+            "episode": self.episode,
+            "recorded": summary is not None,
+            "rendered": frames is not None,
+            "n_frames": None if summary is None else int(summary["length"]),
+            "width": width,
+            "height": height,
+            "camera": camera,
+            "thumbnail": self.thumbnail_path(step).is_file(),
+            "summary": summary,
+            "renders": renders,
+        }
+
+    # ---------------------------------------------------------------------------- helpers
+
+    def _checkpoint_step(self, step: int) -> int:
+        try:
+            return checkpoint_step_of(self.run, step)
+        except NoCheckpointError:
+            # A live run may have written it since we opened it.
+            self.run.refresh()
+            return checkpoint_step_of(self.run, step)
+
+    def _inside_run(self, path: Path) -> Path:
+        resolved = path.resolve()
+        if not resolved.is_relative_to(self.run_path):
+            raise UnsafePathError(f"{path} resolves to {resolved}, outside {self.run_path}")
+        return resolved
+
+    @staticmethod
+    def _frames_info(directory: Path) -> dict[str, Any] | None:
+        try:
+            info = json.loads((directory / FRAMES_INFO).read_text())
+        except (FileNotFoundError, NotADirectoryError, ValueError):
+            return None
+        return info if isinstance(info, dict) and isinstance(info.get("n_frames"), int) else None
+
+    def _write_thumbnail(self, step: int, frame: Any) -> None:
+        from PIL import Image
+
+        image = Image.fromarray(frame)
+        height = max(1, round(image.height * THUMBNAIL_WIDTH / image.width))
+        image = image.resize((THUMBNAIL_WIDTH, height), Image.Resampling.LANCZOS)
+        path = self.thumbnail_path(step)
+        handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+        try:
+            with os.fdopen(handle, "wb") as file:
+                image.save(file, format="JPEG", quality=JPEG_QUALITY)
+            os.replace(temp_name, path)
+        except BaseException:
+            Path(temp_name).unlink(missing_ok=True)
+            raise
+
+
+def frame_name(index: int) -> str:
+    return f"{index:06d}.jpg"
+
+
+def _render_jpegs(
+    rollout: Rollout,
+    directory: Path,
+    width: int,
+    height: int,
+    camera: str | None,
+    progress: ProgressCallback | None,
+) -> Any:
+    """Replay every recorded state into a task reset with the rollout's seed and write its JPEG;
+    returns the last frame (an RGB array) or None for an empty rollout."""
+    import numpy as np
+    from PIL import Image
+
+    from cac_explain.envs import make
+    from cac_explain.rendering.offscreen import FrameRenderer
+
+    task = make(rollout.task_id, seed=rollout.reset_seed)
+    frame = np.empty((height, width, 3), dtype=np.uint8)
+    last_frame = None
+    try:
+        task.reset(seed=rollout.reset_seed)
+        with FrameRenderer(
+            task.model, suite=task.suite, width=width, height=height, camera=camera
+        ) as renderer:
+            report_every = max(1, rollout.length // 100)
+            for index in range(rollout.length):
+                task.set_physics_state(rollout.state(index))
+                renderer.render(task.data, out=frame)
+                buffer = io.BytesIO()
+                Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
+                (directory / frame_name(index)).write_bytes(buffer.getvalue())
+                if progress is not None and (index + 1) % report_every == 0:
+                    progress((index + 1) / rollout.length)
+            last_frame = frame.copy() if rollout.length else None
+    finally:
+        task.close()
+    if progress is not None:
+        progress(1.0)
+    return last_frame
+
+
+def _replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:
+    """Rename a complete temp directory into place. With `keep_existing`, a target another writer
+    finished first is kept (same inputs, same frames) and ours is dropped by the caller."""
+    try:
+        os.replace(staging, target)
+    except OSError:
+        if not target.is_dir():
+            raise
+        if keep_existing:
+            return
+        # os.replace cannot replace a non-empty directory: move the old one aside first.
+        retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+        os.replace(target, retired / target.name)
+        os.replace(staging, target)
+        shutil.rmtree(retired, ignore_errors=True)

@@ -1,0 +1,194 @@
+"""Off-screen MuJoCo frames (EGL, or OSMesa), tuned for CPU rendering, from a good camera per suite.
+
+On Mesa's llvmpipe the defaults cost most of the frame: 4x multisampling, shadow maps from each
+light and planar reflections. Dropping them (and tessellating primitives a little coarser) takes
+hammer-v3 at 320x240 from about 11 to over 50 frames per second on two busy cores; the pictures
+stay clear enough for a dashboard.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cac_explain.rendering.errors import RenderingError
+
+DEFAULT_WIDTH = 320
+DEFAULT_HEIGHT = 240
+FREE_CAMERA = "free"
+"""`camera=FREE_CAMERA`: MuJoCo's default free camera (the model's centre, 1.5 extents away)."""
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """A free (orbiting) camera: what it looks at, from how far, from which direction (degrees)."""
+
+    lookat: tuple[float, float, float]
+    distance: float
+    azimuth: float
+    elevation: float
+
+    def position(self) -> np.ndarray:
+        """The camera's world position, as MuJoCo places a free camera."""
+        azimuth, elevation = np.radians(self.azimuth), np.radians(self.elevation)
+        forward = np.array(
+            [
+                np.cos(elevation) * np.cos(azimuth),
+                np.cos(elevation) * np.sin(azimuth),
+                np.sin(elevation),
+            ]
+        )
+        return np.asarray(self.lookat) - self.distance * forward
+
+
+# Meta-World's named 'corner*' cameras render upside down (the suite flips its own frames), so the
+# default is a free camera, looked at frame by frame: the arm on the left, the object it handles
+# in front, the goal (hammer-v3: the nail box) behind, all on the table.
+METAWORLD_CAMERA = CameraPose(lookat=(0.05, 0.6, 0.12), distance=1.4, azimuth=140.0, elevation=-30)
+
+
+def use_offscreen_gl() -> str:
+    """Choose the headless GL backend before mujoco is imported; returns the one in effect.
+
+    An explicit MUJOCO_GL wins. Otherwise EGL where libEGL exists, else OSMesa. PyOpenGL fixes
+    its platform at import, so once mujoco is imported the choice is final for the process.
+    """
+    if "MUJOCO_GL" not in os.environ and "mujoco" not in sys.modules:
+        has_egl = ctypes.util.find_library("EGL") is not None
+        has_osmesa = ctypes.util.find_library("OSMesa") is not None
+        os.environ["MUJOCO_GL"] = "osmesa" if has_osmesa and not has_egl else "egl"
+    backend = os.environ.get("MUJOCO_GL", "egl")
+    if backend in ("egl", "osmesa"):
+        os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+    return backend
+
+
+def default_camera(suite: str) -> str | CameraPose | None:
+    """The camera a suite's frames use by default: a CameraPose (free camera), a model camera
+    name, or None for a free camera that follows the model's root body."""
+    if suite == "metaworld":
+        return METAWORLD_CAMERA
+    return None
+
+
+class FrameRenderer:
+    """Renders RGB frames of one model from one camera; use it from the thread that made it.
+
+    `camera`: None for the suite's default, `"free"` for MuJoCo's default free camera, or the
+    name of a camera in the model. The model's visual quality settings are lowered in place
+    (see the module docstring), so give it a model that only this renderer draws.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        suite: str,
+        width: int = DEFAULT_WIDTH,
+        height: int = DEFAULT_HEIGHT,
+        camera: str | None = None,
+    ) -> None:
+        use_offscreen_gl()
+        import mujoco
+
+        if width <= 0 or height <= 0:
+            raise ValueError(f"frame size must be positive, got {width}x{height}")
+        self.width, self.height = width, height
+        self._model = model
+        self._camera = self._make_camera(model, suite, camera)
+        # Read by mjr_makeContext, i.e. they must be set before the Renderer exists.
+        model.vis.quality.offsamples = 0
+        model.vis.quality.numslices = min(int(model.vis.quality.numslices), 12)
+        model.vis.quality.numstacks = min(int(model.vis.quality.numstacks), 8)
+        model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+        model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        try:
+            self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except Exception as error:  # EGL/OSMesa failures come as several unrelated types
+            raise RenderingError(
+                f"off-screen rendering with MUJOCO_GL={os.environ.get('MUJOCO_GL')} failed "
+                f"({type(error).__name__}: {error}); try MUJOCO_GL=osmesa"
+            ) from error
+        flags = self._renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+
+    @property
+    def camera(self) -> Any:
+        """The `mujoco.MjvCamera` or camera id the frames are drawn from."""
+        return self._camera
+
+    def render(self, data: Any, out: np.ndarray | None = None) -> np.ndarray:
+        """The frame of `data`'s current state, (height, width, 3) uint8, top row first."""
+        self._renderer.update_scene(data, camera=self._camera)
+        return self._renderer.render(out=out)
+
+    def render_segmentation(self, data: Any) -> np.ndarray:
+        """(height, width) geom id per pixel (-1 for background), from the same camera."""
+        self._renderer.enable_segmentation_rendering()
+        try:
+            self._renderer.update_scene(data, camera=self._camera)
+            segmentation = self._renderer.render()
+        finally:
+            self._renderer.disable_segmentation_rendering()
+        import mujoco
+
+        geom_ids = segmentation[..., 0].copy()
+        geom_ids[segmentation[..., 1] != mujoco.mjtObj.mjOBJ_GEOM] = -1
+        return geom_ids
+
+    def close(self) -> None:
+        # Freed explicitly: left to the garbage collector at interpreter exit, the EGL context
+        # is released after EGL itself and prints errors.
+        self._renderer.close()
+
+    def __enter__(self) -> FrameRenderer:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+    @staticmethod
+    def _make_camera(model: Any, suite: str, camera: str | None) -> Any:
+        import mujoco
+
+        choice: str | CameraPose | None = default_camera(suite) if camera is None else camera
+        if isinstance(choice, str) and choice != FREE_CAMERA:
+            camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, choice)
+            if camera_id < 0:
+                names = [model.camera(i).name for i in range(model.ncam)]
+                raise ValueError(
+                    f"no camera {choice!r} in the model; cameras: {names}, or {FREE_CAMERA!r}"
+                )
+            return camera_id
+        free = mujoco.MjvCamera()
+        mujoco.mjv_defaultFreeCamera(model, free)
+        if isinstance(choice, CameraPose):
+            free.lookat[:] = choice.lookat
+            free.distance = choice.distance
+            free.azimuth = choice.azimuth
+            free.elevation = choice.elevation
+        elif choice is None and _root_moves(model):
+            # Locomotion bodies leave a fixed view; track the root's centre of mass instead.
+            free.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            free.trackbodyid = 1
+        return free
+
+
+def _root_moves(model: Any) -> bool:
+    """Whether body 1 (the first body under the world) has joints, i.e. can leave the view."""
+    return model.nbody > 1 and int(model.body_jntnum[1]) > 0
+
+
+def camera_key(camera: str | None) -> str:
+    """The part of a frames directory's name that says which camera drew it."""
+    if camera is None:
+        return "default"
+    if not camera or not all(c.isalnum() or c in "-_" for c in camera):
+        raise ValueError(f"camera names are letters, digits, '-' and '_'; got {camera!r}")
+    return camera
