@@ -151,31 +151,14 @@ def causal_weights(
     if bad_rows:
         return fallback(f"{bad_rows} of {n_samples} transitions contain NaN or inf")
     if method == "ace":
-        return _ace_causal_weights(data, layout, reward_as_sink, start)
-    constant = np.flatnonzero(constant_columns(data)) if n_samples else np.arange(0)
-    dropped = tuple(int(c) for c in constant)
-    if layout.reward_column in dropped:
-        return fallback("the reward is constant over the sample", dropped)
-    actions = range(layout.action_columns.start, layout.action_columns.stop)
-    if all(a in dropped for a in actions):
-        return fallback("every action column is constant over the sample", dropped)
-
-    kept = [c for c in range(layout.n_columns) if c not in dropped]
-    while True:
-        if n_samples <= len(kept) + 1:
-            return fallback(
-                f"{n_samples} transitions are too few for {len(kept)} varying columns", dropped
-            )
-        try:
-            row, order = _reward_row(data[:, kept], method, reward_as_sink)
-            break
-        except DegenerateDataError as error:
-            # An observation that is an exact linear function of others carries nothing new.
-            collinear = [kept[c] for c in error.columns]
-            if not collinear or any(c >= layout.n_observations for c in collinear):
-                return fallback(f"causal discovery failed: {error}", dropped)
-            dropped = tuple(sorted((*dropped, *collinear)))
-            kept = [c for c in kept if c not in collinear]
+        # The ACE code's computation as it is: lingam on every raw column, constant ones included.
+        kept, dropped = list(range(layout.n_columns)), ()
+        row, order = _reward_row(data, "lingam", reward_as_sink)
+    else:
+        outcome = _fit_varying_columns(data, layout, method, reward_as_sink)
+        if isinstance(outcome[0], str):
+            return fallback(*outcome)
+        row, order, kept, dropped = outcome
     if not np.isfinite(row).all():
         return fallback("causal discovery returned a non-finite reward row", dropped)
 
@@ -195,6 +178,36 @@ def causal_weights(
         causal_order=causal_order,
         reward_position=None if causal_order is None else causal_order.index(layout.reward_column),
     )
+
+
+def _fit_varying_columns(
+    data: np.ndarray, layout: ColumnLayout, method: str, reward_as_sink: bool
+) -> tuple[np.ndarray, list[int] | None, list[int], tuple[int, ...]] | tuple[str, tuple[int, ...]]:
+    """The reward row fitted on the varying columns: (row, order, kept, dropped), or
+    (reason, dropped) when no fit is possible."""
+    n_samples = data.shape[0]
+    constant = np.flatnonzero(constant_columns(data)) if n_samples else np.arange(0)
+    dropped = tuple(int(c) for c in constant)
+    if layout.reward_column in dropped:
+        return "the reward is constant over the sample", dropped
+    actions = range(layout.action_columns.start, layout.action_columns.stop)
+    if all(a in dropped for a in actions):
+        return "every action column is constant over the sample", dropped
+
+    kept = [c for c in range(layout.n_columns) if c not in dropped]
+    while True:
+        if n_samples <= len(kept) + 1:
+            return f"{n_samples} transitions are too few for {len(kept)} varying columns", dropped
+        try:
+            row, order = _reward_row(data[:, kept], method, reward_as_sink)
+            return row, order, kept, dropped
+        except DegenerateDataError as error:
+            # An observation that is an exact linear function of others carries nothing new.
+            collinear = [kept[c] for c in error.columns]
+            if not collinear or any(c >= layout.n_observations for c in collinear):
+                return f"causal discovery failed: {error}", dropped
+            dropped = tuple(sorted((*dropped, *collinear)))
+            kept = [c for c in kept if c not in collinear]
 
 
 def _reward_row(
@@ -218,26 +231,3 @@ def _reward_row(
         return adaptive_lasso_adjacency(data, order, [reward])[reward], None
     model = DirectLiNGAM(rows=[reward]).fit(data)
     return model.adjacency_matrix_[reward], list(model.causal_order_)
-
-
-def _ace_causal_weights(
-    data: np.ndarray, layout: ColumnLayout, reward_as_sink: bool, start: float
-) -> CausalWeights:
-    row, order = _reward_row(data, "lingam", reward_as_sink)
-    reason = None
-    if not np.isfinite(row).all():
-        reason = "lingam on the raw columns returned a non-finite reward row"
-        row = np.zeros_like(row)
-    action_coefficients = row[layout.action_columns]
-    return CausalWeights(
-        weights=weights_from_reward_row(action_coefficients),
-        action_coefficients=action_coefficients,
-        observation_coefficients=row[: layout.n_observations],
-        n_samples=data.shape[0],
-        seconds=time.perf_counter() - start,
-        method="ace",
-        reward_as_sink=reward_as_sink,
-        fallback_reason=reason,
-        causal_order=tuple(order),
-        reward_position=order.index(layout.reward_column),
-    )
