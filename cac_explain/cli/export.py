@@ -17,8 +17,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Export part of a run. timeline: csv | json | parquet (long format: step, "
         "dimension, kind, weight, coefficient), pdf | svg | png (the paper figure), rrd, ace-csv. "
         "curves: csv | json | parquet (eval and train scalars), pdf | svg | png, rrd. stages: "
-        "json | csv | parquet | txt. rollout: mp4 | gif (a checkpoint's episode with the weights "
-        "beside it), rrd (on an env_step timeline), png | pdf (a filmstrip, one frame per stage).",
+        "json | csv | parquet | txt, or pdf | svg | png | mp4 | gif (a filmstrip: each stage's "
+        "checkpoint rolled out, its weights beside). rollout: mp4 | gif (a checkpoint's episode "
+        "with the weights beside it), rrd (the run plus the rollout on an env_step timeline).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("run", help="the run directory")
@@ -61,16 +62,11 @@ def run_export(args: argparse.Namespace) -> int:
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
-        if args.what == "rollout":
-            from cac_explain.export.video import export_rollout
-
-            fmt = args.fmt or "mp4"
-            out = None if to_stdout else args.out or default_out(run, args.what, fmt)
-            result = export_rollout(run, fmt, out, step=args.step, size=args.size)
-        else:
-            fmt = args.fmt or DEFAULT_FORMATS[args.what]
-            out = None if to_stdout else args.out or default_out(run, args.what, fmt)
-            result = export(run, args.what, fmt, out, size=args.size, layout=args.layout)
+        fmt = args.fmt or DEFAULT_FORMATS[args.what]
+        out = None if to_stdout else args.out or default_out(run, args.what, fmt)
+        result = export(
+            run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
+        )
     except (ValueError, LookupError, FileNotFoundError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2

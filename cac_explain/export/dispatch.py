@@ -16,6 +16,12 @@ from cac_explain.export.tables import (
     export_stages,
     export_timeline,
 )
+from cac_explain.export.video import (
+    FILMSTRIP_FORMATS,
+    ROLLOUT_FORMATS,
+    export_filmstrip,
+    export_rollout,
+)
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run
@@ -24,7 +30,8 @@ if TYPE_CHECKING:
 FORMATS: dict[str, tuple[str, ...]] = {
     "timeline": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "ace-csv"),
     "curves": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd"),
-    "stages": ("json", *(f for f in STAGE_FORMATS if f != "json")),
+    "stages": ("json", *(f for f in STAGE_FORMATS if f != "json"), *FILMSTRIP_FORMATS),
+    "rollout": ROLLOUT_FORMATS,
 }
 WHATS = tuple(FORMATS)
 DEFAULT_FORMATS = {what: formats[0] for what, formats in FORMATS.items()}
@@ -46,9 +53,12 @@ def export(
     *,
     size: str = "single",
     layout: str = "long",
+    step: int | None = None,
 ) -> bytes | Path:
-    """Export ``what`` (timeline, curves, stages) of ``run`` as ``fmt`` (see ``FORMATS``):
-    the bytes when ``out`` is None, else the path written."""
+    """Export ``what`` (timeline, curves, stages, rollout) of ``run`` as ``fmt`` (see
+    ``FORMATS``): the bytes when ``out`` is None, else the path written. ``step`` picks the
+    checkpoint of a rollout (the nearest; default the last). Stages as a figure or a video are
+    the filmstrip (``export_filmstrip``), which renders one rollout per stage."""
     from cac_explain.export.ace import export_ace_csv
 
     if what not in FORMATS:
@@ -57,6 +67,10 @@ def export(
     if fmt not in FORMATS[what]:
         raise ValueError(f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
     run = as_run(run)
+    if what == "rollout":
+        return export_rollout(run, fmt, out, step=step, size=size)
+    if what == "stages" and fmt in FILMSTRIP_FORMATS:
+        return export_filmstrip(run, fmt, out, size=size)
     if fmt in FIGURE_FORMATS:
         return export_figure(run, fmt, out, size, what=what)
     if fmt == "rrd":
