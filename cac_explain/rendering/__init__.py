@@ -33,6 +33,7 @@ from cac_explain.rendering.offscreen import (  # noqa: E402
     FrameRenderer,
 )
 from cac_explain.rendering.rollout import Rollout, record_rollout  # noqa: E402
+from cac_explain.rendering.scene import SceneServer  # noqa: E402
 from cac_explain.rendering.worker import RenderWorker  # noqa: E402
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "RenderingError",
     "Rollout",
     "RolloutCache",
+    "SceneServer",
     "UnknownJobError",
     "UnsafePathError",
     "record_rollout",
