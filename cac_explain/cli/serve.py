@@ -100,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
     if not _is_loopback(args.host):
         print(f"warning: listening on {args.host}: others on the network can see these runs")
     # Open event streams would hold shutdown forever; after a second uvicorn cancels them.
-    config = uvicorn.Config(create_app(sources), log_level="warning", timeout_graceful_shutdown=1)
+    config = uvicorn.Config(
+        create_app(sources, host=args.host), log_level="warning", timeout_graceful_shutdown=1
+    )
     Server(config).run(sockets=[sock])
     return 0

@@ -13,7 +13,8 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
-from cac_explain.server.routers import checkpoints, events, metrics, runs, timeline
+from cac_explain.server.routers import checkpoints, events, metrics, runs, scene, timeline
+from cac_explain.server.scenes import SceneService
 from cac_explain.server.state import RunRegistry
 
 # web/ sits beside the package in the repository (the project runs from an editable install).
@@ -27,19 +28,26 @@ def plotly_js_path() -> Path:
     return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
 
 
-def create_app(run_paths: Sequence[str | Path], *, poll_interval: float = 0.5) -> FastAPI:
-    """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan)."""
+def create_app(
+    run_paths: Sequence[str | Path], *, poll_interval: float = 0.5, host: str = "127.0.0.1"
+) -> FastAPI:
+    """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
+
+    ``host`` is where the embedded Viser scene listens: the dashboard's own address.
+    """
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Opening runs reads their files: off the event loop, before the first request.
         registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
         app.state.registry = registry
+        app.state.scenes = SceneService(viser_host=host)
         registry.start()
         try:
             yield
         finally:
             await registry.stop()
+            await asyncio.to_thread(app.state.scenes.close)
 
     app = FastAPI(
         title="cac-explain dashboard",
@@ -50,7 +58,7 @@ def create_app(run_paths: Sequence[str | Path], *, poll_interval: float = 0.5) -
     # ETags of cached responses include this, so a restarted server never answers 304 for a
     # version number that meant other data before.
     app.state.boot_id = secrets.token_hex(4)
-    for router in (runs.router, timeline.router, metrics.router, checkpoints.router):
+    for router in (runs.router, timeline.router, metrics.router, checkpoints.router, scene.router):
         app.include_router(router)
     app.include_router(events.router)
 

@@ -13,6 +13,8 @@ from cac_explain.server.state import RunEntry, RunRegistry, Snapshot
 # Run ids are names the server made up (see RunRegistry._new_id), never paths: the pattern keeps
 # anything with a slash or a leading dot out before a lookup is even tried.
 RUN_ID_PATTERN = r"^[A-Za-z0-9_-][A-Za-z0-9._-]{0,199}$"
+# Steps beyond this cannot be exact in the page's JavaScript numbers (nor fit numpy's int64).
+MAX_STEP = 2**53
 
 
 def get_registry(request: Request) -> RunRegistry:

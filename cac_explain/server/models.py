@@ -116,3 +116,41 @@ class RunEvent(BaseModel):
         description="'run': a run grew (summary attached); 'runs': the list of runs changed"
     )
     run: RunSummary | None = None
+
+
+class RenderJob(BaseModel):
+    id: str
+    state: Literal["queued", "running", "done", "failed"]
+    progress: float = Field(description="0..1")
+    error: str | None
+
+
+class SceneStatus(BaseModel):
+    available: bool = Field(description="whether this server can record and render at all")
+    reason: str | None = Field(description="why not, when it cannot")
+    checkpoint_step: int
+    recorded: bool = False
+    rendered: bool = Field(False, description="frames are cached and can be fetched")
+    n_frames: int | None = None
+    width: int | None = None
+    height: int | None = None
+    episode_return: float | None = None
+    succeeded: bool | None = None
+    job: RenderJob | None = Field(None, description="the background job, while not rendered")
+
+
+class RolloutData(BaseModel):
+    """Per-step series of one recorded rollout, aligned with its frames."""
+
+    checkpoint_step: int
+    n_frames: int
+    actions: dict[str, list[float]] = Field(description="action name -> value per frame")
+    rewards: list[float]
+    reward_components: dict[str, list[float]]
+    success: list[bool] | None
+
+
+class ViserScene(BaseModel):
+    port: int = Field(description="the Viser server's port, on the dashboard's host name")
+    checkpoint_step: int
+    frame: int

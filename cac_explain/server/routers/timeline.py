@@ -8,7 +8,7 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
 
-from cac_explain.server.deps import Entry, cached_json
+from cac_explain.server.deps import MAX_STEP, Entry, cached_json
 from cac_explain.server.models import (
     DimensionWeight,
     ErrorMessage,
@@ -116,7 +116,7 @@ def interval_view(entry: RunEntry, snapshot: Snapshot, index: int, top: int) -> 
 def get_interval(
     request: Request,
     entry: Entry,
-    step: Annotated[int, Path(ge=0, description="the env step of a timeline interval")],
+    step: Annotated[int, Path(ge=0, le=MAX_STEP, description="a timeline interval's env step")],
     top: Annotated[int, Query(ge=1, le=100, description="observation coefficients to list")] = 8,
 ) -> Response:
     snapshot = entry.snapshot

@@ -1,0 +1,90 @@
+"""The scene panel's link to ``cac_explain.rendering``: rollout caches and one render worker.
+
+Loaded on first use: importing MuJoCo and picking a GL backend costs time at start, and a server
+whose runs have no checkpoints never needs them. Without the rendering package (or its GL
+libraries) the panel says why instead of failing.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cac_explain.rendering import RolloutCache
+    from cac_explain.rendering.scene import SceneServer
+    from cac_explain.rendering.worker import RenderWorker
+
+
+class RenderingUnavailable(Exception):
+    """The rendering package cannot be used here; the message says why."""
+
+
+class SceneService:
+    """Rollout caches per run, one render worker, and the Viser scene (all made on first use)."""
+
+    def __init__(self, viser_host: str = "127.0.0.1") -> None:
+        self.viser_host = viser_host
+        self._lock = threading.Lock()
+        self._caches: dict[Path, tuple[RolloutCache, threading.Lock]] = {}
+        self._worker: RenderWorker | None = None
+        self._viser: SceneServer | None = None
+        self._viser_lock = threading.Lock()
+        self._unavailable: str | None = None
+
+    def _load(self) -> None:
+        if self._unavailable is not None:
+            raise RenderingUnavailable(self._unavailable)
+        try:
+            import cac_explain.rendering  # noqa: F401  (picks the off-screen GL backend)
+            from cac_explain.rendering.worker import RenderWorker
+        except ImportError as error:  # OSError too: a GL library that will not load
+            self._unavailable = f"scene rendering is not available here: {error}"
+            raise RenderingUnavailable(self._unavailable) from error
+        if self._worker is None:
+            self._worker = RenderWorker()
+
+    def worker(self) -> RenderWorker:
+        with self._lock:
+            self._load()
+            assert self._worker is not None
+            return self._worker
+
+    @contextmanager
+    def cache(self, run_path: Path) -> Iterator[RolloutCache]:
+        """The run's rollout cache, one caller at a time (it refreshes its own Run reader)."""
+        with self._lock:
+            self._load()
+            if run_path not in self._caches:
+                from cac_explain.rendering import RolloutCache
+
+                self._caches[run_path] = (RolloutCache(run_path), threading.Lock())
+            cache, lock = self._caches[run_path]
+        with lock:
+            yield cache
+
+    def show_in_viser(self, run_path: Path, step: int, frame: int) -> tuple[int, int]:
+        """Pose the shared Viser scene as frame ``frame`` of checkpoint ``step``'s rollout;
+        returns (viser port, frame shown). One scene for every page: the newest call wins."""
+        with self._lock:
+            self._load()
+        with self._viser_lock:
+            if self._viser is None:
+                from cac_explain.rendering.scene import SceneServer
+
+                self._viser = SceneServer(self.viser_host, port=0)
+            shown = self._viser.shown
+            if shown is None or (shown["run"], shown["step"]) != (str(run_path), step):
+                self._viser.show(run_path, step, frame=frame)
+            else:
+                self._viser.set_frame(frame)
+            return self._viser.port, int(self._viser.frame or 0)
+
+    def close(self) -> None:
+        if self._worker is not None:
+            self._worker.close(timeout=2.0)
+        if self._viser is not None:
+            self._viser.close()

@@ -1,0 +1,132 @@
+"""The dashboard API over a real short run, through a real `cac-explain serve` process."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from cac_explain import open_run
+
+RUN_ID = "reach-cac"
+
+
+def test_runs_lists_the_run_with_its_progress(server, trained_run):
+    reply = server.get("/api/runs")
+    assert reply.status == 200
+    (summary,) = reply.json()
+    run = open_run(trained_run)
+    assert summary["id"] == RUN_ID and summary["task_id"] == "metaworld/reach-v3"
+    assert summary["action_names"] == run.action_names
+    assert (summary["intervals"], summary["evaluations"], summary["checkpoints"]) == (4, 2, 2)
+    assert summary["last_step"] == 400 and summary["total_steps"] == 400
+    assert summary["error"] is None
+
+
+def test_run_detail_names_dimensions_and_progress_signals(server, trained_run):
+    detail = server.get(f"/api/runs/{RUN_ID}").json()
+    run = open_run(trained_run)
+    assert detail["observation_names"] == run.observation_names
+    assert detail["config"]["causal_interval"] == 100
+    assert "grasp_success" in detail["reward_component_names"]
+    assert detail["warnings"] == []
+
+
+def test_timeline_has_one_series_per_action_matching_the_reader(server, trained_run):
+    timeline = server.get(f"/api/runs/{RUN_ID}/timeline").json()
+    frame = open_run(trained_run).timeline
+    assert timeline["steps"] == [100, 200, 300, 400]
+    assert list(timeline["weights"]) == timeline["action_names"]
+    for name, values in timeline["weights"].items():
+        assert values == pytest.approx(frame[f"weights[{name}]"].tolist())
+
+
+def test_metrics_are_column_oriented_evaluations(server, trained_run):
+    metrics = server.get(f"/api/runs/{RUN_ID}/metrics").json()
+    frame = open_run(trained_run).metrics
+    assert metrics["steps"] == [200, 400]
+    assert metrics["mean_return"] == pytest.approx(frame["mean_return"].tolist())
+    assert all(0 <= value <= 1 for value in metrics["success_rate"])
+    assert metrics["reward_components"]["grasp_success"] == pytest.approx(
+        frame["reward_components[grasp_success]"].tolist()
+    )
+
+
+def test_checkpoints_and_stages(server):
+    assert server.get(f"/api/runs/{RUN_ID}/checkpoints").json() == [{"step": 200}, {"step": 400}]
+    stages = server.get(f"/api/runs/{RUN_ID}/stages").json()
+    assert stages["source"] in ("detected", "none")
+    if stages["source"] == "detected":
+        assert stages["stages"][-1]["end_step"] == 400 and stages["stages"][0]["sentence"]
+
+
+def test_interval_view_is_everything_a_slider_position_shows(server, trained_run):
+    view = server.get(f"/api/runs/{RUN_ID}/intervals/300?top=5").json()
+    run = open_run(trained_run)
+    row = run.timeline.set_index("step").loc[300]
+    assert view["step"] == 300 and view["index"] == 2
+    assert [w["name"] for w in view["weights"]] == run.action_names
+    assert [w["weight"] for w in view["weights"]] == pytest.approx(
+        [row[f"weights[{name}]"] for name in run.action_names]
+    )
+    magnitudes = [abs(o["coefficient"]) for o in view["top_observations"]]
+    assert len(magnitudes) <= 5 and magnitudes == sorted(magnitudes, reverse=True)
+    largest = max(
+        (abs(row[f"observation_coefficients[{name}]"]), name)
+        for name in run.observation_names
+        if not math.isnan(row[f"observation_coefficients[{name}]"])
+    )
+    assert view["top_observations"][0]["name"] == largest[1]
+    assert view["evaluation"]["step"] == 200  # the latest at or before 300
+    assert view["checkpoint_step"] == 200  # 300 is as near 200 as 400: the earlier wins
+
+
+def test_cached_responses_carry_an_etag_and_answer_304(server):
+    first = server.get(f"/api/runs/{RUN_ID}/timeline")
+    etag = first.headers["etag"]
+    again = server.get(f"/api/runs/{RUN_ID}/timeline", headers={"If-None-Match": etag})
+    assert again.status == 304 and again.body == b""
+
+
+@pytest.mark.parametrize(
+    ("path", "status", "words"),
+    [
+        ("/api/runs/nope", 404, "no run 'nope'"),
+        ("/api/runs/nope/timeline", 404, "no run 'nope'"),
+        (f"/api/runs/{RUN_ID}/intervals/150", 404, "the nearest is 100"),
+        (f"/api/runs/{RUN_ID}/intervals/99999999", 404, "no causal interval"),
+        (f"/api/runs/{RUN_ID}/intervals/-5", 422, "greater than or equal"),
+        (f"/api/runs/{RUN_ID}/intervals/abc", 422, "integer"),
+        (f"/api/runs/{RUN_ID}/intervals/100?top=0", 422, "greater than or equal"),
+        (f"/api/runs/{RUN_ID}/intervals/100?top=1000", 422, "less than or equal"),
+        ("/api/runs/..%2F..%2Fetc/timeline", 404, ""),
+        ("/api/runs/.hidden/timeline", 422, "pattern"),
+        ("/static/../run.json", 404, ""),
+        ("/static/..%2F..%2Fpyproject.toml", 404, ""),
+    ],
+)
+def test_bad_requests_get_a_4xx_with_a_message(server, path, status, words):
+    reply = server.get(path)
+    assert reply.status == status, reply.body
+    assert words in reply.body.decode()
+
+
+def test_no_endpoint_answers_5xx_for_odd_input(server):
+    odd = ["0", "1", "100", "4000000000000000000000", "1e3", "%00", "null", "-0"]
+    for run_id in (RUN_ID, "x", "a" * 300):
+        for suffix in ("", "/timeline", "/metrics", "/checkpoints", "/stages"):
+            assert server.get(f"/api/runs/{run_id}{suffix}").status < 500
+        for step in odd:
+            assert server.get(f"/api/runs/{run_id}/intervals/{step}").status < 500
+
+
+def test_page_docs_and_plotly_are_served_locally(server):
+    page = server.get("/")
+    assert page.status == 200 and b'src="/vendor/plotly.min.js"' in page.body
+    assert b"cdn" not in page.body.lower()
+    plotly = server.get("/vendor/plotly.min.js")
+    assert plotly.status == 200 and len(plotly.body) > 1_000_000
+    assert server.get("/static/app.js").status == 200
+    assert server.get("/docs").status == 200
+    paths = server.get("/openapi.json").json()["paths"]
+    assert "/api/runs/{run_id}/intervals/{step}" in paths and "/api/events" in paths

@@ -1,0 +1,85 @@
+"""The page in headless Debian Chromium (Playwright): traces, slider, panels, a screenshot."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    # This machine's network is closed: without these Chromium retries connections at start.
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+SCREENSHOT = Path(tempfile.gettempdir()) / "cac-explain-dashboard.png"
+
+pytestmark = pytest.mark.skipif(
+    not CHROMIUM.exists(), reason="Debian's chromium is not installed (apt-get install chromium)"
+)
+
+
+@pytest.fixture()
+def page(tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    with sync_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch_persistent_context(
+            str(tmp_path / "profile"),
+            executable_path=str(CHROMIUM),
+            args=CHROMIUM_ARGS,
+            headless=True,
+            viewport={"width": 1400, "height": 1250},
+        )
+        try:
+            yield browser.new_page()
+        finally:
+            browser.close()
+
+
+def _weights(page) -> list[float]:
+    return page.evaluate("() => document.getElementById('weights-plot').data[0].y.map(Number)")
+
+
+def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, trained_run):
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+
+    names = page.evaluate(
+        "() => document.getElementById('timeline-plot').data"
+        ".filter(t => t.legendgroup === 'weights').map(t => t.name)"
+    )
+    from cac_explain import open_run
+
+    assert names == open_run(trained_run).action_names
+    assert page.locator("#position").inner_text().startswith("step 400")
+
+    last = _weights(page)
+    page.locator("#slider").focus()
+    page.keyboard.press("Home")
+    page.wait_for_function(
+        "() => document.getElementById('position').innerText.startsWith('step 100')"
+    )
+    first = _weights(page)
+    assert first != last
+    cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1).x0")
+    assert cursor == 100
+    assert page.locator("#observations-plot .bars path").count() > 0
+
+    page.keyboard.press("ArrowRight")
+    page.wait_for_function(
+        "() => document.getElementById('position').innerText.startsWith('step 200')"
+    )
+    page.wait_for_function(
+        "() => !document.getElementById('scene-body').innerText.includes('Loading')"
+    )
+    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    assert not errors, errors

@@ -1,0 +1,303 @@
+// The dashboard: one slider position (a causal interval) drives every panel.
+
+import { getJSON, runPath } from "./api.js";
+import { drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick } from "./charts.js";
+import { formatNumber, formatStep } from "./format.js";
+import { Scene } from "./scene.js";
+
+const PLAY_INTERVAL_MS = 600;
+
+const $ = (id) => document.getElementById(id);
+const elements = {
+  picker: $("run-picker"), meta: $("run-meta"), live: $("live"),
+  timeline: $("timeline-plot"), showSignals: $("show-signals"),
+  slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
+  position: $("position"), sentence: $("stage-sentence"),
+  weights: $("weights-plot"), observations: $("observations-plot"), facts: $("interval-facts"),
+};
+
+const state = {
+  runs: [],
+  runId: null,
+  version: -1,
+  detail: null,
+  timeline: { steps: [], action_names: [], weights: {} },
+  metrics: { steps: [], mean_return: [], success_rate: [], reward_components: {} },
+  stages: [],
+  weightRange: [0, 2],
+  index: 0,
+  playTimer: null,
+  views: new Map(), // `${runId}/${version}/${step}` -> interval view
+  request: 0, // newer slider moves win over slower earlier responses
+  clickBound: false,
+};
+
+const scene = new Scene($("scene-card"));
+
+function steps() {
+  return state.timeline.steps;
+}
+
+function atLastPosition() {
+  return state.index >= steps().length - 1;
+}
+
+function weightRange(timeline) {
+  const values = Object.values(timeline.weights).flat().filter(Number.isFinite);
+  if (!values.length) return [0, 2];
+  const top = Math.max(1.2, ...values) * 1.12;
+  return [Math.min(0, ...values), top];
+}
+
+function renderMeta() {
+  const run = state.runs.find((r) => r.id === state.runId);
+  if (!run) return;
+  const progress = run.total_steps ? ` / ${formatStep(run.total_steps)}` : "";
+  elements.meta.innerHTML = "";
+  const parts = [
+    ["task", run.task_id], ["algo", run.algo.toUpperCase()], ["seed", run.seed],
+    ["steps", `${formatStep(run.last_step ?? 0)}${progress}`],
+    ["intervals", run.intervals], ["checkpoints", run.checkpoints],
+  ];
+  for (const [label, value] of parts) {
+    const span = document.createElement("span");
+    span.append(`${label} `);
+    const bold = document.createElement("b");
+    bold.textContent = String(value);
+    span.append(bold, "   ");
+    elements.meta.append(span);
+  }
+  if (run.error) elements.meta.append(` · ${run.error}`);
+}
+
+function renderPicker() {
+  const picker = elements.picker;
+  picker.innerHTML = "";
+  for (const run of state.runs) {
+    const option = document.createElement("option");
+    option.value = run.id;
+    option.textContent = `${run.name} — ${run.task_id} (${run.algo})`;
+    picker.append(option);
+  }
+  picker.value = state.runId ?? "";
+  picker.disabled = state.runs.length < 2;
+}
+
+async function loadRuns() {
+  state.runs = await getJSON("/api/runs");
+  renderPicker();
+  renderMeta();
+}
+
+async function loadRunData() {
+  const base = runPath(state.runId);
+  const [timeline, metrics, stages] = await Promise.all([
+    getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), getJSON(`${base}/stages`),
+  ]);
+  state.timeline = timeline;
+  state.metrics = metrics;
+  state.stages = stages.stages;
+  state.weightRange = weightRange(timeline);
+  elements.slider.max = String(Math.max(0, timeline.steps.length - 1));
+  elements.prevStage.disabled = elements.nextStage.disabled = state.stages.length < 2;
+  const cursor = timeline.steps[state.index] ?? 0;
+  await drawTimeline(elements.timeline, timeline, metrics, state.stages, cursor, elements.showSignals.checked);
+  if (!state.clickBound) {
+    // plotly adds .on() to the element with its first plot.
+    onTimelineClick(elements.timeline, (step) => {
+      const index = steps().indexOf(step);
+      if (index >= 0) showPosition(index);
+    });
+    state.clickBound = true;
+  }
+}
+
+async function selectRun(runId, step = null) {
+  stopPlaying();
+  state.runId = runId;
+  const run = state.runs.find((r) => r.id === runId);
+  state.version = run ? run.version : -1;
+  state.detail = await getJSON(runPath(runId));
+  await loadRunData();
+  const index = step === null ? -1 : steps().indexOf(step);
+  renderPicker();
+  renderMeta();
+  scene.selectRun(runId);
+  await showPosition(index >= 0 ? index : steps().length - 1);
+}
+
+async function intervalView(step) {
+  const key = `${state.runId}/${state.version}/${step}`;
+  if (!state.views.has(key)) {
+    state.views.set(key, getJSON(`${runPath(state.runId)}/intervals/${step}?top=8`));
+  }
+  try {
+    return await state.views.get(key);
+  } catch (error) {
+    state.views.delete(key);
+    throw error;
+  }
+}
+
+function stageOf(step) {
+  const index = state.stages.findIndex((s) => s.start_step <= step && step <= s.end_step);
+  return index < 0 ? null : { index, stage: state.stages[index] };
+}
+
+function renderPosition(view) {
+  const total = steps().length;
+  const checkpoint = view.checkpoint_step === null ? "none yet" : formatStep(view.checkpoint_step);
+  elements.position.textContent =
+    `step ${formatStep(view.step)} · interval ${view.index + 1} / ${total} · checkpoint ${checkpoint}`;
+  const found = stageOf(view.step);
+  elements.sentence.textContent = found
+    ? `Stage ${found.index + 1} of ${state.stages.length}: ${found.stage.sentence}`
+    : "";
+  const evaluation = view.evaluation
+    ? `last evaluation (step ${formatStep(view.evaluation.step)}): return ${formatNumber(view.evaluation.mean_return, 4)}` +
+      (view.evaluation.success_rate === null ? "" : `, success ${formatNumber(view.evaluation.success_rate, 2)}`)
+    : "no evaluation yet";
+  const fallback = view.fallback_reason ? ` · uniform weights: ${view.fallback_reason}` : "";
+  elements.facts.textContent =
+    `${evaluation} · causal step on ${view.n_samples ?? "?"} samples (${view.method ?? "?"})${fallback}`;
+}
+
+async function showPosition(index) {
+  const allSteps = steps();
+  if (!allSteps.length) {
+    elements.position.textContent = "no causal intervals yet: the run has just started";
+    return;
+  }
+  state.index = Math.min(Math.max(index, 0), allSteps.length - 1);
+  elements.slider.value = String(state.index);
+  const step = allSteps[state.index];
+  const request = ++state.request;
+  history.replaceState(null, "", `#run=${encodeURIComponent(state.runId)}&step=${step}`);
+  moveCursor(elements.timeline, state.stages, step);
+  const view = await intervalView(step);
+  if (request !== state.request) return;
+  renderPosition(view);
+  drawWeights(elements.weights, view, state.weightRange);
+  drawObservations(elements.observations, view);
+  scene.show(view.checkpoint_step);
+  // The next position is likely next: ask for it now so a step of the slider shows at once.
+  const next = allSteps[state.index + 1];
+  if (next !== undefined) intervalView(next).catch(() => {});
+}
+
+function stopPlaying() {
+  if (state.playTimer !== null) clearInterval(state.playTimer);
+  state.playTimer = null;
+  elements.play.textContent = "▶";
+  elements.play.setAttribute("aria-label", "play");
+}
+
+function togglePlay() {
+  if (state.playTimer !== null) {
+    stopPlaying();
+    return;
+  }
+  if (atLastPosition()) showPosition(0);
+  elements.play.textContent = "⏸";
+  elements.play.setAttribute("aria-label", "pause");
+  state.playTimer = setInterval(() => {
+    if (atLastPosition()) stopPlaying();
+    else showPosition(state.index + 1);
+  }, PLAY_INTERVAL_MS);
+}
+
+function jumpStage(direction) {
+  if (!state.stages.length) return;
+  const step = steps()[state.index];
+  const current = stageOf(step)?.index ?? 0;
+  const target = state.stages[Math.min(Math.max(current + direction, 0), state.stages.length - 1)];
+  // A stage's start_step is where its data begins (the previous stage's last interval), so its
+  // first interval is the first step after it.
+  const index = steps().findIndex((s) => s > target.start_step);
+  if (index >= 0) showPosition(index);
+}
+
+function onKey(event) {
+  const target = event.target;
+  const typing = target instanceof HTMLSelectElement || (target instanceof HTMLInputElement && target !== elements.slider && target.type !== "checkbox");
+  if (typing) return;
+  const moves = { ArrowLeft: -1, ArrowRight: 1, ArrowDown: -1, ArrowUp: 1 };
+  if (event.key in moves) {
+    event.preventDefault();
+    stopPlaying();
+    showPosition(state.index + moves[event.key]);
+  } else if (event.key === "Home" || event.key === "End") {
+    event.preventDefault();
+    showPosition(event.key === "Home" ? 0 : steps().length - 1);
+  } else if (event.key === "PageUp" || event.key === "PageDown") {
+    event.preventDefault();
+    jumpStage(event.key === "PageUp" ? -1 : 1);
+  } else if (event.key === " ") {
+    event.preventDefault();
+    togglePlay();
+  }
+}
+
+async function onRunGrew(summary) {
+  const known = state.runs.findIndex((r) => r.id === summary.id);
+  if (known >= 0) state.runs[known] = summary;
+  if (summary.id !== state.runId) return;
+  renderMeta();
+  if (summary.version === state.version) return;
+  const follow = atLastPosition();
+  const step = steps()[state.index];
+  state.version = summary.version;
+  await loadRunData();
+  const index = follow ? steps().length - 1 : Math.max(steps().indexOf(step), 0);
+  elements.live.hidden = false;
+  scene.runGrew();
+  await showPosition(index);
+}
+
+function listen() {
+  const events = new EventSource("/api/events");
+  events.addEventListener("run", (message) => onRunGrew(JSON.parse(message.data).run));
+  events.addEventListener("runs", async () => {
+    // Runs joined, or the stream (re)connected and may have missed growth: catch up.
+    await loadRuns();
+    const current = state.runs.find((r) => r.id === state.runId);
+    if (current && current.version !== state.version) await onRunGrew(current);
+  });
+}
+
+function hashParams() {
+  const params = new URLSearchParams(location.hash.slice(1));
+  const step = params.get("step");
+  return { run: params.get("run"), step: step === null ? null : Number(step) };
+}
+
+async function main() {
+  elements.slider.addEventListener("input", () => {
+    stopPlaying();
+    showPosition(Number(elements.slider.value));
+  });
+  document.addEventListener("keydown", onKey);
+  elements.play.addEventListener("click", togglePlay);
+  elements.prevStage.addEventListener("click", () => jumpStage(-1));
+  elements.nextStage.addEventListener("click", () => jumpStage(1));
+  elements.picker.addEventListener("change", () => selectRun(elements.picker.value));
+  elements.showSignals.addEventListener("change", () =>
+    drawTimeline(elements.timeline, state.timeline, state.metrics, state.stages,
+      steps()[state.index] ?? 0, elements.showSignals.checked),
+  );
+  await loadRuns();
+  if (!state.runs.length) {
+    elements.meta.textContent = "no runs on this server";
+    return;
+  }
+  const wanted = hashParams();
+  const runId = state.runs.some((r) => r.id === wanted.run) ? wanted.run : state.runs[0].id;
+  await selectRun(runId, wanted.step);
+  listen();
+  document.body.dataset.ready = "true";
+}
+
+main().catch((error) => {
+  elements.meta.textContent = `could not load the dashboard: ${error.message}`;
+  console.error(error);
+});

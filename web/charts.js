@@ -1,0 +1,182 @@
+// The plotly panels: the timeline with its cursor and stage bands, and the two bar charts.
+
+import { dimensionColor } from "./format.js";
+
+const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
+const STAGE_FILLS = ["rgba(47, 111, 222, 0.07)", "rgba(255, 160, 40, 0.08)"];
+const CURSOR_COLOR = "#2f6fde";
+
+export function timelineTraces(timeline, metrics, showSignals) {
+  const traces = timeline.action_names.map((name, i) => ({
+    type: "scatter",
+    mode: timeline.steps.length > 60 ? "lines" : "lines+markers",
+    name,
+    x: timeline.steps,
+    y: timeline.weights[name],
+    line: { color: dimensionColor(i), width: 2 },
+    marker: { size: 5 },
+    legendgroup: "weights",
+    hovertemplate: `${name}: %{y:.3f}<extra>step %{x:,}</extra>`,
+  }));
+  const hasSuccess = metrics.success_rate.some((value) => value !== null);
+  if (hasSuccess) {
+    traces.push({
+      type: "scatter", mode: "lines+markers", name: "success rate", x: metrics.steps,
+      y: metrics.success_rate, yaxis: "y2", legendgroup: "eval",
+      line: { color: "#222", width: 1.5, dash: "dash" }, marker: { size: 6, symbol: "diamond" },
+      hovertemplate: "success rate: %{y:.2f}<extra>step %{x:,}</extra>",
+    });
+  }
+  traces.push({
+    type: "scatter", mode: "lines+markers", name: "return", x: metrics.steps,
+    y: metrics.mean_return, yaxis: "y3", legendgroup: "eval",
+    line: { color: "#999", width: 1.5, dash: "dot" }, marker: { size: 5, symbol: "square" },
+    hovertemplate: "return: %{y:.1f}<extra>step %{x:,}</extra>",
+  });
+  if (showSignals) {
+    Object.entries(metrics.reward_components).forEach(([name, values], i) => {
+      traces.push({
+        type: "scatter", mode: "lines", name: name.replaceAll("_", " "), x: metrics.steps,
+        y: values, yaxis: "y2", legendgroup: "signals",
+        line: { width: 1.2, dash: "dashdot", color: dimensionColor(i + 5) }, opacity: 0.8,
+        hovertemplate: `${name}: %{y:.3f}<extra>step %{x:,}</extra>`,
+      });
+    });
+  }
+  return traces;
+}
+
+function stageShapes(stages) {
+  return stages.flatMap((stage, i) => {
+    const band = {
+      type: "rect", xref: "x", yref: "paper", x0: stage.start_step, x1: stage.end_step,
+      y0: 0, y1: 1, fillcolor: STAGE_FILLS[i % 2], line: { width: 0 }, layer: "below",
+    };
+    const marker = {
+      type: "line", xref: "x", yref: "paper", x0: stage.start_step, x1: stage.start_step,
+      y0: 0, y1: 1, line: { color: "rgba(60, 60, 60, 0.35)", width: 1, dash: "dot" },
+    };
+    return i === 0 ? [band] : [band, marker];
+  });
+}
+
+function stageLabels(stages) {
+  return stages.map((stage, i) => ({
+    x: (stage.start_step + stage.end_step) / 2, xref: "x", y: 1.0, yref: "paper",
+    yanchor: "bottom", text: `stage ${i + 1}`, showarrow: false,
+    font: { size: 11, color: "#6b7385" },
+  }));
+}
+
+export function cursorShape(step) {
+  return {
+    type: "line", xref: "x", yref: "paper", x0: step, x1: step, y0: 0, y1: 1,
+    line: { color: CURSOR_COLOR, width: 2 },
+  };
+}
+
+export function timelineLayout(stages, cursorStep, hasSuccess) {
+  return {
+    font: FONT,
+    margin: { l: 56, r: 120, t: 22, b: 30 },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff",
+    hovermode: "x unified",
+    showlegend: true,
+    legend: { orientation: "h", x: 0, y: -0.2, font: { size: 11 }, traceorder: "normal" },
+    xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
+    yaxis: { title: { text: "causal weight" }, gridcolor: "#eef0f3", zeroline: false },
+    yaxis2: {
+      title: { text: hasSuccess ? "success rate" : "progress" }, overlaying: "y", side: "right",
+      anchor: "x", range: [-0.03, 1.05], dtick: 0.25, showgrid: false, zeroline: false,
+    },
+    yaxis3: {
+      title: { text: "return", font: { color: "#888" } }, overlaying: "y", side: "right",
+      anchor: "free", position: 1.0, showgrid: false, zeroline: false, tickfont: { color: "#888" },
+    },
+    shapes: [...stageShapes(stages), cursorShape(cursorStep)],
+    annotations: stageLabels(stages),
+    uirevision: "timeline",
+  };
+}
+
+export function drawTimeline(element, timeline, metrics, stages, cursorStep, showSignals) {
+  const hasSuccess = metrics.success_rate.some((value) => value !== null);
+  return Plotly.react(
+    element,
+    timelineTraces(timeline, metrics, showSignals),
+    timelineLayout(stages, cursorStep, hasSuccess),
+    PLOT_CONFIG,
+  );
+}
+
+export function moveCursor(element, stages, step) {
+  return Plotly.relayout(element, { shapes: [...stageShapes(stages), cursorShape(step)] });
+}
+
+export function drawWeights(element, view, weightRange) {
+  const names = view.weights.map((w) => w.name);
+  const trace = {
+    type: "bar",
+    x: names,
+    y: view.weights.map((w) => w.weight),
+    marker: { color: names.map((_, i) => dimensionColor(i)) },
+    text: view.weights.map((w) => w.weight.toFixed(3)),
+    textposition: "outside",
+    cliponaxis: false,
+    hovertemplate: "%{x}: %{y:.4f}<extra></extra>",
+  };
+  const layout = {
+    font: FONT,
+    margin: { l: 48, r: 12, t: 16, b: 48 },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff",
+    yaxis: { title: { text: "weight" }, range: weightRange, gridcolor: "#eef0f3", zeroline: false },
+    xaxis: { automargin: true },
+    shapes: [{
+      type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1,
+      line: { color: "#888", width: 1, dash: "dash" },
+    }],
+    annotations: [{
+      xref: "paper", x: 1, y: 1, yanchor: "bottom", xanchor: "right", text: "uniform",
+      showarrow: false, font: { size: 10, color: "#888" },
+    }],
+    bargap: 0.35,
+  };
+  return Plotly.react(element, [trace], layout, PLOT_CONFIG);
+}
+
+export function drawObservations(element, view) {
+  // Largest magnitude on top: plotly draws horizontal bars bottom-up.
+  const rows = [...view.top_observations].reverse();
+  const trace = {
+    type: "bar",
+    orientation: "h",
+    y: rows.map((row) => row.name),
+    x: rows.map((row) => row.coefficient),
+    marker: { color: rows.map((row) => (row.coefficient >= 0 ? "#2f6fde" : "#d6453d")) },
+    hovertemplate: "%{y}: %{x:.4f}<extra></extra>",
+  };
+  const layout = {
+    font: FONT,
+    margin: { l: 150, r: 16, t: 16, b: 36 },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff",
+    xaxis: { title: { text: "coefficient on reward", standoff: 2 }, gridcolor: "#eef0f3", zerolinecolor: "#999" },
+    yaxis: { automargin: true },
+    bargap: 0.3,
+    annotations: rows.length ? [] : [{
+      text: "no observation coefficients recorded", showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5,
+    }],
+  };
+  return Plotly.react(element, [trace], layout, PLOT_CONFIG);
+}
+
+export function onTimelineClick(element, handler) {
+  element.on("plotly_click", (event) => {
+    const point = event.points && event.points[0];
+    if (point) handler(point.x);
+  });
+}
+

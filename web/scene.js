@@ -1,0 +1,257 @@
+// The scene panel: the rollout of the checkpoint nearest the slider, as frames and per-step plot.
+// Rollouts not rendered yet get a background job; the panel shows its progress and polls.
+
+import { ApiError, getJSON, runPath } from "./api.js";
+import { dimensionColor, formatNumber, formatStep } from "./format.js";
+
+const POLL_MS = 500;
+const FRAME_MS = 50;
+
+const PLOT_CONFIG = { displaylogo: false, responsive: true, displayModeBar: false };
+
+export class Scene {
+  constructor(card) {
+    this.body = card.querySelector("#scene-body");
+    this.status = card.querySelector("#scene-status");
+    this.title = card.querySelector("#scene-title");
+    this.runId = null;
+    this.step = undefined;
+    this.frame = 0;
+    this.token = 0; // a newer show() makes older polls and fetches stop
+    this.playTimer = null;
+    this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
+    this.viserPending = null;
+  }
+
+  selectRun(runId) {
+    this.runId = runId;
+    this.step = undefined;
+  }
+
+  // A live run's new checkpoints reach us through show(); a pending job keeps polling itself.
+  runGrew() {}
+
+  message(text) {
+    this.stopFrames();
+    this.body.className = "scene-body empty";
+    this.body.textContent = text;
+  }
+
+  async show(step) {
+    if (step === this.step) return;
+    this.step = step;
+    const token = ++this.token;
+    if (step === null) {
+      this.title.textContent = "";
+      this.status.textContent = "";
+      this.message("No policy checkpoint yet: the scene appears with the first one.");
+      return;
+    }
+    this.title.textContent = `· checkpoint ${formatStep(step)}`;
+    try {
+      await this.follow(token, await getJSON(this.url("")), true);
+    } catch (error) {
+      if (token === this.token) this.message(`Scene unavailable: ${error.message}`);
+    }
+  }
+
+  url(suffix) {
+    return `${runPath(this.runId)}/scenes/${this.step}${suffix}`;
+  }
+
+  async follow(token, status, submitIfMissing) {
+    if (token !== this.token) return;
+    if (!status.available) {
+      this.status.textContent = "";
+      this.message(status.reason);
+      return;
+    }
+    if (status.rendered) {
+      await this.showRollout(token, status);
+      return;
+    }
+    const job = status.job;
+    if (!job || job.state === "failed") {
+      if (job && !submitIfMissing) {
+        this.message(`Rendering failed: ${job.error}`);
+        return;
+      }
+      status = await getJSON(this.url("/render"), { method: "POST" });
+      if (token !== this.token) return;
+    }
+    this.showProgress(status.job);
+    setTimeout(async () => {
+      if (token !== this.token) return;
+      try {
+        await this.follow(token, await getJSON(this.url("")), false);
+      } catch (error) {
+        if (token === this.token) this.message(`Scene unavailable: ${error.message}`);
+      }
+    }, POLL_MS);
+  }
+
+  showProgress(job) {
+    this.stopFrames();
+    this.body.className = "scene-body empty";
+    this.body.innerHTML = "";
+    const label = document.createElement("span");
+    const state = job ? job.state : "queued";
+    label.textContent = `Recording and rendering this checkpoint's rollout (${state}) `;
+    const bar = document.createElement("progress");
+    bar.max = 1;
+    bar.value = job ? job.progress : 0;
+    this.body.append(label, bar);
+    this.status.textContent = `${Math.round((job ? job.progress : 0) * 100)} %`;
+  }
+
+  async showRollout(token, status) {
+    let rollout;
+    try {
+      rollout = await getJSON(this.url("/rollout"));
+    } catch (error) {
+      if (error instanceof ApiError && token === this.token) this.message(error.message);
+      return;
+    }
+    if (token !== this.token) return;
+    this.rollout = rollout;
+    const success = status.succeeded === null ? "" : status.succeeded ? " · success" : " · no success";
+    this.status.textContent =
+      `${status.n_frames} frames · return ${formatNumber(status.episode_return, 4)}${success}`;
+    this.buildPanel();
+    this.setFrame(Math.min(this.frame, rollout.n_frames - 1));
+  }
+
+  buildPanel() {
+    this.stopFrames();
+    this.body.className = "scene-body";
+    this.body.innerHTML = "";
+    const box = document.createElement("div");
+    box.className = "frame-box";
+    this.image = document.createElement("img");
+    this.image.alt = "rendered frame";
+    this.image.id = "scene-frame";
+    const controls = document.createElement("div");
+    controls.className = "frame-controls";
+    this.playButton = document.createElement("button");
+    this.playButton.type = "button";
+    this.playButton.textContent = "▶";
+    this.playButton.title = "play the rollout";
+    this.playButton.addEventListener("click", () => this.toggleFrames());
+    this.frameInput = document.createElement("input");
+    this.frameInput.type = "range";
+    this.frameInput.min = "0";
+    this.frameInput.max = String(this.rollout.n_frames - 1);
+    this.frameInput.setAttribute("aria-label", "frame");
+    this.frameInput.addEventListener("input", () => {
+      this.stopFrames();
+      this.setFrame(Number(this.frameInput.value));
+    });
+    this.frameInput.addEventListener("keydown", (event) => event.stopPropagation());
+    this.frameLabel = document.createElement("span");
+    this.frameLabel.className = "muted";
+    controls.append(this.playButton, this.frameInput, this.frameLabel);
+    box.append(this.image, controls);
+    this.plot = document.createElement("div");
+    this.plot.className = "plot small rollout-plot";
+    this.viser = document.createElement("iframe");
+    this.viser.className = "viser";
+    this.viser.title = "3D scene (Viser)";
+    this.body.append(box, this.plot, this.viser);
+    this.drawPlot();
+  }
+
+  // The Viser scene lives in the server; ask it to pose the frame, then (once) point the iframe.
+  async syncViser(frame) {
+    if (this.viserBusy) {
+      this.viserPending = frame;
+      return;
+    }
+    this.viserBusy = true;
+    const token = this.token;
+    try {
+      const shown = await getJSON(this.url(`/viser/${frame}`), { method: "POST" });
+      const src = `${location.protocol}//${location.hostname}:${shown.port}/`;
+      if (token === this.token && this.viser && this.viser.dataset.src !== src) {
+        this.viser.dataset.src = src;
+        this.viser.src = src;
+      }
+    } catch (error) {
+      if (this.viser) this.viser.replaceWith(Object.assign(document.createElement("p"), {
+        className: "muted", textContent: `3D scene unavailable: ${error.message}`,
+      }));
+      this.viser = null;
+    } finally {
+      this.viserBusy = false;
+    }
+    if (this.viserPending !== null && this.viser) {
+      const next = this.viserPending;
+      this.viserPending = null;
+      this.syncViser(next);
+    }
+  }
+
+  drawPlot() {
+    const frames = [...Array(this.rollout.n_frames).keys()];
+    const traces = Object.entries(this.rollout.actions).map(([name, values], i) => ({
+      type: "scatter", mode: "lines", name, x: frames, y: values,
+      line: { color: dimensionColor(i), width: 1.3 },
+      hovertemplate: `${name}: %{y:.2f}<extra>frame %{x}</extra>`,
+    }));
+    traces.push({
+      type: "scatter", mode: "lines", name: "reward", x: frames, y: this.rollout.rewards,
+      yaxis: "y2", line: { color: "#222", width: 1.6 },
+      hovertemplate: "reward: %{y:.3f}<extra>frame %{x}</extra>",
+    });
+    const layout = {
+      font: { family: "system-ui, DejaVu Sans, sans-serif", size: 11 },
+      margin: { l: 40, r: 48, t: 10, b: 34 },
+      paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
+      legend: { orientation: "h", y: -0.22, font: { size: 10 } },
+      xaxis: { title: { text: "frame", standoff: 2 }, gridcolor: "#eef0f3" },
+      yaxis: { title: { text: "action" }, range: [-1.05, 1.05], gridcolor: "#eef0f3", zeroline: false },
+      yaxis2: { title: { text: "reward" }, overlaying: "y", side: "right", showgrid: false, zeroline: false },
+      shapes: [this.cursor(0)],
+    };
+    Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
+    this.plot.on("plotly_click", (event) => {
+      if (event.points?.length) this.setFrame(event.points[0].x);
+    });
+  }
+
+  cursor(frame) {
+    return {
+      type: "line", xref: "x", yref: "paper", x0: frame, x1: frame, y0: 0, y1: 1,
+      line: { color: "#2f6fde", width: 2 },
+    };
+  }
+
+  setFrame(frame) {
+    if (!this.rollout) return;
+    this.frame = Math.min(Math.max(frame, 0), this.rollout.n_frames - 1);
+    this.image.src = this.url(`/frames/${this.frame}`);
+    this.frameInput.value = String(this.frame);
+    const reward = this.rollout.rewards[this.frame];
+    this.frameLabel.textContent = `frame ${this.frame} · reward ${formatNumber(reward, 3)}`;
+    Plotly.relayout(this.plot, { shapes: [this.cursor(this.frame)] });
+    if (this.viser) this.syncViser(this.frame);
+  }
+
+  toggleFrames() {
+    if (this.playTimer !== null) {
+      this.stopFrames();
+      return;
+    }
+    if (this.frame >= this.rollout.n_frames - 1) this.setFrame(0);
+    this.playButton.textContent = "⏸";
+    this.playTimer = setInterval(() => {
+      if (this.frame >= this.rollout.n_frames - 1) this.stopFrames();
+      else this.setFrame(this.frame + 1);
+    }, FRAME_MS);
+  }
+
+  stopFrames() {
+    if (this.playTimer !== null) clearInterval(this.playTimer);
+    this.playTimer = null;
+    if (this.playButton) this.playButton.textContent = "▶";
+  }
+}
