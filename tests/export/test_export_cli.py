@@ -49,5 +49,8 @@ def test_stages_to_stdout(run_dir, capsysbinary):
 
 def test_errors_exit_2_with_a_message(run_dir, tmp_path, capsys):
     assert main(["export", str(tmp_path / "nowhere")]) == 2
-    assert main(["export", str(run_dir), "--what", "stages", "--format", "pdf"]) == 2
-    assert "stages exports as json" in capsys.readouterr().err
+    assert main(["export", str(run_dir), "--what", "curves", "--format", "txt"]) == 2
+    assert main(["export", str(run_dir), "--what", "rollout"]) == 2
+    errors = capsys.readouterr().err
+    assert "no such run directory" in errors and "curves exports as csv" in errors
+    assert "no policy checkpoint to roll out" in errors
