@@ -8,6 +8,8 @@ can be computed exactly by dynamic programming in well under a second; no search
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 # Normal-consistency factor of the median absolute deviation.
@@ -52,6 +54,7 @@ def find_change_points(
     max_segments: int = 6,
     min_size: int = 2,
     penalty: float | None = None,
+    min_shift: float = 0.0,
 ) -> list[int]:
     """Row indices where a new segment starts (sorted, never 0), for rows of ``values``.
 
@@ -59,7 +62,9 @@ def find_change_points(
     k = 1..max_segments the least-squares optimal split (segments of at least ``min_size`` rows)
     is found exactly; the k kept minimises cost + penalty * (k - 1). The default penalty is BIC's
     for a Gaussian mean shift with known variance: each change point costs (d + 1) * log(n)
-    (d new means and one location).
+    (d new means and one location). With ``min_shift``, a split is kept only if at every change
+    point some column's mean moves by at least that much (in the input's units): a statistically
+    clear but tiny shift (weights of 1.00 -> 1.02 measured with almost no noise) is no stage.
     """
     values = np.asarray(values, dtype=np.float64)
     if values.ndim == 1:
@@ -87,10 +92,27 @@ def find_change_points(
             back[k, end] = starts[choice]
 
     scores = best[:, n] + penalty * np.arange(max_segments)
-    segments = int(np.argmin(scores))
+    for segments in np.argsort(scores, kind="stable"):
+        if segments == 0:
+            return []
+        change_points = _backtrack(back, int(segments), n)
+        if _shifts_enough(values, change_points, min_shift):
+            return change_points
+    return []
+
+
+def _backtrack(back: np.ndarray, segments: int, n: int) -> list[int]:
     change_points = []
     end = n
     for k in range(segments, 0, -1):
         end = int(back[k, end])
         change_points.append(end)
     return sorted(change_points)
+
+
+def _shifts_enough(values: np.ndarray, change_points: list[int], min_shift: float) -> bool:
+    bounds = [0, *change_points, len(values)]
+    means = [values[a:b].mean(axis=0) for a, b in itertools.pairwise(bounds)]
+    return all(
+        np.max(np.abs(after - before)) >= min_shift for before, after in itertools.pairwise(means)
+    )

@@ -21,11 +21,14 @@ from cac_explain.explain.changepoints import find_change_points
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
-# A weight moving by less than this (weights average 1) is not called a change in the sentence.
+# A weight moving by less than this (weights average 1) is no change: not in a sentence, and no
+# stage boundary unless some dimension moves at least this much there.
 MIN_WEIGHT_CHANGE = 0.05
 # A progress signal is mentioned when it moved by at least this share of its range over the run.
 MIN_PROGRESS_SHARE = 0.05
 MAX_DIMENSIONS_IN_SENTENCE = 2
+# "Above average" means by more than this: weights of 1.0004 against 0.9996 favour nothing.
+DOMINANCE_MARGIN = 0.01
 SUCCESS_SIGNAL = "success_rate"
 RETURN_SIGNAL = "mean_return"
 REWARD_COMPONENT_PREFIX = "reward_components["
@@ -231,7 +234,11 @@ def detect_stages(
     if min_intervals is None:
         min_intervals = max(2, len(steps) // 20)
     change_points = find_change_points(
-        weights, max_segments=max_stages, min_size=min_intervals, penalty=penalty
+        weights,
+        max_segments=max_stages,
+        min_size=min_intervals,
+        penalty=penalty,
+        min_shift=MIN_WEIGHT_CHANGE,
     )
     bounds = [0, *change_points, len(steps)]
 
@@ -249,7 +256,11 @@ def detect_stages(
         means = weights[first:stop].mean(axis=0)
         end_step = int(steps[stop - 1])
         average = float(means.mean())
-        dominant = [names[i] for i in np.argsort(-means, kind="stable") if means[i] > average]
+        dominant = [
+            names[i]
+            for i in np.argsort(-means, kind="stable")
+            if means[i] > average + DOMINANCE_MARGIN
+        ]
         changes = {
             name: (float(before), float(after))
             for name, before, after in zip(names, previous_means, means, strict=True)

@@ -42,6 +42,15 @@ def test_noise_free_steps_and_short_series():
     assert find_change_points(np.ones((0, 2))) == []
 
 
+def test_tiny_but_clear_shifts_are_no_stage():
+    # As in real early training: exactly uniform weights, then a wobble of 0.02.
+    values = np.vstack([np.ones((5, 4)), np.ones((5, 4)) + [0.02, -0.02, 0.0, 0.0]])
+    assert find_change_points(values) == [5]
+    assert find_change_points(values, min_shift=0.05) == []
+    means = np.array([[1.0, 1.0], [1.3, 0.7]])
+    assert find_change_points(piecewise(means, [10, 10], noise=0.0), min_shift=0.05) == [10]
+
+
 def test_min_size_and_max_segments_bound_the_split():
     means = np.array([[1.5, 0.5], [0.5, 1.5]] * 4)
     values = piecewise(means, [6] * 8, noise=0.02)
