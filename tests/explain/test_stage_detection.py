@@ -44,7 +44,8 @@ def test_noise_free_steps_and_short_series():
 
 def test_tiny_but_clear_shifts_are_no_stage():
     # As in real early training: exactly uniform weights, then a wobble of 0.02.
-    values = np.vstack([np.ones((5, 4)), np.ones((5, 4)) + [0.02, -0.02, 0.0, 0.0]])
+    wobble = np.array([0.02, -0.02, 0.0, 0.0])
+    values = np.vstack([np.ones((5, 4)), np.ones((5, 4)) + wobble])
     assert find_change_points(values) == [5]
     assert find_change_points(values, min_shift=0.05) == []
     means = np.array([[1.0, 1.0], [1.3, 0.7]])
