@@ -47,39 +47,51 @@ def _weights(page) -> list[float]:
     return page.evaluate("() => document.getElementById('weights-plot').data[0].y.map(Number)")
 
 
+FRAME_LOADED = """(checkpoint) => {
+    const image = document.getElementById('scene-frame');
+    return image && image.complete && image.naturalWidth > 0
+        && image.src.includes(`/scenes/${checkpoint}/frames/`);
+}"""
+
+
+def _position_is(page, step: int) -> None:
+    page.wait_for_function(
+        f"() => document.getElementById('position').innerText.startsWith('step {step} ')"
+    )
+
+
 def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, trained_run):
+    from cac_explain import open_run
+
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(server.url + "/")
-    page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
 
     names = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
         ".filter(t => t.legendgroup === 'weights').map(t => t.name)"
     )
-    from cac_explain import open_run
-
     assert names == open_run(trained_run).action_names
-    assert page.locator("#position").inner_text().startswith("step 400")
+    _position_is(page, 400)
+    last_weights = _weights(page)
+    # Not rendered yet: a background job renders it while the page stays usable.
+    page.wait_for_function(FRAME_LOADED, arg=400, timeout=60_000)
 
-    last = _weights(page)
     page.locator("#slider").focus()
     page.keyboard.press("Home")
-    page.wait_for_function(
-        "() => document.getElementById('position').innerText.startsWith('step 100')"
-    )
-    first = _weights(page)
-    assert first != last
-    cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1).x0")
-    assert cursor == 100
+    _position_is(page, 100)
+    assert _weights(page) != last_weights
+    cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1)")
+    assert cursor["x0"] == 100
     assert page.locator("#observations-plot .bars path").count() > 0
+    page.wait_for_function(FRAME_LOADED, arg=200, timeout=60_000)
 
     page.keyboard.press("ArrowRight")
-    page.wait_for_function(
-        "() => document.getElementById('position').innerText.startsWith('step 200')"
-    )
-    page.wait_for_function(
-        "() => !document.getElementById('scene-body').innerText.includes('Loading')"
-    )
+    _position_is(page, 200)
+    page.locator("#scene-body input[type=range]").fill("120")
+    page.wait_for_function("() => document.getElementById('scene-frame').src.endsWith('/120')")
+    page.wait_for_function(FRAME_LOADED, arg=200)
+    page.wait_for_timeout(1500)  # let the Viser iframe draw before the picture
     page.screenshot(path=str(SCREENSHOT), full_page=True)
     assert not errors, errors

@@ -1,0 +1,44 @@
+"""`cac-explain serve` arguments: clear errors with exit code 2, the address it prints."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+
+from cac_explain.cli import main, serve
+
+
+def test_no_argument_without_shipped_runs_asks_for_a_run(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(serve, "DEFAULT_RUNS", tmp_path / "checkpoints")
+    assert main(["serve"]) == 2
+    message = capsys.readouterr().err
+    assert "no shipped runs" in message and "cac-explain serve RUN_OR_FOLDER" in message
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty folder", "file"])
+def test_paths_that_hold_no_run_are_refused(tmp_path, capsys, kind):
+    path = tmp_path / "x"
+    if kind == "empty folder":
+        path.mkdir()
+    elif kind == "file":
+        path.write_text("not a run")
+    assert main(["serve", str(path)]) == 2
+    assert str(path) in capsys.readouterr().err
+
+
+def test_a_port_in_use_is_a_clear_error(trained_run, capsys):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["serve", str(trained_run), "--port", str(port)]) == 2
+    assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
+
+
+def test_serve_prints_its_loopback_address_and_help_lists_options(server, capsys):
+    assert server.url.startswith("http://127.0.0.1:")
+    with pytest.raises(SystemExit):
+        main(["serve", "--help"])
+    help_text = capsys.readouterr().out
+    assert all(option in help_text for option in ("--host", "--port", "--open", "127.0.0.1"))
