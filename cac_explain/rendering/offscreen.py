@@ -2,8 +2,9 @@
 
 On Mesa's llvmpipe the defaults cost most of the frame: 4x multisampling, shadow maps from each
 light and planar reflections. Dropping them (and tessellating primitives a little coarser) takes
-hammer-v3 at 320x240 from about 11 to over 50 frames per second on two busy cores; the pictures
-stay clear enough for a dashboard.
+hammer-v3 at 320x240 from about 11 to 50-60 frames per second on two idle cores; drawing
+textured materials in their texture's mean colour (`flat_textures`, the default) saves another
+quarter of the frame. The pictures stay clear enough for a dashboard.
 """
 
 from __future__ import annotations
@@ -80,8 +81,9 @@ class FrameRenderer:
     """Renders RGB frames of one model from one camera; use it from the thread that made it.
 
     `camera`: None for the suite's default, `"free"` for MuJoCo's default free camera, or the
-    name of a camera in the model. The model's visual quality settings are lowered in place
-    (see the module docstring), so give it a model that only this renderer draws.
+    name of a camera in the model. The model's visual quality settings (and with
+    `flat_textures` its textured materials' colours) are changed in place (see the module
+    docstring), so give it a model that only this renderer draws.
     """
 
     def __init__(
@@ -92,6 +94,7 @@ class FrameRenderer:
         width: int = DEFAULT_WIDTH,
         height: int = DEFAULT_HEIGHT,
         camera: str | None = None,
+        flat_textures: bool = True,
     ) -> None:
         use_offscreen_gl()
         import mujoco
@@ -107,6 +110,12 @@ class FrameRenderer:
         model.vis.quality.numstacks = min(int(model.vis.quality.numstacks), 8)
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        self._options = mujoco.MjvOption()
+        if flat_textures:
+            flat_colours = [material_rgba(model, material) for material in range(model.nmat)]
+            for material, rgba in enumerate(flat_colours):
+                model.mat_rgba[material] = rgba
+            self._options.flags[mujoco.mjtVisFlag.mjVIS_TEXTURE] = 0
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # EGL/OSMesa failures come as several unrelated types
@@ -125,14 +134,14 @@ class FrameRenderer:
 
     def render(self, data: Any, out: np.ndarray | None = None) -> np.ndarray:
         """The frame of `data`'s current state, (height, width, 3) uint8, top row first."""
-        self._renderer.update_scene(data, camera=self._camera)
+        self._renderer.update_scene(data, camera=self._camera, scene_option=self._options)
         return self._renderer.render(out=out)
 
     def render_segmentation(self, data: Any) -> np.ndarray:
         """(height, width) geom id per pixel (-1 for background), from the same camera."""
         self._renderer.enable_segmentation_rendering()
         try:
-            self._renderer.update_scene(data, camera=self._camera)
+            self._renderer.update_scene(data, camera=self._camera, scene_option=self._options)
             segmentation = self._renderer.render()
         finally:
             self._renderer.disable_segmentation_rendering()
@@ -178,6 +187,21 @@ class FrameRenderer:
             free.type = mujoco.mjtCamera.mjCAMERA_TRACKING
             free.trackbodyid = 1
         return free
+
+
+def material_rgba(model: Any, material: int) -> np.ndarray:
+    """A material's colour with its RGB texture averaged in: rgba times the mean texel."""
+    import mujoco
+
+    rgba = model.mat_rgba[material].astype(float).copy()
+    texture = int(model.mat_texid[material, int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
+    if texture >= 0:
+        start = int(model.tex_adr[texture])
+        channels = int(model.tex_nchannel[texture])
+        size = int(model.tex_width[texture]) * int(model.tex_height[texture]) * channels
+        texels = model.tex_data[start : start + size].reshape(-1, channels)
+        rgba[: min(3, channels)] *= texels[:, :3].mean(axis=0) / 255.0
+    return np.clip(rgba, 0, 1)
 
 
 def _root_moves(model: Any) -> bool:

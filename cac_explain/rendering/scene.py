@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from cac_explain.rendering.errors import FrameIndexError
-from cac_explain.rendering.offscreen import CameraPose, default_camera
+from cac_explain.rendering.offscreen import CameraPose, default_camera, material_rgba
 
 # MuJoCo's default mjvOption shows geom groups 0-2; higher groups hold collision geometry.
 VISIBLE_GEOM_GROUPS = 3
@@ -142,22 +142,12 @@ def body_moves(model: Any, body_id: int) -> bool:
 
 
 def geom_rgba(model: Any, geom_id: int) -> np.ndarray:
-    """The geom's colour as MuJoCo draws it without textures: its material's rgba (times the mean
-    colour of the material's texture, so a wooden table stays brown), else the geom's rgba."""
-    import mujoco
-
+    """The geom's colour as MuJoCo draws it without textures: its material's (see
+    `material_rgba`: a wooden table stays brown), else the geom's own rgba."""
     material = int(model.geom_matid[geom_id])
     if material < 0:
         return np.clip(model.geom_rgba[geom_id].astype(float), 0, 1)
-    rgba = model.mat_rgba[material].astype(float).copy()
-    texture = int(model.mat_texid[material, int(mujoco.mjtTextureRole.mjTEXROLE_RGB)])
-    if texture >= 0:
-        start = int(model.tex_adr[texture])
-        channels = int(model.tex_nchannel[texture])
-        size = int(model.tex_width[texture]) * int(model.tex_height[texture]) * channels
-        texels = model.tex_data[start : start + size].reshape(-1, channels)
-        rgba[: min(3, channels)] *= texels[:, :3].mean(axis=0) / 255.0
-    return np.clip(rgba, 0, 1)
+    return material_rgba(model, material)
 
 
 def geom_mesh(model: Any, geom_id: int) -> tuple[np.ndarray, np.ndarray] | None:
