@@ -199,9 +199,51 @@ def update_throughput(args: argparse.Namespace) -> dict:
     return {"updates": results}
 
 
-# The end-to-end measurements (env steps/s of CAC vs SAC on hammer-v3, the causal step's share
-# of wall time) join this list once cac_explain.training exists.
-MEASUREMENTS: list[Callable[[argparse.Namespace], dict]] = [update_throughput]
+def end_to_end(args: argparse.Namespace) -> dict:
+    """Env steps/s of the real trainer on hammer-v3, CAC against SAC (same seed and networks),
+    and the causal step's share of CAC's wall time."""
+    import tempfile
+
+    from cac_explain.runs import open_run
+    from cac_explain.training import Trainer, preset_config
+
+    steps, starts, interval = (1500, 500, 500) if args.quick else (6000, 1000, 1000)
+    figures: dict = {}
+    for algo in ("cac", "sac"):
+        with tempfile.TemporaryDirectory() as folder:
+            config = preset_config(
+                "fast",
+                task_id="metaworld/hammer-v3",
+                algo=algo,
+                total_steps=steps,
+                learning_starts=starts,
+                causal_interval=interval,
+                causal_samples=interval,
+                record_causal_weights=False,
+                eval_episodes=0,
+                checkpoint_every=steps,
+                train_log_every=interval,
+                torch_threads=torch.get_num_threads(),
+            )
+            result = Trainer(config, f"{folder}/run").run()
+            train = open_run(f"{folder}/run").train_scalars
+            # Steps/s once updates run (the warm-up window without updates is left out).
+            updating = train[train["step"] > starts + interval]
+            figures[f"{algo}_env_steps_per_s"] = float(updating["steps_per_s"].median())
+            figures[f"{algo}_wall_s"] = result.wall_seconds
+            figures[f"{algo}_causal_share"] = result.causal_seconds / result.wall_seconds
+    figures["cac_wall_over_sac"] = figures["cac_wall_s"] / figures["sac_wall_s"]
+    print(
+        f"end to end, hammer-v3, fast preset, {steps} steps: "
+        f"CAC {figures['cac_env_steps_per_s']:.1f} env steps/s, "
+        f"SAC {figures['sac_env_steps_per_s']:.1f}; CAC wall / SAC wall "
+        f"{figures['cac_wall_over_sac']:.3f}; causal step {100 * figures['cac_causal_share']:.2f}% "
+        "of CAC's wall time"
+    )
+    return figures
+
+
+MEASUREMENTS: list[Callable[[argparse.Namespace], dict]] = [update_throughput, end_to_end]
 
 
 def main() -> None:
