@@ -250,7 +250,6 @@ async function onRunGrew(summary) {
   await loadRunData();
   const index = follow ? steps().length - 1 : Math.max(steps().indexOf(step), 0);
   elements.live.hidden = false;
-  scene.runGrew();
   await showPosition(index);
 }
 

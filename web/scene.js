@@ -28,9 +28,6 @@ export class Scene {
     this.step = undefined;
   }
 
-  // A live run's new checkpoints reach us through show(); a pending job keeps polling itself.
-  runGrew() {}
-
   message(text) {
     this.stopFrames();
     this.body.className = "scene-body empty";
