@@ -129,11 +129,13 @@ class FrameRenderer:
 
     @property
     def camera(self) -> Any:
-        """The `mujoco.MjvCamera` or camera id the frames are drawn from."""
+        """The `mujoco.MjvCamera` (a free camera; one with `trackbodyid > 0` follows that body) or
+        the id of the model camera the frames are drawn from."""
         return self._camera
 
     def render(self, data: Any, out: np.ndarray | None = None) -> np.ndarray:
         """The frame of `data`'s current state, (height, width, 3) uint8, top row first."""
+        self._follow(data)
         self._renderer.update_scene(data, camera=self._camera, scene_option=self._options)
         return self._renderer.render(out=out)
 
@@ -141,6 +143,7 @@ class FrameRenderer:
         """(height, width) geom id per pixel (-1 for background), from the same camera."""
         self._renderer.enable_segmentation_rendering()
         try:
+            self._follow(data)
             self._renderer.update_scene(data, camera=self._camera, scene_option=self._options)
             segmentation = self._renderer.render()
         finally:
@@ -150,6 +153,12 @@ class FrameRenderer:
         geom_ids = segmentation[..., 0].copy()
         geom_ids[segmentation[..., 1] != mujoco.mjtObj.mjOBJ_GEOM] = -1
         return geom_ids
+
+    def _follow(self, data: Any) -> None:
+        """Centre a following free camera on its body's centre of mass in this state."""
+        camera = self._camera
+        if not isinstance(camera, int) and camera.trackbodyid > 0:
+            camera.lookat[:] = data.subtree_com[camera.trackbodyid]
 
     def close(self) -> None:
         # Freed explicitly: left to the garbage collector at interpreter exit, the EGL context
@@ -183,9 +192,13 @@ class FrameRenderer:
             free.azimuth = choice.azimuth
             free.elevation = choice.elevation
         elif choice is None and _root_moves(model):
-            # Locomotion bodies leave a fixed view; track the root's centre of mass instead.
-            free.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            # Locomotion bodies leave a fixed view: follow the root from the side, at a distance
+            # set by the body's own size (the model's extent includes a floor tens of metres wide).
+            # MuJoCo's own tracking camera eases towards the body from frame to frame, which a
+            # replay that may jump between frames cannot use; `render` sets the lookat instead.
             free.trackbodyid = 1
+            free.distance = 3.0 * _body_extent(model)
+            free.azimuth, free.elevation = 90.0, -20.0
         return free
 
 
@@ -207,6 +220,21 @@ def material_rgba(model: Any, material: int) -> np.ndarray:
 def _root_moves(model: Any) -> bool:
     """Whether body 1 (the first body under the world) has joints, i.e. can leave the view."""
     return model.nbody > 1 and int(model.body_jntnum[1]) > 0
+
+
+def _body_extent(model: Any) -> float:
+    """Radius of the geoms that are not part of the world body, around the root's centre of
+    mass, at the model's initial pose."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    moving = model.geom_bodyid != 0
+    if not moving.any():
+        return float(model.stat.extent)
+    offsets = np.linalg.norm(data.geom_xpos[moving] - data.subtree_com[1], axis=1)
+    return float(np.max(offsets + model.geom_rbound[moving]))
 
 
 def camera_key(camera: str | None) -> str:

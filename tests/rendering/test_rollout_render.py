@@ -138,3 +138,23 @@ def test_cache_paths_stay_inside_the_run(tmp_path):
     with pytest.raises(UnsafePathError):
         cache.record(STEP, max_steps=2)
     assert not any(elsewhere.iterdir())
+
+
+@pytest.mark.parametrize("task_id", ["gym/HalfCheetah-v5", "dmc/cheetah-run"])
+def test_locomotion_camera_follows_the_body_and_stays_upright(task_id):
+    import mujoco
+
+    task = make(task_id, seed=0)
+    task.reset(seed=0)
+    state = task.get_physics_state()
+    state.qpos[0] += 6.0  # far down the track, out of any fixed view
+    task.set_physics_state(state)
+    with FrameRenderer(task.model, suite=task.suite, width=96, height=72) as renderer:
+        geom_ids = renderer.render_segmentation(task.data)
+        body_pixels = np.isin(geom_ids, np.nonzero(task.model.geom_bodyid != 0)[0]).mean()
+        assert 0.03 < body_pixels < 0.6
+        state.qpos[0] -= 12.0
+        task.set_physics_state(state)
+        assert isinstance(renderer.camera, mujoco.MjvCamera)
+        np.testing.assert_allclose(renderer.render(task.data).shape, (72, 96, 3))
+        np.testing.assert_allclose(renderer.camera.lookat, task.data.subtree_com[1])
