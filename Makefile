@@ -8,14 +8,9 @@ PYTEST_ARGS ?=
 setup:
 	@bash scripts/setup.sh
 
-# Until the dashboard lands (issue 6) there is no `serve` command; say so and show what exists.
+# ARGS: runs or folders to serve (default: the shipped runs in checkpoints/), --host, --port, --open
 serve: setup
-	@if $(BIN)/cac-explain serve --help >/dev/null 2>&1; then \
-		$(BIN)/cac-explain serve $(ARGS); \
-	else \
-		echo "cac-explain serve is not built yet; the commands that exist:"; \
-		$(BIN)/cac-explain --help; \
-	fi
+	$(BIN)/cac-explain serve $(ARGS)
 
 test: setup
 	$(BIN)/ruff check cac_explain tests benchmarks scripts
@@ -30,3 +25,6 @@ lint: setup
 
 bench: setup
 	$(BIN)/python benchmarks/causal_discovery.py
+	$(BIN)/python benchmarks/training_throughput.py
+	$(BIN)/python benchmarks/render.py
+	$(BIN)/python benchmarks/serve.py
