@@ -18,7 +18,17 @@ from cac_explain.runs.layout import FORMAT_VERSION, STREAMS
 from cac_explain.runs.reader import Run, find_runs, open_run
 from cac_explain.runs.records import CorruptLine
 from cac_explain.runs.run_info import package_versions
-from cac_explain.runs.writer import ResumeState, RunWriter
+
+
+def __getattr__(name: str):
+    # The writer needs torch (safetensors of tensors); readers (the server, exporters) do not, so
+    # it is imported on first use only.
+    if name in ("ResumeState", "RunWriter"):
+        from cac_explain.runs import writer
+
+        return getattr(writer, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "FORMAT_VERSION",

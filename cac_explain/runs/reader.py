@@ -5,15 +5,16 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
-import torch
 
-from cac_explain.runs.checkpoints import load_tensors
 from cac_explain.runs.layout import RUN_FILE, STREAMS, policy_checkpoints, policy_path, stream_path
 from cac_explain.runs.records import CorruptLine, StreamTail
 from cac_explain.runs.run_info import read_run_info
+
+if TYPE_CHECKING:
+    import torch
 
 # Timeline fields that hold one value per named dimension; each becomes ``field[name]`` columns.
 _ACTION_FIELDS = ("weights", "action_coefficients")
@@ -179,6 +180,10 @@ class Run:
         if not path.exists():
             steps = [s for s, _ in self.checkpoints]
             raise LookupError(f"{self.path} has no policy checkpoint at step {step} (has {steps})")
+        # torch is imported here, not at the top: reading records (the server's start, the
+        # exporters) should not pay for it.
+        from cac_explain.runs.checkpoints import load_tensors
+
         return load_tensors(path)
 
 
