@@ -2,7 +2,7 @@
 
 import json
 
-from conftest import write_run
+from rendering_runs import write_run
 
 from cac_explain.cli import main
 

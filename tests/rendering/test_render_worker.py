@@ -3,7 +3,7 @@
 import time
 
 import pytest
-from conftest import CHECKPOINT_STEPS, write_run
+from rendering_runs import CHECKPOINT_STEPS, write_run
 
 from cac_explain.rendering import RenderWorker, RolloutCache, UnknownJobError
 

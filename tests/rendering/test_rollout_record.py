@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import CHECKPOINT_STEPS, RUN_SEED, SHORT, TASK_ID
+from rendering_runs import CHECKPOINT_STEPS, RUN_SEED, SHORT, TASK_ID
 
 from cac_explain.envs import make
 from cac_explain.rendering import (
@@ -133,7 +133,7 @@ def test_step_without_checkpoint_is_a_key_error_with_a_message(hammer_run, step)
 
 
 def test_cache_records_atomically_and_reads_back(tmp_path):
-    from conftest import write_run
+    from rendering_runs import write_run
 
     run = write_run(tmp_path / "run")
     cache = RolloutCache(run)

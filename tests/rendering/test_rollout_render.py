@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import CHECKPOINT_STEPS, SHORT, TASK_ID
+from rendering_runs import CHECKPOINT_STEPS, SHORT, TASK_ID
 
 from cac_explain.envs import make
 from cac_explain.rendering import (
@@ -126,7 +126,7 @@ def test_render_of_a_cached_size_returns_at_once(rendered_run):
 
 
 def test_cache_paths_stay_inside_the_run(tmp_path):
-    from conftest import write_run
+    from rendering_runs import write_run
 
     run = write_run(tmp_path / "run")
     elsewhere = tmp_path / "elsewhere"

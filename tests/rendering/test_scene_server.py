@@ -4,7 +4,7 @@ import urllib.request
 
 import numpy as np
 import pytest
-from conftest import CHECKPOINT_STEPS, SHORT
+from rendering_runs import CHECKPOINT_STEPS, SHORT
 
 from cac_explain.rendering import FrameIndexError, NoCheckpointError, RolloutCache
 from cac_explain.rendering.scene import SceneServer, body_moves

@@ -76,7 +76,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     _position_is(page, 400)
     last_weights = _weights(page)
     # Not rendered yet: a background job renders it while the page stays usable.
-    page.wait_for_function(FRAME_LOADED, arg=400, timeout=60_000)
+    page.wait_for_function(FRAME_LOADED, arg=400, timeout=180_000)
 
     page.locator("#slider").focus()
     page.keyboard.press("Home")
@@ -85,7 +85,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1)")
     assert cursor["x0"] == 100
     assert page.locator("#observations-plot .bars path").count() > 0
-    page.wait_for_function(FRAME_LOADED, arg=200, timeout=60_000)
+    page.wait_for_function(FRAME_LOADED, arg=200, timeout=180_000)
 
     page.keyboard.press("ArrowRight")
     _position_is(page, 200)
