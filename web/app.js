@@ -2,6 +2,7 @@
 
 import { getJSON, runPath } from "./api.js";
 import { drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick } from "./charts.js";
+import { ExportMenu } from "./exports.js";
 import { formatNumber, formatStep } from "./format.js";
 import { Scene } from "./scene.js";
 
@@ -33,6 +34,7 @@ const state = {
 };
 
 const scene = new Scene($("scene-card"));
+const exportMenu = new ExportMenu($("export-menu"));
 
 function steps() {
   return state.timeline.steps;
@@ -118,6 +120,8 @@ async function selectRun(runId, step = null) {
   const run = state.runs.find((r) => r.id === runId);
   state.version = run ? run.version : -1;
   state.detail = await getJSON(runPath(runId));
+  // The menu is an extra: if its list fails to load, the rest of the page still works.
+  exportMenu.selectRun(runId).catch((error) => console.error("export menu:", error));
   await loadRunData();
   const index = step === null ? -1 : steps().indexOf(step);
   renderPicker();

@@ -2,6 +2,7 @@
 // Rollouts not rendered yet get a background job; the panel shows its progress and polls.
 
 import { ApiError, getJSON, runPath } from "./api.js";
+import { downloadLink } from "./exports.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 
 const POLL_MS = 500;
@@ -14,6 +15,7 @@ export class Scene {
     this.body = card.querySelector("#scene-body");
     this.status = card.querySelector("#scene-status");
     this.title = card.querySelector("#scene-title");
+    this.exports = card.querySelector("#scene-exports");
     this.runId = null;
     this.step = undefined;
     this.frame = 0;
@@ -38,6 +40,7 @@ export class Scene {
     if (step === this.step) return;
     this.step = step;
     const token = ++this.token;
+    this.exports.replaceChildren();
     if (step === null) {
       this.title.textContent = "";
       this.status.textContent = "";
@@ -114,8 +117,16 @@ export class Scene {
     const success = status.succeeded === null ? "" : status.succeeded ? " · success" : " · no success";
     this.status.textContent =
       `${status.n_frames} frames · return ${formatNumber(status.episode_return, 4)}${success}`;
+    this.showExports();
     this.buildPanel();
     this.setFrame(Math.min(this.frame, rollout.n_frames - 1));
+  }
+
+  // Only once rendered: the export encodes the cached frames (the server answers 409 before).
+  showExports() {
+    const link = (format, label) =>
+      downloadLink(`${runPath(this.runId)}/exports/rollout.${format}?step=${this.step}`, label);
+    this.exports.replaceChildren("download ", link("mp4", "MP4"), " · ", link("gif", "GIF"));
   }
 
   buildPanel() {

@@ -13,7 +13,7 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
-from cac_explain.server.routers import checkpoints, events, metrics, runs, scene, timeline
+from cac_explain.server.routers import checkpoints, events, exports, metrics, runs, scene, timeline
 from cac_explain.server.scenes import SceneService
 from cac_explain.server.state import RunRegistry
 
@@ -60,6 +60,7 @@ def create_app(
     app.state.boot_id = secrets.token_hex(4)
     for router in (runs.router, timeline.router, metrics.router, checkpoints.router, scene.router):
         app.include_router(router)
+    app.include_router(exports.router)
     app.include_router(events.router)
 
     plotly_js = plotly_js_path()

@@ -77,6 +77,11 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     last_weights = _weights(page)
     # Not rendered yet: a background job renders it while the page stays usable.
     page.wait_for_function(FRAME_LOADED, arg=400, timeout=180_000)
+    # Export menu (every item a download link) and the rendered rollout's own downloads.
+    page.wait_for_function(
+        "() => document.querySelectorAll('#export-menu a[download]').length >= 13"
+        " && document.querySelector(\"#scene-exports a[href$='rollout.mp4?step=400']\")"
+    )
 
     page.locator("#slider").focus()
     page.keyboard.press("Home")

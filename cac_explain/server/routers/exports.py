@@ -1,0 +1,185 @@
+"""Downloads for the page's Export menu: the files ``cac_explain.export`` writes for the CLI.
+
+Exports that show rollouts (a rollout's video or recording, the stages' filmstrip) only encode
+frames already rendered: rendering an episode takes far longer than a download should wait, so
+they answer 409 until the scene panel's background job has rendered the checkpoints they need.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
+from typing import Annotated, Literal
+from urllib.parse import quote
+
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
+from pydantic import BaseModel, Field
+
+from cac_explain.export import FORMATS, default_out, export
+from cac_explain.export.video import FILMSTRIP_FORMATS, FRAME_SIZES
+from cac_explain.server.deps import MAX_STEP, Entry
+from cac_explain.server.models import ErrorMessage
+from cac_explain.server.routers.scene import _checkpoint, _rendering_errors
+from cac_explain.server.scenes import RenderingUnavailable, SceneService
+from cac_explain.server.state import RunEntry
+
+router = APIRouter(prefix="/api/runs/{run_id}/exports", tags=["exports"])
+
+ERRORS = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}
+MEDIA_TYPES = {
+    "csv": "text/csv",
+    "ace-csv": "text/csv",
+    "json": "application/json",
+    "parquet": "application/vnd.apache.parquet",
+    "txt": "text/plain; charset=utf-8",
+    "pdf": "application/pdf",
+    "svg": "image/svg+xml",
+    "png": "image/png",
+    "rrd": "application/octet-stream",
+    "mp4": "video/mp4",
+    "gif": "image/gif",
+}
+FrameSize = Literal["single", "double"]
+
+
+class ExportOption(BaseModel):
+    what: str = Field(description="timeline, curves, stages or rollout")
+    format: str
+    media_type: str
+    filename: str = Field(description="the name the download is saved under")
+    url: str = Field(description="GET it for the file; add ?size=double for the wide version")
+    needs_rendering: bool = Field(
+        description="shows rollouts: 409 until their frames are rendered (see /scenes)"
+    )
+
+
+def _needs_rendering(what: str, fmt: str) -> bool:
+    return what == "rollout" or (what == "stages" and fmt in FILMSTRIP_FORMATS)
+
+
+def _attachment(filename: str) -> str:
+    """Content-Disposition for any run name: an ASCII fallback plus the exact UTF-8 name."""
+    fallback = filename.encode("ascii", "replace").decode().replace('"', "_")
+    return f"attachment; filename=\"{fallback}\"; filename*=UTF-8''{quote(filename)}"
+
+
+@router.get(
+    "",
+    response_model=list[ExportOption],
+    responses={404: {"model": ErrorMessage}},
+    summary="every (what, format) the run can be exported as",
+)
+def list_exports(entry: Entry) -> list[ExportOption]:
+    return [
+        ExportOption(
+            what=what,
+            format=fmt,
+            media_type=MEDIA_TYPES[fmt],
+            filename=default_out(entry.run, what, fmt).name,
+            url=f"/api/runs/{quote(entry.id)}/exports/{what}.{fmt}",
+            needs_rendering=_needs_rendering(what, fmt),
+        )
+        for what, formats in FORMATS.items()
+        for fmt in formats
+    ]
+
+
+def _rollout_checkpoints(entry: RunEntry, what: str, step: int | None) -> list[int]:
+    """The checkpoints whose frames the export encodes, as the exporter will pick them."""
+    snapshot = entry.snapshot
+    if not snapshot.checkpoint_steps:
+        raise HTTPException(404, f"run {entry.id!r} has no policy checkpoint yet to roll out")
+    if what == "rollout":
+        return [snapshot.checkpoint_steps[-1] if step is None else _checkpoint(entry, step)]
+    if not snapshot.stages:
+        raise HTTPException(404, f"run {entry.id!r} has no stages to show: {snapshot.stage_reason}")
+    # The exporter detects the stages again; only a run that grew since this snapshot can give it
+    # a stage whose checkpoint is not checked here (it would then render that one itself).
+    return sorted({snapshot.nearest_checkpoint(stage.end_step) for stage in snapshot.stages})
+
+
+def _require_rendered(
+    service: SceneService,
+    entry: RunEntry,
+    checkpoints: list[int],
+    what: str,
+    fmt: str,
+    size: FrameSize,
+) -> None:
+    width, height = FRAME_SIZES[size]
+    try:
+        with service.cache(entry.path) as cache, _rendering_errors():
+            missing = [s for s in checkpoints if not cache.status(s, width, height)["rendered"]]
+    except RenderingUnavailable as error:
+        raise HTTPException(409, str(error)) from error
+    if not missing:
+        return
+    listed = ("checkpoint " if len(missing) == 1 else "checkpoints ") + ", ".join(map(str, missing))
+    if size == "single":
+        how = f"render it first: POST /api/runs/{entry.id}/scenes/{missing[0]}/render"
+    else:
+        # The scene panel renders single-size frames only; the CLI renders any size.
+        how = f"`cac-explain export RUN --what {what} --format {fmt} --size double` renders it"
+    raise HTTPException(
+        409, f"the rollout of {listed} is not rendered at {width}x{height} yet; {how}"
+    )
+
+
+@contextmanager
+def _export_errors() -> Iterator[None]:
+    """What the exporters raise on purpose, as statuses: a 500 would be a bug of ours."""
+    try:
+        yield
+    except ImportError as error:
+        raise HTTPException(409, f"this export is not available on this server: {error}") from error
+    except LookupError as error:
+        raise HTTPException(404, str(error)) from error
+    except ValueError as error:
+        raise HTTPException(422, str(error)) from error
+
+
+# A sync def: FastAPI runs it in its threadpool, so figures and videos never block the event loop.
+@router.get(
+    "/{what}.{fmt}",
+    response_class=Response,
+    responses={
+        **ERRORS,
+        200: {"content": {media_type: {} for media_type in dict.fromkeys(MEDIA_TYPES.values())}},
+    },
+    summary="the export as a file download (what the CLI's `cac-explain export` writes)",
+)
+def download_export(
+    request: Request,
+    entry: Entry,
+    what: Annotated[str, Path(description="timeline, curves, stages or rollout")],
+    fmt: Annotated[str, Path(description="one of the formats /exports lists for `what`")],
+    size: Annotated[FrameSize, Query(description="figure width / frame size")] = "single",
+    step: Annotated[
+        int | None,
+        Query(ge=0, le=MAX_STEP, description="rollout only: the checkpoint (default the last)"),
+    ] = None,
+) -> Response:
+    if what not in FORMATS:
+        raise HTTPException(404, f"no export {what!r}; exports: {', '.join(FORMATS)}")
+    if fmt not in FORMATS[what]:
+        raise HTTPException(404, f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
+    if step is not None and what != "rollout":
+        raise HTTPException(422, f"step picks a rollout's checkpoint; {what} exports take none")
+    if _needs_rendering(what, fmt):
+        checkpoints = _rollout_checkpoints(entry, what, step)
+        _require_rendered(request.app.state.scenes, entry, checkpoints, what, fmt, size)
+        step = checkpoints[0] if what == "rollout" else None
+        rendering_errors = _rendering_errors()
+    else:
+        rendering_errors = nullcontext()
+    # The exporter opens its own reader of the run: the registry's is refreshed by its poller.
+    with _export_errors(), rendering_errors:
+        data = export(entry.path, what, fmt, size=size, step=step)
+    return Response(
+        data,
+        media_type=MEDIA_TYPES[fmt],
+        headers={
+            "Content-Disposition": _attachment(default_out(entry.run, what, fmt).name),
+            "Cache-Control": "no-cache",
+        },
+    )
