@@ -184,7 +184,8 @@ class RolloutCache:
         n_frames = int(info["n_frames"])
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < n_frames:
             raise FrameIndexError(f"frame {index!r} outside 0..{n_frames - 1} of step {step}")
-        return (directory / frame_name(index)).read_bytes()
+        # The frame file itself, not only its folder: a symlinked frame must not leave the run.
+        return self._inside_run(directory / frame_name(index)).read_bytes()
 
     def frame_path(
         self,

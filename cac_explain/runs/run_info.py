@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import platform
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -76,6 +76,30 @@ def encode_run_info(run_info: Mapping[str, Any]) -> bytes:
     return (json.dumps(run_info, indent=2, ensure_ascii=False, allow_nan=False) + "\n").encode()
 
 
+def _is_name_list(value: Any) -> bool:
+    return isinstance(value, list) and all(isinstance(name, str) and name for name in value)
+
+
+# What each key of run.json must be for the readers; `format_version` is checked on its own.
+_KEY_CHECKS: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "task_id": ("a string", lambda value: isinstance(value, str)),
+    "algo": ("a string", lambda value: isinstance(value, str)),
+    "config": ("an object", lambda value: isinstance(value, dict)),
+    "seed": ("an integer or null", lambda v: v is None or type(v) is int),
+    "action_names": ("a non-empty list of names", lambda v: _is_name_list(v) and bool(v)),
+    "observation_names": ("a list of names", _is_name_list),
+    "created": ("a string or null", lambda value: value is None or isinstance(value, str)),
+}
+
+
+def _wrongly_typed_keys(run_info: Mapping[str, Any]) -> list[str]:
+    return [
+        f"{key} must be {kind}"
+        for key, (kind, check) in _KEY_CHECKS.items()
+        if key in run_info and not check(run_info[key])
+    ]
+
+
 def read_run_info(run_dir: Path) -> dict[str, Any]:
     """The parsed ``run.json`` of ``run_dir``; IncompleteRunError if it is missing or unreadable."""
     if not run_dir.is_dir():
@@ -91,6 +115,11 @@ def read_run_info(run_dir: Path) -> dict[str, Any]:
     missing = [key for key in required if not isinstance(run_info, dict) or key not in run_info]
     if missing:
         raise IncompleteRunError(f"{path} lacks {missing}")
+    wrong = _wrongly_typed_keys(run_info)
+    if wrong:
+        # Valid JSON of the wrong shape (a hand-edited or foreign file) would otherwise fail far
+        # from here, in whatever reads the field first (a server's run list, a DataFrame).
+        raise IncompleteRunError(f"{path} has keys of the wrong type: {wrong}")
     version = run_info["format_version"]
     if not isinstance(version, int) or version > FORMAT_VERSION:
         raise RunStoreError(

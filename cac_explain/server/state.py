@@ -46,6 +46,48 @@ def _matrix(records: Sequence[dict[str, Any]], field: str, width: int) -> np.nda
     return matrix
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number_or_none(value: Any) -> float | int | None:
+    return value if _is_number(value) else None
+
+
+# The record fields the API returns, with the JSON type its models promise. The run format
+# validates only `step` and the per-dimension lists, so a hand-edited or foreign stream may hold
+# anything here; a wrong type is shown as null instead of failing the response (a 500).
+_TIMELINE_FIELD_CHECKS: dict[str, Callable[[Any], bool]] = {
+    "applied": lambda value: isinstance(value, bool),
+    "fallback_reason": lambda value: isinstance(value, str),
+    "method": lambda value: isinstance(value, str),
+    "n_samples": lambda value: type(value) is int,
+}
+
+
+def _api_timeline_record(record: dict[str, Any]) -> dict[str, Any]:
+    checked = {
+        key: value if check(value) else None
+        for key, check in _TIMELINE_FIELD_CHECKS.items()
+        if (value := record.get(key)) is not None
+    }
+    return {**record, **checked}
+
+
+def _api_eval_record(record: dict[str, Any]) -> dict[str, Any]:
+    components = record.get("reward_components")
+    return {
+        **record,
+        "mean_return": _number_or_none(record.get("mean_return")),
+        "success_rate": _number_or_none(record.get("success_rate")),
+        "reward_components": {
+            str(name): _number_or_none(value) for name, value in components.items()
+        }
+        if isinstance(components, dict)
+        else {},
+    }
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """One consistent view of a run, rebuilt only when the run grew."""
@@ -65,8 +107,8 @@ class Snapshot:
 
     @classmethod
     def of(cls, run: Run, version: int) -> Snapshot:
-        timeline = tuple(run.records("timeline"))
-        evaluations = tuple(run.records("eval"))
+        timeline = tuple(_api_timeline_record(record) for record in run.records("timeline"))
+        evaluations = tuple(_api_eval_record(record) for record in run.records("eval"))
         train = run.records("train")
         stages, stage_reason = detect_stages(run, len(timeline))
         return cls(

@@ -1,0 +1,66 @@
+"""A huge run (10k causal intervals, 200 policy checkpoints) is served with bounded latency.
+
+Slow (about a minute): writing the run takes seconds, and the server's start is dominated by
+stage detection, whose change-point search is quadratic in the number of intervals (see
+docs/hardening.md); that start time is checked by the strict xfail below.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+from hardening_support import ServeProcess, write_huge_run
+
+INTERVALS, CHECKPOINTS = 10_000, 200
+LATENCY_LIMIT_S = 1.0
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def huge_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServeProcess, float]]:
+    run = write_huge_run(
+        tmp_path_factory.mktemp("huge") / "huge", intervals=INTERVALS, checkpoints=CHECKPOINTS
+    )
+    started = time.perf_counter()
+    server = ServeProcess((str(run),))
+    yield server, time.perf_counter() - started
+    server.stop()
+
+
+def _timed_get(server: ServeProcess, target: str) -> tuple[float, object]:
+    started = time.perf_counter()
+    reply = server.get(target)
+    elapsed = time.perf_counter() - started
+    assert reply.status == 200, (target, reply.body[:300])
+    return elapsed, reply.json()
+
+
+def test_every_endpoint_of_a_huge_run_answers_within_a_second(huge_server):
+    server, _ = huge_server
+    (summary,) = server.get("/api/runs").json()
+    assert (summary["intervals"], summary["checkpoints"]) == (INTERVALS, CHECKPOINTS)
+    run = f"/api/runs/{summary['id']}"
+    # The first request builds the cached response, the second is served from the cache: both
+    # count, since the first is what a page that just opened waits for.
+    for suffix in ("/timeline", "/metrics", "/checkpoints", "/stages", ""):
+        for attempt in ("cold", "cached"):
+            elapsed, _ = _timed_get(server, run + suffix)
+            assert elapsed < LATENCY_LIMIT_S, (suffix, attempt, elapsed)
+    _, timeline = _timed_get(server, run + "/timeline")
+    assert len(timeline["steps"]) == INTERVALS
+    for step in (100, 500_000, INTERVALS * 100):  # first, middle, last slider positions
+        elapsed, view = _timed_get(server, f"{run}/intervals/{step}")
+        assert elapsed < LATENCY_LIMIT_S and view["step"] == step
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="stage detection (cac_explain.explain.changepoints) builds (n+1)^2 cost matrices: "
+    "about 30 s and several GB for 10k intervals, at start and on every refresh",
+)
+def test_a_huge_run_is_served_within_ten_seconds_of_starting(huge_server):
+    _, start_seconds = huge_server
+    assert start_seconds < 10.0
