@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -78,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
                 return 2
             trainer = Trainer(_config_from_args(args, preset_config), args.run)
         print(json.dumps(trainer.config.to_dict(), indent=1), file=sys.stderr)
+        # SIGTERM and SIGINT (which a shell ignores in background jobs unless reset) finish the
+        # current step and checkpoint it.
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, lambda *_: trainer.request_stop())
         with _progress_bar(trainer, enabled=not args.no_progress):
             result = trainer.run()
     except (UnknownTaskError, RunStoreError, ValueError) as error:
@@ -86,6 +91,11 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(
             f"interrupted; checkpointed, continue with --resume --run {args.run}", file=sys.stderr
+        )
+        return 130
+    if result.interrupted:
+        print(
+            f"stopped at step {result.steps}, checkpointed; continue with --resume", file=sys.stderr
         )
         return 130
     summary = {

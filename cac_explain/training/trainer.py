@@ -59,6 +59,7 @@ class TrainResult:
     wall_seconds: float
     causal_seconds: float
     last_eval: dict[str, Any] | None
+    interrupted: bool = False
 
 
 class Trainer:
@@ -113,6 +114,11 @@ class Trainer:
         self.current_weights = np.ones(act_dim)
         self.last_eval: dict[str, Any] | None = None
         self.last_checkpoint_step = -1
+        self._stop_requested = False
+
+    def request_stop(self) -> None:
+        """Stop after the current step, with a checkpoint; safe to call from a signal handler."""
+        self._stop_requested = True
 
     @classmethod
     def resume(
@@ -189,6 +195,9 @@ class Trainer:
                     self.writer.append_eval({"step": self.step, **self.last_eval})
                 if self.step % config.checkpoint_every == 0 or self.step == config.total_steps:
                     self.checkpoint()
+                if self._stop_requested:
+                    self.checkpoint()
+                    break
         except KeyboardInterrupt:
             # An interrupt keeps everything up to the current step.
             self.checkpoint()
@@ -201,6 +210,7 @@ class Trainer:
             wall_seconds=time.perf_counter() - start_time,
             causal_seconds=self.causal_seconds,
             last_eval=self.last_eval,
+            interrupted=self.step < config.total_steps,
         )
 
     def _start_episode(self) -> tuple[np.ndarray, float, bool]:

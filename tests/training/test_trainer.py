@@ -137,6 +137,29 @@ def test_sigkill_then_resume_gives_a_continuous_timeline(tmp_path):
     assert not run.warnings
 
 
+def test_sigterm_checkpoints_the_current_step_and_resume_continues(tmp_path):
+    run_dir = tmp_path / "run"
+    process = subprocess.Popen(train_command(run_dir), stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        timeline = run_dir / "timeline.jsonl"
+        if timeline.exists() and timeline.read_text().count("\n") >= 4:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=60) == 130
+    stopped = open_run(run_dir)
+    last_record = stopped.train_scalars["step"].max()
+    # The stop saved a checkpoint at the step it had reached, not at the last multiple of 300.
+    assert stopped.checkpoints[-1][0] >= last_record
+    finished = subprocess.run(
+        train_command(run_dir, "--resume"), capture_output=True, text=True, timeout=300
+    )
+    assert finished.returncode == 0, finished.stderr
+    run = open_run(run_dir)
+    assert run.timeline["step"].tolist() == list(range(100, 1501, 100))
+
+
 def test_unknown_task_is_a_clear_cli_error(tmp_path):
     result = subprocess.run(
         [sys.executable, "-m", "cac_explain", "train", "metaworld/hamer-v3", "--run",
