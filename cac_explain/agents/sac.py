@@ -32,19 +32,15 @@ from cac_explain.agents.base import (
 from cac_explain.agents.config import SACConfig
 from cac_explain.agents.networks import Policy, TwinCritic, sample_tanh_gaussian
 from cac_explain.agents.replay import Batch
-from cac_explain.agents.state import (
-    AgentState,
-    check_compatible,
-    load_module_tensors,
-    load_optimizer_tensors,
-    module_tensors,
-    optimizer_tensors,
-)
+from cac_explain.agents.state import AgentState, pack_agent_state, unpack_agent_state
 
 
 def causal_log_prob(log_prob_per_dim: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """sum_i w_i log pi(a_i|s): the weighted log-probability whose negative mean is H_c."""
     return (log_prob_per_dim * weights).sum(-1)
+
+
+_SAC_MODULES = ("actor", "critic", "critic_target")
 
 
 class CausalSAC:
@@ -219,41 +215,17 @@ class CausalSAC:
 
     def state_dict(self) -> AgentState:
         """Networks, targets, optimizers, temperature, weights, RNG and counters."""
-        tensors = {
-            **module_tensors(self.actor, "actor"),
-            **module_tensors(self.critic, "critic"),
-            **module_tensors(self.critic_target, "critic_target"),
+        extra = {
             "log_alpha": self.log_alpha.detach().clone().reshape(1),
             "causal_weights": self.causal_weights.clone(),
-            "generator_state": self.generator.get_state().clone(),
         }
-        optimizer_groups = {}
-        for name, optimizer in self._optimizers().items():
-            optimizer_state, optimizer_groups[name] = optimizer_tensors(optimizer, name)
-            tensors.update(optimizer_state)
-        meta = {
-            "algo": self.algo,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "config": self.config.to_dict(),
-            "num_updates": self.num_updates,
-            "optimizer_param_groups": optimizer_groups,
-        }
-        return AgentState(tensors=tensors, meta=meta)
+        return pack_agent_state(self, _SAC_MODULES, self._optimizers(), extra)
 
     def load_state_dict(self, state: AgentState) -> None:
-        meta, tensors = state.meta, state.tensors
-        check_compatible(meta, self.algo, self.obs_dim, self.act_dim)
-        load_module_tensors(self.actor, tensors, "actor")
-        load_module_tensors(self.critic, tensors, "critic")
-        load_module_tensors(self.critic_target, tensors, "critic_target")
+        tensors = unpack_agent_state(self, state, _SAC_MODULES, self._optimizers())
         with torch.no_grad():
             self.log_alpha.copy_(tensors["log_alpha"].reshape(()))
         self.causal_weights.copy_(tensors["causal_weights"])
-        self.generator.set_state(tensors["generator_state"].cpu())
-        for name, optimizer in self._optimizers().items():
-            load_optimizer_tensors(optimizer, tensors, meta["optimizer_param_groups"][name], name)
-        self.num_updates = int(meta["num_updates"])
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         optimizers = {

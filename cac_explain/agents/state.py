@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,3 +73,49 @@ def check_compatible(meta: dict[str, Any], algo: str, obs_dim: int, act_dim: int
             f"checkpoint is {meta.get('algo')} {meta.get('obs_dim')}->{meta.get('act_dim')}, "
             f"agent is {algo} {obs_dim}->{act_dim}"
         )
+
+
+def pack_agent_state(
+    agent: Any,
+    modules: Sequence[str],
+    optimizers: Mapping[str, torch.optim.Optimizer],
+    extra: Mapping[str, torch.Tensor],
+) -> AgentState:
+    """An agent's networks (attribute names in `modules`), optimizers, RNG, counters and
+    `extra` tensors, as one AgentState."""
+    tensors: dict[str, torch.Tensor] = {}
+    for name in modules:
+        tensors.update(module_tensors(getattr(agent, name), name))
+    tensors.update(extra)
+    tensors["generator_state"] = agent.generator.get_state().clone()
+    groups = {}
+    for name, optimizer in optimizers.items():
+        optimizer_state, groups[name] = optimizer_tensors(optimizer, name)
+        tensors.update(optimizer_state)
+    meta = {
+        "algo": agent.algo,
+        "obs_dim": agent.obs_dim,
+        "act_dim": agent.act_dim,
+        "config": agent.config.to_dict(),
+        "num_updates": agent.num_updates,
+        "optimizer_param_groups": groups,
+    }
+    return AgentState(tensors=tensors, meta=meta)
+
+
+def unpack_agent_state(
+    agent: Any,
+    state: AgentState,
+    modules: Sequence[str],
+    optimizers: Mapping[str, torch.optim.Optimizer],
+) -> dict[str, torch.Tensor]:
+    """Load what `pack_agent_state` stored into `agent`; returns the tensors for its extras."""
+    meta, tensors = state.meta, state.tensors
+    check_compatible(meta, agent.algo, agent.obs_dim, agent.act_dim)
+    for name in modules:
+        load_module_tensors(getattr(agent, name), tensors, name)
+    agent.generator.set_state(tensors["generator_state"].cpu())
+    for name, optimizer in optimizers.items():
+        load_optimizer_tensors(optimizer, tensors, meta["optimizer_param_groups"][name], name)
+    agent.num_updates = int(meta["num_updates"])
+    return tensors

@@ -20,14 +20,9 @@ from cac_explain.agents.base import (
 from cac_explain.agents.config import TD3Config
 from cac_explain.agents.networks import Policy, TwinCritic
 from cac_explain.agents.replay import Batch
-from cac_explain.agents.state import (
-    AgentState,
-    check_compatible,
-    load_module_tensors,
-    load_optimizer_tensors,
-    module_tensors,
-    optimizer_tensors,
-)
+from cac_explain.agents.state import AgentState, pack_agent_state, unpack_agent_state
+
+_TD3_MODULES = ("actor", "actor_target", "critic", "critic_target")
 
 
 class TD3:
@@ -133,38 +128,12 @@ class TD3:
         return self.actor.config()
 
     def state_dict(self) -> AgentState:
-        tensors = {
-            **module_tensors(self.actor, "actor"),
-            **module_tensors(self.actor_target, "actor_target"),
-            **module_tensors(self.critic, "critic"),
-            **module_tensors(self.critic_target, "critic_target"),
-            "last_actor_loss": self._last_actor_loss.clone().reshape(1),
-            "generator_state": self.generator.get_state().clone(),
-        }
-        optimizer_groups = {}
-        for name, optimizer in self._optimizers().items():
-            optimizer_state, optimizer_groups[name] = optimizer_tensors(optimizer, name)
-            tensors.update(optimizer_state)
-        meta = {
-            "algo": self.algo,
-            "obs_dim": self.obs_dim,
-            "act_dim": self.act_dim,
-            "config": self.config.to_dict(),
-            "num_updates": self.num_updates,
-            "optimizer_param_groups": optimizer_groups,
-        }
-        return AgentState(tensors=tensors, meta=meta)
+        extra = {"last_actor_loss": self._last_actor_loss.clone().reshape(1)}
+        return pack_agent_state(self, _TD3_MODULES, self._optimizers(), extra)
 
     def load_state_dict(self, state: AgentState) -> None:
-        meta, tensors = state.meta, state.tensors
-        check_compatible(meta, self.algo, self.obs_dim, self.act_dim)
-        for name in ("actor", "actor_target", "critic", "critic_target"):
-            load_module_tensors(getattr(self, name), tensors, name)
+        tensors = unpack_agent_state(self, state, _TD3_MODULES, self._optimizers())
         self._last_actor_loss = tensors["last_actor_loss"].reshape(()).to(self.device)
-        self.generator.set_state(tensors["generator_state"].cpu())
-        for name, optimizer in self._optimizers().items():
-            load_optimizer_tensors(optimizer, tensors, meta["optimizer_param_groups"][name], name)
-        self.num_updates = int(meta["num_updates"])
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {"critic_optimizer": self.critic_optimizer, "actor_optimizer": self.actor_optimizer}
