@@ -111,6 +111,11 @@ class Trainer:
         self.step = 0
         self.episode = 0
         self.causal_seconds = 0.0
+        # Training wall time of earlier sessions up to the resumed checkpoint, so a resumed run's
+        # `wall_seconds` counts its whole training (compute-time comparisons, paper Fig. 8).
+        # None: resumed from a state written before this was recorded; then none is written.
+        self.wall_seconds_before: float | None = 0.0
+        self._session_start = time.perf_counter()
         self.current_weights = np.ones(act_dim)
         self.last_eval: dict[str, Any] | None = None
         self.last_checkpoint_step = -1
@@ -145,7 +150,7 @@ class Trainer:
     # ------------------------------------------------------------------------------ the loop
     def run(self) -> TrainResult:
         config = self.config
-        start_time = time.perf_counter()
+        start_time = self._session_start = time.perf_counter()
         window_start, window_step = start_time, self.step
         episode_returns: list[float] = []
         episode_successes: list[bool] = []
@@ -252,11 +257,17 @@ class Trainer:
             "causal_seconds_total": self.causal_seconds,
             **scalars,
         }
+        if self.wall_seconds_before is not None:
+            record["wall_seconds"] = self._wall_seconds()
         if episode_returns:
             record["episode_return"] = float(np.mean(episode_returns))
             if self.task.has_success:
                 record["episode_success"] = float(np.mean(episode_successes))
         self.writer.append_train(record)
+
+    def _wall_seconds(self) -> float:
+        assert self.wall_seconds_before is not None
+        return self.wall_seconds_before + time.perf_counter() - self._session_start
 
     def _report(self, steps_per_s: float) -> None:
         if self.on_progress is None:
@@ -296,6 +307,8 @@ class Trainer:
             "numpy_rng": _jsonable_rng_state(self.rng.bit_generator.state),
             "last_eval": self.last_eval,
         }
+        if self.wall_seconds_before is not None:
+            extra["wall_seconds"] = self._wall_seconds()
         self.writer.save_resume_state(self.step, tensors, extra)
         self.last_checkpoint_step = self.step
 
@@ -312,6 +325,7 @@ class Trainer:
         self.causal_seconds = float(extra["causal_seconds"])
         self.current_weights = np.asarray(extra["current_weights"], dtype=np.float64)
         self.last_eval = extra.get("last_eval")
+        self.wall_seconds_before = extra.get("wall_seconds")
         self.last_checkpoint_step = self.step
 
 

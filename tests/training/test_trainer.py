@@ -94,6 +94,9 @@ def test_resume_of_a_finished_run_extends_it(tmp_path):
     run = open_run(tmp_path / "run")
     assert run.timeline["step"].tolist() == [200, 400, 600]
     assert run.metrics["step"].tolist() == [300, 600]
+    # wall_seconds counts the whole training across the resume: it never restarts from zero.
+    wall = run.train_scalars["wall_seconds"].to_numpy()
+    assert np.all(np.diff(wall) > 0) and wall[0] > 0
 
 
 def train_command(run_dir, *extra):
