@@ -1,5 +1,7 @@
 """The on-disk run format (see docs/run-format.md): the trainer writes, everything else reads.
 
+Sweep manifests (``sweep.json``, docs/sweep.md) live here too: ``read_sweep`` and ``find_sweeps``.
+
 ``RunWriter`` appends records and saves safetensors checkpoints crash-safely; ``open_run`` reads a
 run, also while it grows; nothing here imports the trainer.
 """
@@ -18,6 +20,17 @@ from cac_explain.runs.layout import FORMAT_VERSION, STREAMS
 from cac_explain.runs.reader import Run, find_runs, open_run
 from cac_explain.runs.records import CorruptLine
 from cac_explain.runs.run_info import package_versions
+from cac_explain.runs.sweeps import (
+    TRIAL_STATES,
+    Sweep,
+    SweepFormatError,
+    SweepTrial,
+    clear_trial_status,
+    find_sweeps,
+    mark_trial_failed,
+    read_sweep,
+    write_sweep,
+)
 
 
 def __getattr__(name: str):
@@ -33,6 +46,7 @@ def __getattr__(name: str):
 __all__ = [
     "FORMAT_VERSION",
     "STREAMS",
+    "TRIAL_STATES",
     "CorruptCheckpointError",
     "CorruptLine",
     "CorruptRunError",
@@ -45,7 +59,15 @@ __all__ = [
     "RunStoreError",
     "RunWriter",
     "StepOrderError",
+    "Sweep",
+    "SweepFormatError",
+    "SweepTrial",
+    "clear_trial_status",
     "find_runs",
+    "find_sweeps",
+    "mark_trial_failed",
     "open_run",
     "package_versions",
+    "read_sweep",
+    "write_sweep",
 ]
