@@ -1,0 +1,411 @@
+"""Many runs side by side: learning curves per task and algorithm with bootstrap bands over seeds,
+aggregate metrics over tasks (the paper's Fig. 4), and training compute time (Fig. 8).
+
+Runs are grouped by task and by *variant*: the algorithm, plus every hyperparameter that differs
+between the compared runs of that algorithm (so a causal-method or N_c/I ablation shows as
+``cac (causal_method=dagma)`` next to ``cac (causal_method=directlingam)``). Seeds are what a
+group averages over.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from cac_explain.compare.aggregates import (
+    AGGREGATES,
+    DEFAULT_CONFIDENCE,
+    DEFAULT_REPS,
+    interval_estimates,
+    probability_of_improvement,
+)
+from cac_explain.runs import Run, RunStoreError, find_runs, open_run
+
+# Hyperparameters that name a run rather than a variant: they never split a group.
+IDENTITY_KEYS = frozenset({"task_id", "algo", "seed", "total_steps", "device", "torch_threads"})
+CURVE_METRICS = {"success_rate": "success rate", "mean_return": "return"}
+# The final score of a run averages its evaluations in the last 10% of the common step budget,
+# so one lucky evaluation does not decide a comparison.
+FINAL_WINDOW = 0.1
+METRIC_CHOICES = ("auto", "success_rate", "return")
+
+
+class ComparisonError(ValueError):
+    """The runs given cannot be compared (none found, or nothing in common)."""
+
+
+@dataclass(frozen=True)
+class RunEntry:
+    run: Run
+    variant: str
+
+    @property
+    def task_id(self) -> str:
+        return self.run.task_id
+
+    @property
+    def label(self) -> str:
+        return f"{self.task_id} {self.variant} seed {self.run.seed}"
+
+
+@dataclass
+class Comparison:
+    """What ``compare_runs`` found; every table is a DataFrame ready to export."""
+
+    runs: pd.DataFrame  # one row per run: path, task, variant, algo, seed, last step, score
+    curves: pd.DataFrame  # task, variant, metric, step, mean, low, high, n_seeds
+    aggregates: pd.DataFrame  # variant, metric, estimate, low, high, n_tasks, n_runs
+    improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y)
+    compute_time: pd.DataFrame  # task, variant, n_runs, steps, wall and causal hours
+    score_metric: str  # success_rate, or return (normalised per task)
+    budget_step: int  # the common step budget the final scores are taken at
+    settings: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def variants(self) -> list[str]:
+        return sorted(self.runs["variant"].unique())
+
+    @property
+    def tasks(self) -> list[str]:
+        return sorted(self.runs["task_id"].unique())
+
+    def to_record(self) -> dict[str, Any]:
+        """JSON-able, non-finite numbers as None."""
+        return {
+            "score_metric": self.score_metric,
+            "budget_step": self.budget_step,
+            "settings": self.settings,
+            "warnings": self.warnings,
+            "tasks": self.tasks,
+            "variants": self.variants,
+            **{
+                name: _records(getattr(self, name))
+                for name in ("runs", "curves", "aggregates", "improvement", "compute_time")
+            },
+        }
+
+
+def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:
+    rows = frame.to_dict(orient="records")
+    return [
+        {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in row.items()}
+        for row in rows
+    ]
+
+
+# ------------------------------------------------------------------------------ gathering runs
+def gather_runs(sources: Iterable[str | os.PathLike[str] | Run]) -> tuple[list[Run], list[str]]:
+    """Every run in ``sources`` (runs, run directories, or folders searched for runs), each
+    once; runs that cannot be opened are reported, not fatal."""
+    runs: dict[Path, Run] = {}
+    warnings: list[str] = []
+    for source in sources:
+        if isinstance(source, Run):
+            runs.setdefault(source.path.resolve(), source)
+            continue
+        path = Path(source)
+        if not path.exists():
+            raise ComparisonError(f"{path} does not exist")
+        for run_dir in find_runs(path):
+            try:
+                runs.setdefault(run_dir.resolve(), open_run(run_dir))
+            except RunStoreError as error:
+                warnings.append(f"skipped {run_dir}: {error}")
+    if not runs:
+        raise ComparisonError(
+            "no runs found in " + ", ".join(str(s) for s in sources)
+            + " (a run is a directory with run.json)"
+        )  # fmt: skip
+    return sorted(runs.values(), key=lambda run: str(run.path)), warnings
+
+
+def _flat_config(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(_flat_config(value, f"{name}."))
+        else:
+            flat[name] = tuple(value) if isinstance(value, list) else value
+    return flat
+
+
+def variant_labels(runs: Sequence[Run]) -> list[str]:
+    """Per run its variant: the algorithm, and the hyperparameters in which the compared runs
+    of that algorithm differ."""
+    configs = [_flat_config(run.config) for run in runs]
+    labels = []
+    for run, config in zip(runs, configs, strict=True):
+        same_algo = [c for r, c in zip(runs, configs, strict=True) if r.algo == run.algo]
+        keys = sorted({k for c in same_algo for k in c} - IDENTITY_KEYS)
+        varying = [k for k in keys if len({repr(c.get(k)) for c in same_algo}) > 1]
+        details = ", ".join(f"{k}={_plain(config.get(k))}" for k in varying)
+        labels.append(f"{run.algo} ({details})" if details else run.algo)
+    return labels
+
+
+def _plain(value: Any) -> str:
+    if isinstance(value, tuple):
+        return "x".join(str(v) for v in value)
+    return str(value)
+
+
+# ------------------------------------------------------------------------------ curves
+def _evaluations(run: Run, metric: str) -> pd.DataFrame:
+    frame = run.metrics
+    if frame.empty or metric not in frame.columns:
+        return pd.DataFrame({"step": [], metric: []})
+    frame = frame[["step", metric]].dropna()
+    return frame.astype({"step": int, metric: float})
+
+
+def bootstrap_band(
+    values: np.ndarray, reps: int, confidence: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds (rows) at every step (columns) and the percentile bootstrap interval of
+    that mean, seeds resampled with replacement. One seed gives a band of zero width."""
+    n_seeds = values.shape[0]
+    draws = rng.integers(0, n_seeds, size=(reps, n_seeds))
+    means = values[draws].mean(axis=1)
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(means, [tail, 1 - tail], axis=0)
+    return values.mean(axis=0), low, high
+
+
+def _group_curve(
+    evaluations: Sequence[pd.DataFrame], metric: str, reps: int, confidence: float, seed: int
+) -> pd.DataFrame | None:
+    evaluations = [e for e in evaluations if not e.empty]
+    if not evaluations:
+        return None
+    # Seeds are averaged where all of them have been evaluated: up to the shortest run, on the
+    # union of their evaluation steps (interpolated where one seed evaluated at other steps).
+    last = min(int(e["step"].iloc[-1]) for e in evaluations)
+    steps = np.unique(np.concatenate([e["step"].to_numpy() for e in evaluations]))
+    steps = steps[steps <= last]
+    values = np.stack([np.interp(steps, e["step"], e[metric]) for e in evaluations])
+    mean_curve, low, high = bootstrap_band(values, reps, confidence, np.random.default_rng(seed))
+    return pd.DataFrame(
+        {"step": steps, "mean": mean_curve, "low": low, "high": high, "n_seeds": len(evaluations)}
+    )
+
+
+def learning_curves(
+    entries: Sequence[RunEntry], reps: int, confidence: float, seed: int
+) -> pd.DataFrame:
+    frames = []
+    groups: dict[tuple[str, str], list[Run]] = {}
+    for entry in entries:
+        groups.setdefault((entry.task_id, entry.variant), []).append(entry.run)
+    for (task_id, variant), runs in sorted(groups.items()):
+        for metric in CURVE_METRICS:
+            curve = _group_curve(
+                [_evaluations(r, metric) for r in runs], metric, reps, confidence, seed
+            )
+            if curve is not None:
+                frames.append(curve.assign(task_id=task_id, variant=variant, metric=metric))
+    columns = ["task_id", "variant", "metric", "step", "mean", "low", "high", "n_seeds"]
+    if not frames:
+        return pd.DataFrame(columns=columns)
+    return pd.concat(frames, ignore_index=True)[columns]
+
+
+# ------------------------------------------------------------------------------ final scores
+def final_score(run: Run, metric: str, budget_step: int) -> float:
+    """The mean of ``metric`` over the run's evaluations in the last ``FINAL_WINDOW`` of the
+    budget (at least its last evaluation at or before the budget); NaN when it has none."""
+    evaluations = _evaluations(run, metric)
+    evaluations = evaluations[evaluations["step"] <= budget_step]
+    if evaluations.empty:
+        return math.nan
+    window = evaluations[evaluations["step"] > budget_step * (1 - FINAL_WINDOW)]
+    if window.empty:
+        window = evaluations.tail(1)
+    return float(window[metric].mean())
+
+
+def _score_metric(runs: Sequence[Run], metric: str) -> str:
+    if metric == "auto":
+        has_success = all(_evaluations(run, "success_rate").size for run in runs)
+        return "success_rate" if has_success else "return"
+    if metric not in METRIC_CHOICES:
+        raise ComparisonError(f"metric is one of {', '.join(METRIC_CHOICES)}; not {metric!r}")
+    return metric
+
+
+def score_table(entries: Sequence[RunEntry], score_metric: str, budget_step: int) -> pd.DataFrame:
+    rows = []
+    for entry in entries:
+        run = entry.run
+        last = run.metrics["step"].iloc[-1] if not run.metrics.empty else None
+        rows.append({
+            "path": str(run.path),
+            "task_id": run.task_id,
+            "variant": entry.variant,
+            "algo": run.algo,
+            "seed": run.seed,
+            "last_eval_step": None if last is None else int(last),
+            "final_success_rate": final_score(run, "success_rate", budget_step),
+            "final_return": final_score(run, "mean_return", budget_step),
+        })  # fmt: skip
+    table = pd.DataFrame(rows)
+    if score_metric == "success_rate":
+        table["score"] = table["final_success_rate"]
+    else:
+        # Returns are on each task's own scale; aggregates over tasks need one scale, so each
+        # task's final returns are min-max normalised over the compared runs (relative scores:
+        # 1 is the best compared run, 0 the worst; not human- or expert-normalised).
+        returns = table.groupby("task_id")["final_return"]
+        low, high = returns.transform("min"), returns.transform("max")
+        spread = (high - low).where(high > low)
+        table["score"] = (
+            ((table["final_return"] - low) / spread)
+            .fillna(1.0)
+            .where(table["final_return"].notna())
+        )
+    return table
+
+
+def aggregate_tables(
+    scores: pd.DataFrame, reps: int, confidence: float, seed: int
+) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
+    """Fig. 4's metrics per variant on the tasks every variant has scores on, and the
+    probability of improvement between every ordered pair of variants."""
+    warnings: list[str] = []
+    usable = scores.dropna(subset=["score"])
+    per_variant = usable.groupby("variant")["task_id"].apply(set)
+    common = set.intersection(*per_variant) if len(per_variant) else set()
+    left_out = set(usable["task_id"]) - common
+    if left_out:
+        warnings.append(
+            "aggregates use the tasks every variant has scores on; left out: "
+            + ", ".join(sorted(left_out))
+        )
+    rows, task_scores = [], {}
+    for variant in sorted(per_variant.index):
+        mine = usable[(usable["variant"] == variant) & usable["task_id"].isin(common)]
+        if mine.empty:
+            continue
+        task_scores[variant] = [
+            group["score"].to_numpy() for _, group in sorted(mine.groupby("task_id"))
+        ]
+        estimates = interval_estimates(
+            task_scores[variant], reps=reps, confidence=confidence, seed=seed
+        )
+        rows += [{"variant": variant, **vars(estimate)} for estimate in estimates.values()]
+    improvement = [
+        {"variant_x": x, "variant_y": y, "probability": probability_of_improvement(sx, sy)}
+        for x, sx in task_scores.items()
+        for y, sy in task_scores.items()
+        if x != y
+    ]
+    aggregates = pd.DataFrame(
+        rows, columns=["variant", "metric", "estimate", "low", "high", "n_tasks", "n_runs"]
+    )
+    return (
+        aggregates,
+        pd.DataFrame(improvement, columns=["variant_x", "variant_y", "probability"]),
+        warnings,
+    )
+
+
+# ------------------------------------------------------------------------------ compute time
+def training_seconds(run: Run) -> tuple[float, float, int]:
+    """(wall seconds, causal-discovery seconds, steps) of a run's training so far. Runs that
+    record ``wall_seconds`` give it directly; older ones integrate their logged throughput."""
+    train = run.train_scalars
+    if train.empty:
+        return math.nan, math.nan, 0
+    steps = int(train["step"].iloc[-1])
+    causal = (
+        float(train["causal_seconds_total"].iloc[-1])
+        if "causal_seconds_total" in train
+        else math.nan
+    )
+    if "wall_seconds" in train and train["wall_seconds"].notna().all():
+        return float(train["wall_seconds"].iloc[-1]), causal, steps
+    step_gaps = np.diff(np.concatenate([[0], train["step"].to_numpy()]))
+    rates = train["steps_per_s"].to_numpy(dtype=float)
+    return float(np.sum(step_gaps / rates)), causal, steps
+
+
+def compute_time_table(entries: Sequence[RunEntry]) -> pd.DataFrame:
+    rows = []
+    for entry in entries:
+        wall, causal, steps = training_seconds(entry.run)
+        rows.append({
+            "task_id": entry.task_id, "variant": entry.variant, "wall_hours": wall / 3600,
+            "causal_hours": causal / 3600, "steps": steps,
+        })  # fmt: skip
+    per_run = pd.DataFrame(rows)
+    table = per_run.groupby(["task_id", "variant"], as_index=False).agg(
+        n_runs=("steps", "size"),
+        steps=("steps", "mean"),
+        wall_hours=("wall_hours", "mean"),
+        wall_hours_std=("wall_hours", "std"),
+        causal_hours=("causal_hours", "mean"),
+    )
+    # Per million steps too: runs of different lengths (a resumed or cut run) stay comparable.
+    table["wall_hours_per_1m_steps"] = table["wall_hours"] / table["steps"] * 1e6
+    return table
+
+
+# ------------------------------------------------------------------------------ entry point
+def compare_runs(
+    sources: Iterable[str | os.PathLike[str] | Run],
+    *,
+    metric: str = "auto",
+    at_step: int | None = None,
+    reps: int = DEFAULT_REPS,
+    confidence: float = DEFAULT_CONFIDENCE,
+    seed: int = 0,
+) -> Comparison:
+    """Compare every run in ``sources`` (runs, run directories or folders of runs).
+
+    ``metric``: what the aggregates score (``auto``: the success rate where every run has one,
+    else the per-task normalised return). ``at_step``: the step budget for final scores; by
+    default the last evaluation step the compared runs all reached. ``reps``, ``confidence`` and
+    ``seed`` set the bootstraps, which are reproducible for a given seed."""
+    runs, warnings = gather_runs(sources)
+    entries = [RunEntry(run, label) for run, label in zip(runs, variant_labels(runs), strict=True)]
+    evaluated = [e for e in entries if not e.run.metrics.empty]
+    for entry in entries:
+        if entry.run.metrics.empty:
+            warnings.append(f"{entry.label} ({entry.run.path}) has no evaluations yet")
+    if not evaluated:
+        raise ComparisonError("none of the runs has an evaluation yet; nothing to compare")
+    budget = (
+        at_step
+        if at_step is not None
+        else min(int(e.run.metrics["step"].iloc[-1]) for e in evaluated)
+    )
+    if budget <= 0:
+        raise ComparisonError(f"the step budget must be positive, got {budget}")
+    score_metric = _score_metric([e.run for e in evaluated], metric)
+    scores = score_table(entries, score_metric, budget)
+    aggregates, improvement, aggregate_warnings = aggregate_tables(scores, reps, confidence, seed)
+    return Comparison(
+        runs=scores,
+        curves=learning_curves(entries, reps, confidence, seed),
+        aggregates=aggregates,
+        improvement=improvement,
+        compute_time=compute_time_table(entries),
+        score_metric=score_metric,
+        budget_step=budget,
+        settings={
+            "reps": reps,
+            "confidence": confidence,
+            "seed": seed,
+            "final_window": FINAL_WINDOW,
+            "aggregates": list(AGGREGATES),
+        },
+        warnings=warnings + aggregate_warnings,
+    )

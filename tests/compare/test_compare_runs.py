@@ -1,0 +1,133 @@
+"""compare_runs on real run directories: grouping, curves with bands, scores, compute time."""
+
+import numpy as np
+import pytest
+from compare_sample_runs import write_run
+
+from cac_explain.compare import ComparisonError, compare_runs, variant_labels
+from cac_explain.runs import open_run
+
+
+@pytest.fixture
+def two_tasks(tmp_path):
+    """CAC beats SAC on reach (2 seeds each) and they tie on push (1 seed each)."""
+    write_run(tmp_path, "reach-cac-0", successes=[0.0, 0.5, 1.0, 1.0])
+    write_run(tmp_path, "reach-cac-1", seed=1, successes=[0.0, 0.5, 0.5, 0.5])
+    write_run(tmp_path, "reach-sac-0", algo="sac", successes=[0.0, 0.0, 0.0, 0.5])
+    write_run(tmp_path, "reach-sac-1", algo="sac", seed=1, successes=[0.0, 0.0, 0.0, 0.0])
+    write_run(tmp_path, "push-cac-0", task_id="metaworld/push-v3", successes=[0, 0, 0, 1.0])
+    write_run(tmp_path, "push-sac-0", task_id="metaworld/push-v3", algo="sac",
+              successes=[0, 0, 0, 1.0])  # fmt: skip
+    return tmp_path
+
+
+def test_curves_average_seeds_with_a_bootstrap_band(two_tasks):
+    comparison = compare_runs([two_tasks], reps=500)
+    assert comparison.tasks == ["metaworld/push-v3", "metaworld/reach-v3"]
+    assert comparison.variants == ["cac", "sac"]
+    curve = comparison.curves.query(
+        "task_id == 'metaworld/reach-v3' and variant == 'cac' and metric == 'success_rate'"
+    )
+    assert curve["step"].tolist() == [1000, 2000, 3000, 4000]
+    np.testing.assert_allclose(curve["mean"], [0.0, 0.5, 0.75, 0.75])
+    assert (curve["n_seeds"] == 2).all()
+    # Two seeds: the bootstrap means are 0.5, 0.75 or 1.0 at the last step.
+    last = curve.iloc[-1]
+    assert last["low"] == pytest.approx(0.5) and last["high"] == pytest.approx(1.0)
+    one_seed = comparison.curves.query("task_id == 'metaworld/push-v3' and variant == 'sac'")
+    assert (one_seed["low"] == one_seed["mean"]).all() and (
+        one_seed["high"] == one_seed["mean"]
+    ).all()
+
+
+def test_final_scores_and_aggregates(two_tasks):
+    comparison = compare_runs([two_tasks], reps=500)
+    assert comparison.score_metric == "success_rate" and comparison.budget_step == 4000
+    scores = comparison.runs.set_index(comparison.runs["path"].str.rsplit("/", n=1).str[-1])
+    assert scores.loc["reach-cac-0", "score"] == 1.0  # only the last eval is in the final 10%
+    aggregates = comparison.aggregates.set_index(["variant", "metric"])
+    assert aggregates.loc[("cac", "Mean"), "estimate"] == pytest.approx((0.75 + 1.0) / 2)
+    assert aggregates.loc[("sac", "Mean"), "estimate"] == pytest.approx((0.25 + 1.0) / 2)
+    assert aggregates.loc[("cac", "Optimality Gap"), "estimate"] == pytest.approx(1 - 2.5 / 3)
+    assert (aggregates["low"] <= aggregates["estimate"]).all()
+    assert (aggregates["estimate"] <= aggregates["high"]).all()
+    improvement = comparison.improvement.set_index(["variant_x", "variant_y"])["probability"]
+    # reach: CAC {1, .5} vs SAC {.5, 0}: 3 wins, 1 tie of 4 pairs; push: a tie.
+    assert improvement[("cac", "sac")] == pytest.approx(((3 + 0.5) / 4 + 0.5) / 2)
+    assert improvement[("cac", "sac")] + improvement[("sac", "cac")] == pytest.approx(1.0)
+
+
+def test_the_budget_is_the_shortest_run_unless_given(two_tasks):
+    write_run(two_tasks, "reach-td3-0", algo="td3", successes=[1.0, 1.0])
+    comparison = compare_runs([two_tasks], reps=100)
+    assert comparison.budget_step == 2000
+    assert compare_runs([two_tasks], reps=100, at_step=3000).budget_step == 3000
+    td3 = comparison.runs.query("variant == 'td3'")
+    assert td3["score"].tolist() == [1.0]
+    # td3 ran reach only: the aggregates keep the one task every variant has, and say so.
+    assert set(comparison.aggregates["n_tasks"]) == {1}
+    assert any("left out: metaworld/push-v3" in w for w in comparison.warnings)
+
+
+def test_ablation_runs_are_labelled_by_what_differs(tmp_path):
+    for method in ("directlingam", "dagma"):
+        for seed in (0, 1):
+            write_run(tmp_path, f"{method}-{seed}", seed=seed, successes=[0.5],
+                      config={"causal_method": method})  # fmt: skip
+    write_run(tmp_path, "sac", algo="sac", successes=[0.5], config={"causal_method": "lingam"})
+    runs = [open_run(path) for path in sorted(tmp_path.iterdir())]
+    labels = variant_labels(runs)
+    assert sorted(set(labels)) == [
+        "cac (causal_method=dagma)", "cac (causal_method=directlingam)", "sac",
+    ]  # fmt: skip
+    comparison = compare_runs([tmp_path], reps=50)
+    assert len(comparison.variants) == 3
+
+
+def test_returns_are_normalised_per_task_where_there_is_no_success_signal(tmp_path):
+    write_run(tmp_path, "a", task_id="gym/Hopper-v5", returns=[100.0, 300.0])
+    write_run(tmp_path, "b", task_id="gym/Hopper-v5", algo="sac", returns=[100.0, 200.0])
+    write_run(tmp_path, "c", task_id="dmc/cheetah-run", returns=[5.0, 5.0])
+    write_run(tmp_path, "d", task_id="dmc/cheetah-run", algo="sac", returns=[1.0, 2.0])
+    comparison = compare_runs([tmp_path], reps=50)
+    assert comparison.score_metric == "return"
+    scores = dict(zip(comparison.runs["path"].str[-1], comparison.runs["score"], strict=True))
+    assert scores == {"a": 1.0, "b": 0.0, "c": 1.0, "d": 0.0}
+    with pytest.raises(ComparisonError, match="metric is one of"):
+        compare_runs([tmp_path], metric="speed")
+
+
+def test_compute_time_from_wall_seconds_or_integrated_throughput(tmp_path):
+    write_run(tmp_path, "a", successes=[0, 0, 0, 0], steps_per_s=50.0)
+    write_run(tmp_path, "b", algo="sac", successes=[0, 0, 0, 0], steps_per_s=100.0,
+              wall_seconds=False)  # fmt: skip
+    table = compare_runs([tmp_path], reps=10).compute_time.set_index("variant")
+    assert table.loc["cac", "wall_hours"] == pytest.approx(4000 / 50 / 3600)
+    assert table.loc["sac", "wall_hours"] == pytest.approx(4000 / 100 / 3600)
+    assert table.loc["cac", "wall_hours_per_1m_steps"] == pytest.approx(1e6 / 50 / 3600)
+
+
+def test_the_shipped_hammer_runs_compare():
+    comparison = compare_runs(["checkpoints"], reps=200)
+    assert comparison.variants == ["cac", "sac"] and comparison.budget_step == 330_000
+    assert comparison.curves.query("metric == 'success_rate'")["step"].max() == 330_000
+    hours = comparison.compute_time.set_index("variant")["wall_hours"]
+    assert 0.1 < hours["cac"] < 24 and 0.1 < hours["sac"] < 24
+    record = comparison.to_record()
+    assert record["aggregates"] and record["runs"][0]["task_id"] == "metaworld/hammer-v3"
+
+
+def test_bad_sources_are_clear_errors(tmp_path):
+    with pytest.raises(ComparisonError, match="does not exist"):
+        compare_runs([tmp_path / "missing"])
+    with pytest.raises(ComparisonError, match="no runs found"):
+        compare_runs([tmp_path])
+    write_run(tmp_path, "empty", returns=[])
+    with pytest.raises(ComparisonError, match="none of the runs has an evaluation"):
+        compare_runs([tmp_path])
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "run.json").write_text("{not json")
+    write_run(tmp_path, "fine", successes=[1.0])
+    comparison = compare_runs([tmp_path], reps=10)
+    assert any("skipped" in w and "broken" in w for w in comparison.warnings)
+    assert any("has no evaluations yet" in w for w in comparison.warnings)
