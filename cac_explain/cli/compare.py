@@ -1,0 +1,123 @@
+"""`cac-explain compare RUN_OR_FOLDER ...`: curves, aggregate metrics and compute time of runs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+TABLE_FORMATS = ("csv", "json", "parquet")
+FIGURE_FORMATS = ("pdf", "svg", "png")
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "compare",
+        help="compare runs: curves with CIs over seeds, rliable aggregates, compute time",
+        description="Group runs by task and variant (the algorithm and the hyperparameters the "
+        "runs of that algorithm differ in), then print and optionally export: success rate and "
+        "return against steps (mean over seeds, bootstrap band), the paper's Fig. 4 aggregates "
+        "over tasks (Median, IQM, Mean, Optimality Gap, stratified bootstrap CIs), the "
+        "probability of improvement, and training time per task (Fig. 8).",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("sources", nargs="+", help="run directories or folders of runs")
+    parser.add_argument("--metric", choices=("auto", "success_rate", "return"), default="auto",
+                        help="what the aggregates score (auto: success rate where every run "
+                        "has one, else the per-task normalised return)")  # fmt: skip
+    parser.add_argument("--at-step", type=int,
+                        help="step budget of the final scores (default: the last evaluation "
+                        "step every compared run reached)")  # fmt: skip
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
+    parser.add_argument("--confidence", type=float, default=0.95, help="interval coverage")
+    parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    parser.add_argument("--out", help="folder to write every table and figure to")
+    parser.add_argument("--tables", default="csv", help="comma-separated: csv, json, parquet")
+    parser.add_argument("--figures", default="pdf,png", help="comma-separated: pdf, svg, png")
+    parser.add_argument("--size", choices=("single", "double"), default="double",
+                        help="figure width: one column or the full text width")  # fmt: skip
+    parser.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    parser.set_defaults(handler=run)
+
+
+def _formats(text: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
+    formats = tuple(f.strip().lower() for f in text.split(",") if f.strip())
+    unknown = [f for f in formats if f not in allowed]
+    if unknown:
+        raise ValueError(f"{what} formats are {', '.join(allowed)}; not {', '.join(unknown)}")
+    return formats
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from cac_explain.compare import ComparisonError, compare_runs
+
+    try:
+        tables = _formats(args.tables, TABLE_FORMATS, "table")
+        figures = _formats(args.figures, FIGURE_FORMATS, "figure")
+        comparison = compare_runs(
+            args.sources,
+            metric=args.metric,
+            at_step=args.at_step,
+            reps=args.reps,
+            confidence=args.confidence,
+            seed=args.seed,
+        )
+    except (ComparisonError, ValueError) as error:
+        print(f"cac-explain compare: {error}", file=sys.stderr)
+        return 2
+    for warning in comparison.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(comparison.to_record(), indent=1))
+    else:
+        print(summary(comparison))
+    if args.out:
+        from cac_explain.export.comparison import export_comparison
+
+        written = export_comparison(
+            comparison, args.out, table_formats=tables, figure_formats=figures, size=args.size
+        )
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr if args.json else None)
+    return 0
+
+
+def summary(comparison) -> str:
+    """The comparison as plain-text tables."""
+    import pandas as pd
+
+    from cac_explain.compare import AGGREGATES
+    from cac_explain.explain.stages import format_step
+
+    budget = format_step(comparison.budget_step)
+    metric = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
+    runs = comparison.runs
+    per_group = runs.groupby(["task_id", "variant"]).agg(
+        seeds=("seed", "size"), score=("score", "mean"), final_return=("final_return", "mean")
+    )
+    cells = comparison.aggregates.assign(
+        cell=[
+            f"{row.estimate:.3f} [{row.low:.3f}, {row.high:.3f}]"
+            for row in comparison.aggregates.itertuples()
+        ]
+    )
+    aggregates = cells.pivot(index="variant", columns="metric", values="cell")
+    aggregates = aggregates[[m for m in AGGREGATES if m in aggregates.columns]]
+    time = comparison.compute_time.set_index(["task_id", "variant"])[
+        ["n_runs", "steps", "wall_hours", "causal_hours", "wall_hours_per_1m_steps"]
+    ]
+    with pd.option_context("display.width", 160, "display.max_columns", 20, "display.precision", 3):
+        parts = [
+            f"{len(runs)} runs, {len(comparison.tasks)} tasks, variants: "
+            + ", ".join(comparison.variants),
+            f"\nfinal {metric} (mean over the last 10% of {budget} steps):",
+            per_group.to_string(),
+            "\naggregates over tasks (rliable, stratified bootstrap):",
+            aggregates.to_string() if not aggregates.empty else "(none: no task every variant ran)",
+            "\ntraining time:",
+            time.to_string(),
+        ]
+        if not comparison.improvement.empty:
+            parts += ["\nprobability of improvement P(X > Y):",
+                      comparison.improvement.to_string(index=False)]  # fmt: skip
+    return "\n".join(parts)
