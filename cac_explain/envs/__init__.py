@@ -1,4 +1,4 @@
-"""Tasks with names: Meta-World, DeepMind Control, Gymnasium MuJoCo and Gymnasium-Robotics.
+"""Tasks with names: Meta-World, DeepMind Control, Gymnasium MuJoCo, Gymnasium-Robotics, panda-gym.
 
 `make("metaworld/hammer-v3", seed=0)` gives a `Task`: a Gymnasium env with float32 flat
 observations, actions in [-1, 1], `action_names` / `observation_names`, `info["success"]` where

@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 RewardType = Literal["dense", "sparse"]
+Simulator = Literal["mujoco", "pybullet"]
 
 SUCCESS_KEY = "success"
 """`info[SUCCESS_KEY]` is a bool on every step of a task whose suite defines success."""
@@ -253,6 +254,13 @@ class Task(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         return self._render_suite()
 
     # --- MuJoCo access and replay ---------------------------------------------------------------
+
+    @property
+    def simulator(self) -> Simulator | None:
+        """The physics engine: "mujoco" (`model` / `data` are the MjModel / MjData, which the
+        MuJoCo renderer and the 3D scene need), "pybullet" (panda-gym: no MjModel; replay through
+        body and joint states), or None (no physics state, e.g. Gymnasium's classic control)."""
+        return "mujoco" if self.model is not None else None
 
     @property
     @abc.abstractmethod

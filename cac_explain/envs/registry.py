@@ -14,6 +14,7 @@ SUITE_MODULES: dict[str, str] = {
     "dmc": "cac_explain.envs.dmc",
     "gym": "cac_explain.envs.gym_mujoco",
     "robotics": "cac_explain.envs.robotics",
+    "panda": "cac_explain.envs.panda",
 }
 
 

@@ -14,7 +14,7 @@ def test_catalog_lists_exactly_the_suites_task_ids() -> None:
     assert ids == listed_task_ids()
     assert len(ids) == len(set(ids))
     suites = {spec.suite for spec in list_tasks()}
-    assert suites == {"metaworld", "dmc", "gym", "robotics"}
+    assert suites == {"metaworld", "dmc", "gym", "robotics", "panda"}
     assert sum(spec.suite == "metaworld" for spec in list_tasks()) == 100  # 50 dense + 50 sparse
 
 
