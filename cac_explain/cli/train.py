@@ -8,6 +8,8 @@ import signal
 import sys
 from pathlib import Path
 
+from cac_explain.cli._choices import LazyChoices
+
 _PAPER_DEFAULTS = (
     "paper preset (Table 1): hidden 512x2, batch 512, lr 3e-4, gamma 0.99, tau 0.005, "
     "1 update/step, target interval 2, N_c = I = 5000; fast preset: hidden 256x2, batch 256"
@@ -42,7 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(default: sink)",
     )
     parser.add_argument(
-        "--causal-method", choices=("directlingam", "lingam"), help="default: directlingam"
+        "--causal-method",
+        metavar="METHOD",
+        choices=LazyChoices("cac_explain.causal", "METHODS"),
+        help="causal discovery method, one of %(choices)s (default: directlingam)",
     )
     parser.add_argument("--learning-starts", type=int, help="random-action steps first (5000)")
     parser.add_argument("--eval-every", type=int, help="E: steps between evaluations (10000)")
