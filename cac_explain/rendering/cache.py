@@ -14,13 +14,14 @@ a reader (the server, another process) sees nothing or the complete piece. Temp 
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,7 @@ from cac_explain.rendering.errors import (
     FrameIndexError,
     NoCheckpointError,
     NotRenderedError,
+    RenderingError,
     UnsafePathError,
 )
 from cac_explain.rendering.offscreen import DEFAULT_HEIGHT, DEFAULT_WIDTH, camera_key
@@ -295,20 +297,17 @@ def _render_jpegs(
     from PIL import Image
 
     from cac_explain.envs import make
-    from cac_explain.rendering.offscreen import FrameRenderer
 
     task = make(rollout.task_id, seed=rollout.reset_seed)
     frame = np.empty((height, width, 3), dtype=np.uint8)
     last_frame = None
     try:
         task.reset(seed=rollout.reset_seed)
-        with FrameRenderer(
-            task.model, suite=task.suite, width=width, height=height, camera=camera
-        ) as renderer:
+        with _frame_source(task, width, height, camera) as draw:
             report_every = max(1, rollout.length // 100)
             for index in range(rollout.length):
                 task.set_physics_state(rollout.state(index))
-                renderer.render(task.data, out=frame)
+                draw(frame)
                 buffer = io.BytesIO()
                 Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
                 (directory / frame_name(index)).write_bytes(buffer.getvalue())
@@ -320,6 +319,38 @@ def _render_jpegs(
     if progress is not None:
         progress(1.0)
     return last_frame
+
+
+@contextlib.contextmanager
+def _frame_source(
+    task: Any, width: int, height: int, camera: str | None
+) -> Iterator[Callable[[Any], None]]:
+    """A function that draws the task's current state into an (height, width, 3) uint8 array:
+    the MuJoCo off-screen renderer, or for PyBullet (panda-gym) its CPU TinyRenderer from the
+    suite's camera. Other tasks have no scene to draw: a RenderingError that says so."""
+    if task.simulator == "mujoco":
+        from cac_explain.rendering.offscreen import FrameRenderer
+
+        with FrameRenderer(
+            task.model, suite=task.suite, width=width, height=height, camera=camera
+        ) as renderer:
+            yield lambda out: renderer.render(task.data, out=out)
+    elif task.simulator == "pybullet":
+        if camera is not None:
+            raise ValueError(
+                f"{task.task_id} runs on PyBullet: its frames use panda-gym's camera only "
+                f"(camera=None), not {camera!r}"
+            )
+
+        def draw(out: Any) -> None:
+            out[...] = task.render_frame(width, height)
+
+        yield draw
+    else:
+        raise RenderingError(
+            f"{task.task_id} has no physics scene to draw (it does not run on MuJoCo or "
+            "PyBullet): no frames"
+        )
 
 
 def _replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cac_explain.rendering.errors import FrameIndexError
+from cac_explain.rendering.errors import FrameIndexError, RenderingError
 from cac_explain.rendering.offscreen import CameraPose, default_camera, material_rgba
 
 # MuJoCo's default mjvOption shows geom groups 0-2; higher groups hold collision geometry.
@@ -265,6 +265,12 @@ class SceneServer:
             if key != self._scene_key:
                 task = make(rollout.task_id, seed=rollout.reset_seed)
                 try:
+                    if task.simulator != "mujoco":
+                        raise RenderingError(
+                            f"the 3D scene is drawn from a MuJoCo model; {rollout.task_id} runs "
+                            f"on {task.simulator or 'no physics engine'}, so it has no 3D "
+                            "scene (its rendered frames show the rollout)"
+                        )
                     task.reset(seed=rollout.reset_seed)
                     if self._scene is not None:
                         self._scene.remove()
