@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -177,3 +179,20 @@ def test_unknown_panda_id_suggests_the_closest(task_id: str, expected: str) -> N
     with pytest.raises(UnknownTaskError) as error:
         make(task_id)
     assert expected in error.value.suggestions and task_id in str(error.value)
+
+
+@pytest.mark.slow
+def test_a_short_training_run_on_a_panda_task(tmp_path: Path) -> None:
+    from cac_explain import open_run
+    from cac_explain.training import Trainer, preset_config
+
+    config = preset_config(
+        "paper", task_id="panda/PandaPickAndPlaceDense-v3", algo="cac", total_steps=300,
+        learning_starts=100, causal_interval=150, causal_samples=150, eval_every=300,
+        eval_episodes=1, checkpoint_every=300, train_log_every=100,
+        agent={"hidden_sizes": [32, 32], "batch_size": 32},
+    )  # fmt: skip
+    assert Trainer(config, tmp_path / "run").run().steps == 300
+    run = open_run(tmp_path / "run")
+    assert run.action_names[-1] == "fingers width change"
+    assert "success_rate" in run.metrics and [step for step, _ in run.checkpoints] == [300]
