@@ -1,12 +1,14 @@
 """cac_explain's DirectLiNGAM against lingam.DirectLiNGAM, on the same data in one run.
 
-Two jobs:
+Three jobs:
 * full fit: causal order and the whole adjacency matrix, ours vs `lingam.DirectLiNGAM().fit`,
   on synthetic linear non-Gaussian SEMs and on real Meta-World hammer-v3 random-action data with
   its constant columns removed (lingam cannot order constant columns);
 * the trainer's causal step: what Algorithm 1 runs every I steps on the raw [obs, action, reward]
   columns as they come (`cac_explain.causal.causal_weights`), against ACE's way
-  (`lingam.DirectLiNGAM().fit` on the raw columns, reward row over the actions).
+  (`lingam.DirectLiNGAM().fit` on the raw columns, reward row over the actions);
+* the same causal step with `method="dagma"` (the paper's ablation G.2), sink prior, against
+  DirectLiNGAM's sink row.
 
 Prints one line per case and, last, one JSON object with every figure.
 Usage: python benchmarks/causal_discovery.py [--quick] [--repeats R]
@@ -101,6 +103,26 @@ def causal_step_case(name: str, data: np.ndarray, layout: ColumnLayout, repeats:
     return case
 
 
+def dagma_step_case(name: str, data: np.ndarray, layout: ColumnLayout) -> dict:
+    # One run: a Dagma step takes seconds, and its Adam iterations are deterministic.
+    seconds, result = timed(
+        lambda: causal_weights(data, layout, method="dagma", reward_as_sink=True), 1
+    )
+    lingam_sink = causal_weights(data, layout, reward_as_sink=True)
+    return {
+        "job": "dagma_step",
+        "data": name,
+        "n": data.shape[0],
+        "p": data.shape[1],
+        "dagma_sink_s": seconds,
+        "dagma_sink_weights": [round(float(w), 4) for w in result.weights],
+        "dagma_fallback_reason": result.fallback_reason,
+        "dagma_vs_ours_sink_row_max_abs_diff": float(
+            np.abs(result.action_coefficients - lingam_sink.action_coefficients).max()
+        ),
+    }
+
+
 def describe(case: dict) -> str:
     head = f"{case['job']:<11} {case['data']:<16} n={case['n']:<6} p={case['p']:<3}"
     if case["job"] == "full_fit":
@@ -109,6 +131,12 @@ def describe(case: dict) -> str:
             f"x{case['speedup']:6.1f}  order {'same' if case['same_order'] else 'DIFFERENT'}  "
             f"|dB| {case['adjacency_max_abs_diff']:.1e}  float64 re-scores "
             f"{case['float64_rescores']}"
+        )
+    if case["job"] == "dagma_step":
+        return (
+            f"{head} dagma sink {case['dagma_sink_s']:6.2f}s  weights "
+            f"{case['dagma_sink_weights']}  |row - DirectLiNGAM sink row| "
+            f"{case['dagma_vs_ours_sink_row_max_abs_diff']:.1e}"
         )
     return (
         f"{head} ACE (lingam, raw) {case['ace_lingam_raw_s']:7.2f}s  "
@@ -143,6 +171,9 @@ def main() -> None:
         sem = random_linear_sem(44, n, seed=7 + n, noise="mixed").data
         cases.append(causal_step_case("sem(p=44)", sem, HAMMER_LAYOUT, args.repeats))
         print(describe(cases[-1]), flush=True)
+        for name, data in (("hammer-raw", raw), ("sem(p=44)", sem)):
+            cases.append(dagma_step_case(name, data, HAMMER_LAYOUT))
+            print(describe(cases[-1]), flush=True)
 
     def at(job: str, data: str, n: int) -> dict | None:
         return next(

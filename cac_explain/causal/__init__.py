@@ -1,5 +1,6 @@
 """Causal discovery of the action -> reward weights B_{a->r|s} (paper Sec. 2, App. E)."""
 
+from cac_explain.causal.dagma import Dagma
 from cac_explain.causal.direct_lingam import (
     DegenerateDataError,
     DirectLiNGAM,
@@ -18,6 +19,7 @@ __all__ = [
     "METHODS",
     "CausalWeights",
     "ColumnLayout",
+    "Dagma",
     "DegenerateDataError",
     "DirectLiNGAM",
     "adaptive_lasso_adjacency",

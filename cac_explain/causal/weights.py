@@ -1,14 +1,15 @@
 """From transitions to the causal action weights B_{a->r|s} that CAC puts into its entropy.
 
 The data of one causal step is a matrix with one row per transition and the columns
-``[observation..., action..., reward]`` (the layout of the official ACE code). DirectLiNGAM runs on
-it; the reward row of the adjacency matrix, restricted to the action columns, becomes the weight
-vector by ``softmax(row) * dim_A`` (as in ACE), so the weights are non-negative, average 1, and
-uniform weights (all 1) give plain SAC.
+``[observation..., action..., reward]`` (the layout of the official ACE code). DirectLiNGAM (or
+lingam, or linear Dagma: `METHODS`) runs on it; the reward row of the adjacency matrix, restricted
+to the action columns, becomes the weight vector by ``softmax(row) * dim_A`` (as in ACE), so the
+weights are non-negative, average 1, and uniform weights (all 1) give plain SAC.
 
 Degenerate data never reaches the agent as NaN: constant columns are dropped (their coefficients
 are 0, and `dropped_columns` names them); NaN/inf, a constant reward, too few samples, or a fit
-that fails numerically give uniform weights with `fallback_reason` saying why.
+that fails numerically (or a Dagma graph with a cycle) give uniform weights with
+`fallback_reason` saying why.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from cac_explain.causal.dagma import Dagma
 from cac_explain.causal.direct_lingam import (
     DegenerateDataError,
     DirectLiNGAM,
@@ -27,10 +29,11 @@ from cac_explain.causal.direct_lingam import (
     constant_columns,
 )
 
-Method = Literal["directlingam", "lingam", "ace"]
+Method = Literal["directlingam", "lingam", "ace", "dagma"]
 # "ace" reproduces the official ACE code: lingam on the raw columns, constant ones included (which
 # on Meta-World yields lingam's identity order and so the regression of r on every column).
-METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace")
+# "dagma": linear DAGMA on the standardised varying columns (the paper's ablation G.2).
+METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace", "dagma")
 
 
 @dataclass(frozen=True)
@@ -121,8 +124,9 @@ def causal_weights(
 ) -> CausalWeights:
     """Run one causal step on `data` (rows: transitions, columns: `layout`).
 
-    reward_as_sink: declare that the reward causes nothing (prior knowledge). Its row is then the
-    adaptive-lasso regression of r on every other non-constant column, and no order is searched.
+    reward_as_sink: declare that the reward causes nothing (prior knowledge). For the LiNGAM
+    methods its row is then the adaptive-lasso regression of r on every other non-constant column,
+    and no order is searched; Dagma holds every edge out of the reward at 0 during its fit.
     """
     if method not in METHODS:
         raise ValueError(f"unknown causal method {method!r}; choose from {METHODS}")
@@ -201,6 +205,8 @@ def _fit_varying_columns(
         try:
             row, order = _reward_row(data[:, kept], method, reward_as_sink)
             return row, order, kept, dropped
+        except _NoDagError as error:
+            return f"causal discovery failed: {error}", dropped
         except DegenerateDataError as error:
             # An observation that is an exact linear function of others carries nothing new.
             collinear = [kept[c] for c in error.columns]
@@ -208,6 +214,10 @@ def _fit_varying_columns(
                 return f"causal discovery failed: {error}", dropped
             dropped = tuple(sorted((*dropped, *collinear)))
             kept = [c for c in kept if c not in collinear]
+
+
+class _NoDagError(RuntimeError):
+    """A score-based method ended on a graph with a cycle, which has no causal reward row."""
 
 
 def _reward_row(
@@ -226,6 +236,11 @@ def _reward_row(
             warnings.simplefilter("ignore", RuntimeWarning)
             model = lingam.DirectLiNGAM(prior_knowledge=prior).fit(data)
         return model.adjacency_matrix_[reward], [int(c) for c in model.causal_order_]
+    if method == "dagma":
+        model = Dagma(sinks=[reward] if reward_as_sink else ()).fit(data)
+        if not model.is_dag_:
+            raise _NoDagError(f"Dagma's thresholded graph has a cycle (h = {model.h_final_:.2e})")
+        return model.adjacency_matrix_[reward], model.causal_order_
     if reward_as_sink:
         order = list(range(reward + 1))  # any order with the reward last gives the same row
         return adaptive_lasso_adjacency(data, order, [reward])[reward], None
