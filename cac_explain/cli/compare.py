@@ -25,8 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="what the aggregates score (auto: success rate where every run "
                         "has one, else the per-task normalised return)")  # fmt: skip
     parser.add_argument("--at-step", type=int,
-                        help="step budget of the final scores (default: the last evaluation "
-                        "step every compared run reached)")  # fmt: skip
+                        help="step budget of the final scores (default: per task, the last "
+                        "evaluation step all its runs reached)")  # fmt: skip
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     parser.add_argument("--confidence", type=float, default=0.95, help="interval coverage")
     parser.add_argument("--seed", type=int, default=0, help="bootstrap seed")
@@ -89,7 +89,8 @@ def summary(comparison) -> str:
     from cac_explain.compare import AGGREGATES
     from cac_explain.explain.stages import format_step
 
-    budget = format_step(comparison.budget_step)
+    budgets = sorted(set(comparison.budget_steps.values()))
+    budget = " / ".join(format_step(step) for step in budgets)
     metric = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
     runs = comparison.runs
     per_group = runs.groupby(["task_id", "variant"]).agg(
@@ -110,7 +111,7 @@ def summary(comparison) -> str:
         parts = [
             f"{len(runs)} runs, {len(comparison.tasks)} tasks, variants: "
             + ", ".join(comparison.variants),
-            f"\nfinal {metric} (mean over the last 10% of {budget} steps):",
+            f"\nfinal {metric} (mean over the last 10% of each task's budget, {budget} steps):",
             per_group.to_string(),
             "\naggregates over tasks (rliable, stratified bootstrap):",
             aggregates.to_string() if not aggregates.empty else "(none: no task every variant ran)",

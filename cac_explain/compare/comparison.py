@@ -31,7 +31,7 @@ from cac_explain.runs import Run, RunStoreError, find_runs, open_run
 # Hyperparameters that name a run rather than a variant: they never split a group.
 IDENTITY_KEYS = frozenset({"task_id", "algo", "seed", "total_steps", "device", "torch_threads"})
 CURVE_METRICS = {"success_rate": "success rate", "mean_return": "return"}
-# The final score of a run averages its evaluations in the last 10% of the common step budget,
+# The final score of a run averages its evaluations in the last 10% of its task's step budget,
 # so one lucky evaluation does not decide a comparison.
 FINAL_WINDOW = 0.1
 METRIC_CHOICES = ("auto", "success_rate", "return")
@@ -65,7 +65,7 @@ class Comparison:
     improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y)
     compute_time: pd.DataFrame  # task, variant, n_runs, steps, wall and causal hours
     score_metric: str  # success_rate, or return (normalised per task)
-    budget_step: int  # the common step budget the final scores are taken at
+    budget_steps: dict[str, int]  # per task: the step budget its final scores are taken at
     settings: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 
@@ -81,7 +81,7 @@ class Comparison:
         """JSON-able, non-finite numbers as None."""
         return {
             "score_metric": self.score_metric,
-            "budget_step": self.budget_step,
+            "budget_steps": self.budget_steps,
             "settings": self.settings,
             "warnings": self.warnings,
             "tasks": self.tasks,
@@ -139,15 +139,22 @@ def _flat_config(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def variant_labels(runs: Sequence[Run]) -> list[str]:
-    """Per run its variant: the algorithm, and the hyperparameters in which the compared runs
-    of that algorithm differ."""
+    """Per run its variant: the algorithm, and the hyperparameters in which runs of that
+    algorithm on the same task differ. Settings that differ only between tasks (a task's own
+    tuning) do not split a variant, so the variant stays one across the tasks it is compared on."""
     configs = [_flat_config(run.config) for run in runs]
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for run, config in zip(runs, configs, strict=True):
+        groups.setdefault((run.algo, run.task_id), []).append(config)
+    varying: dict[str, set[str]] = {}
+    for (algo, _), group in groups.items():
+        keys = {k for config in group for k in config} - IDENTITY_KEYS
+        varying.setdefault(algo, set()).update(
+            k for k in keys if len({repr(config.get(k)) for config in group}) > 1
+        )
     labels = []
     for run, config in zip(runs, configs, strict=True):
-        same_algo = [c for r, c in zip(runs, configs, strict=True) if r.algo == run.algo]
-        keys = sorted({k for c in same_algo for k in c} - IDENTITY_KEYS)
-        varying = [k for k in keys if len({repr(c.get(k)) for c in same_algo}) > 1]
-        details = ", ".join(f"{k}={_plain(config.get(k))}" for k in varying)
+        details = ", ".join(f"{k}={_plain(config.get(k))}" for k in sorted(varying[run.algo]))
         labels.append(f"{run.algo} ({details})" if details else run.algo)
     return labels
 
@@ -241,7 +248,9 @@ def _score_metric(runs: Sequence[Run], metric: str) -> str:
     return metric
 
 
-def score_table(entries: Sequence[RunEntry], score_metric: str, budget_step: int) -> pd.DataFrame:
+def score_table(
+    entries: Sequence[RunEntry], score_metric: str, budget_steps: Mapping[str, int]
+) -> pd.DataFrame:
     rows = []
     for entry in entries:
         run = entry.run
@@ -253,8 +262,8 @@ def score_table(entries: Sequence[RunEntry], score_metric: str, budget_step: int
             "algo": run.algo,
             "seed": run.seed,
             "last_eval_step": None if last is None else int(last),
-            "final_success_rate": final_score(run, "success_rate", budget_step),
-            "final_return": final_score(run, "mean_return", budget_step),
+            "final_success_rate": final_score(run, "success_rate", budget_steps[run.task_id]),
+            "final_return": final_score(run, "mean_return", budget_steps[run.task_id]),
         })  # fmt: skip
     table = pd.DataFrame(rows)
     if score_metric == "success_rate":
@@ -372,8 +381,8 @@ def compare_runs(
 
     ``metric``: what the aggregates score (``auto``: the success rate where every run has one,
     else the per-task normalised return). ``at_step``: the step budget for final scores; by
-    default the last evaluation step the compared runs all reached. ``reps``, ``confidence`` and
-    ``seed`` set the bootstraps, which are reproducible for a given seed."""
+    default, per task, the last evaluation step all of that task's runs reached. ``reps``,
+    ``confidence`` and ``seed`` set the bootstraps, which are reproducible for a given seed."""
     runs, warnings = gather_runs(sources)
     entries = [RunEntry(run, label) for run, label in zip(runs, variant_labels(runs), strict=True)]
     evaluated = [e for e in entries if not e.run.metrics.empty]
@@ -382,15 +391,18 @@ def compare_runs(
             warnings.append(f"{entry.label} ({entry.run.path}) has no evaluations yet")
     if not evaluated:
         raise ComparisonError("none of the runs has an evaluation yet; nothing to compare")
-    budget = (
-        at_step
-        if at_step is not None
-        else min(int(e.run.metrics["step"].iloc[-1]) for e in evaluated)
-    )
-    if budget <= 0:
-        raise ComparisonError(f"the step budget must be positive, got {budget}")
+    if at_step is not None and at_step <= 0:
+        raise ComparisonError(f"the step budget must be positive, got {at_step}")
+    budgets: dict[str, int] = {}
+    for entry in evaluated:
+        last = int(entry.run.metrics["step"].iloc[-1])
+        budgets[entry.task_id] = min(budgets.get(entry.task_id, last), last)
+    if at_step is not None:
+        budgets = dict.fromkeys(budgets, at_step)
+    for entry in entries:
+        budgets.setdefault(entry.task_id, at_step or 0)
     score_metric = _score_metric([e.run for e in evaluated], metric)
-    scores = score_table(entries, score_metric, budget)
+    scores = score_table(entries, score_metric, budgets)
     aggregates, improvement, aggregate_warnings = aggregate_tables(scores, reps, confidence, seed)
     return Comparison(
         runs=scores,
@@ -399,7 +411,7 @@ def compare_runs(
         improvement=improvement,
         compute_time=compute_time_table(entries),
         score_metric=score_metric,
-        budget_step=budget,
+        budget_steps=budgets,
         settings={
             "reps": reps,
             "confidence": confidence,

@@ -40,6 +40,14 @@ class NothingToDraw(ValueError):
     """The compared runs lack what a figure shows (say, no run logged its training time)."""
 
 
+def budget_text(comparison: Comparison) -> str:
+    """Where the final scores were taken: one budget, or the range of the tasks' budgets."""
+    steps = sorted(set(comparison.budget_steps.values()))
+    if len(steps) == 1:
+        return f"at {format_step(steps[0])} steps"
+    return f"at each task's budget, {format_step(steps[0])}-{format_step(steps[-1])} steps"
+
+
 def variant_colors(variants: list[str]) -> dict[str, str]:
     """A fixed colour per variant (sorted), the same in every comparison figure."""
     return {v: OKABE_ITO[i % len(OKABE_ITO)] for i, v in enumerate(sorted(variants))}
@@ -130,7 +138,7 @@ def aggregates_figure(comparison: Comparison, size: str = "double") -> Figure:
             axes.set_yticks(range(len(variants)), variants)
             axes.grid(axis="x", linewidth=0.4, alpha=0.5)
         figure.supxlabel(
-            f"{label} at {format_step(comparison.budget_step)} steps "
+            f"final {label} ({budget_text(comparison)}) "
             f"({comparison.settings.get('confidence', 0.95):.0%} stratified bootstrap CIs; "
             "↑ higher is better, ↓ lower is better)",
             fontsize=7,
@@ -202,7 +210,7 @@ def comparison_table_bytes(comparison: Comparison, table: str, fmt: str = "csv")
     if fmt == "json":
         record = comparison.to_record()
         document = {
-            key: record[key] for key in ("score_metric", "budget_step", "settings", "warnings")
+            key: record[key] for key in ("score_metric", "budget_steps", "settings", "warnings")
         }
         document[table] = record[table]
         return json.dumps(document, indent=1).encode()

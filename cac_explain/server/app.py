@@ -13,7 +13,16 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
-from cac_explain.server.routers import checkpoints, events, exports, metrics, runs, scene, timeline
+from cac_explain.server.routers import (
+    checkpoints,
+    compare,
+    events,
+    exports,
+    metrics,
+    runs,
+    scene,
+    timeline,
+)
 from cac_explain.server.scenes import SceneService
 from cac_explain.server.state import RunRegistry
 
@@ -58,9 +67,11 @@ def create_app(
     # ETags of cached responses include this, so a restarted server never answers 304 for a
     # version number that meant other data before.
     app.state.boot_id = secrets.token_hex(4)
+    app.state.comparisons = compare.ComparisonCache()
     for router in (runs.router, timeline.router, metrics.router, checkpoints.router, scene.router):
         app.include_router(router)
     app.include_router(exports.router)
+    app.include_router(compare.router)
     app.include_router(events.router)
 
     plotly_js = plotly_js_path()

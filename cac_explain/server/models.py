@@ -154,3 +154,94 @@ class ViserScene(BaseModel):
     port: int = Field(description="the Viser server's port, on the dashboard's host name")
     checkpoint_step: int
     frame: int
+
+
+class ComparedRun(BaseModel):
+    run_id: str | None = Field(description="the run's id on this server")
+    task_id: str
+    variant: str = Field(description="the algorithm and the hyperparameters its runs differ in")
+    algo: str
+    seed: int | None
+    last_eval_step: int | None
+    final_success_rate: float | None
+    final_return: float | None
+    score: float | None = Field(description="what the aggregates score, in [0, 1]")
+
+
+class ComparisonCurve(BaseModel):
+    """A variant's learning curve on a task: mean over seeds and its bootstrap band."""
+
+    task_id: str
+    variant: str
+    metric: Literal["success_rate", "mean_return"]
+    n_seeds: int
+    steps: list[int]
+    mean: list[float | None]
+    low: list[float | None]
+    high: list[float | None]
+
+
+class AggregateEstimate(BaseModel):
+    variant: str
+    metric: str = Field(description="Median, IQM, Mean or Optimality Gap (rliable)")
+    estimate: float
+    low: float
+    high: float
+    n_tasks: int
+    n_runs: int
+
+
+class ImprovementProbability(BaseModel):
+    variant_x: str
+    variant_y: str
+    probability: float = Field(description="P(X > Y), averaged over tasks")
+
+
+class ComputeTime(BaseModel):
+    task_id: str
+    variant: str
+    n_runs: int
+    steps: float
+    wall_hours: float | None
+    wall_hours_std: float | None
+    causal_hours: float | None
+    wall_hours_per_1m_steps: float | None
+
+
+class ComparisonView(BaseModel):
+    """Runs grouped by task and variant: curves, the paper's Fig. 4 aggregates, Fig. 8 times."""
+
+    run_ids: list[str]
+    score_metric: Literal["success_rate", "return"]
+    budget_steps: dict[str, int] = Field(description="per task: the step budget of its scores")
+    settings: dict
+    warnings: list[str]
+    tasks: list[str]
+    variants: list[str]
+    runs: list[ComparedRun]
+    curves: list[ComparisonCurve]
+    aggregates: list[AggregateEstimate]
+    improvement: list[ImprovementProbability]
+    compute_time: list[ComputeTime]
+    files: list[str] = Field(description="names to GET under /api/comparison/files/")
+
+
+class SweepTrialView(BaseModel):
+    trial_id: str
+    task_id: str
+    algo: str
+    seed: int
+    overrides: dict
+    status: Literal["pending", "running", "finished", "failed"]
+    checkpoint_step: int
+    total_steps: int
+    run_id: str | None = Field(description="the trial's run on this server, once it has one")
+    error: str | None
+
+
+class SweepView(BaseModel):
+    name: str
+    created: str
+    grid: dict
+    counts: dict[str, int] = Field(description="trials per status")
+    trials: list[SweepTrialView]

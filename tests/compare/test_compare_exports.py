@@ -40,7 +40,10 @@ def test_every_table_round_trips_in_every_format(sample_comparison):
         parquet = pd.read_parquet(io.BytesIO(comparison_table_bytes(comparison, table, "parquet")))
         pd.testing.assert_frame_equal(parquet, frame.reset_index(drop=True), check_dtype=False)
         document = json.loads(comparison_table_bytes(comparison, table, "json"))
-        assert document["budget_step"] == 3000 and len(document[table]) == len(frame)
+        assert document["budget_steps"] == {
+            "metaworld/push-v3": 3000,
+            "metaworld/reach-v3": 3000,
+        } and len(document[table]) == len(frame)
     with pytest.raises(ValueError, match="a comparison table is one of"):
         comparison_table_bytes(comparison, "everything")
 

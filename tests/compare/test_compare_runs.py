@@ -42,7 +42,10 @@ def test_curves_average_seeds_with_a_bootstrap_band(two_tasks):
 
 def test_final_scores_and_aggregates(two_tasks):
     comparison = compare_runs([two_tasks], reps=500)
-    assert comparison.score_metric == "success_rate" and comparison.budget_step == 4000
+    assert comparison.score_metric == "success_rate" and comparison.budget_steps == {
+        "metaworld/push-v3": 4000,
+        "metaworld/reach-v3": 4000,
+    }
     scores = comparison.runs.set_index(comparison.runs["path"].str.rsplit("/", n=1).str[-1])
     assert scores.loc["reach-cac-0", "score"] == 1.0  # only the last eval is in the final 10%
     aggregates = comparison.aggregates.set_index(["variant", "metric"])
@@ -60,8 +63,10 @@ def test_final_scores_and_aggregates(two_tasks):
 def test_the_budget_is_the_shortest_run_unless_given(two_tasks):
     write_run(two_tasks, "reach-td3-0", algo="td3", successes=[1.0, 1.0])
     comparison = compare_runs([two_tasks], reps=100)
-    assert comparison.budget_step == 2000
-    assert compare_runs([two_tasks], reps=100, at_step=3000).budget_step == 3000
+    # Per task: reach's shortest run (td3) ends at 2000; push keeps its own 4000.
+    assert comparison.budget_steps == {"metaworld/push-v3": 4000, "metaworld/reach-v3": 2000}
+    fixed = compare_runs([two_tasks], reps=100, at_step=3000).budget_steps
+    assert set(fixed.values()) == {3000}
     td3 = comparison.runs.query("variant == 'td3'")
     assert td3["score"].tolist() == [1.0]
     # td3 ran reach only: the aggregates keep the one task every variant has, and say so.
@@ -109,7 +114,9 @@ def test_compute_time_from_wall_seconds_or_integrated_throughput(tmp_path):
 
 def test_the_shipped_hammer_runs_compare():
     comparison = compare_runs(["checkpoints"], reps=200)
-    assert comparison.variants == ["cac", "sac"] and comparison.budget_step == 330_000
+    assert comparison.variants == ["cac", "sac"] and comparison.budget_steps == {
+        "metaworld/hammer-v3": 330_000
+    }
     assert comparison.curves.query("metric == 'success_rate'")["step"].max() == 330_000
     hours = comparison.compute_time.set_index("variant")["wall_hours"]
     assert 0.1 < hours["cac"] < 24 and 0.1 < hours["sac"] < 24
