@@ -2,6 +2,7 @@
 
 import { getJSON, runPath } from "./api.js";
 import { drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick } from "./charts.js";
+import { ComparePanel } from "./compare.js";
 import { ExportMenu } from "./exports.js";
 import { formatNumber, formatStep } from "./format.js";
 import { Scene } from "./scene.js";
@@ -35,6 +36,7 @@ const state = {
 
 const scene = new Scene($("scene-card"));
 const exportMenu = new ExportMenu($("export-menu"));
+const comparePanel = new ComparePanel($("compare-card"));
 
 function steps() {
   return state.timeline.steps;
@@ -259,10 +261,14 @@ async function onRunGrew(summary) {
 
 function listen() {
   const events = new EventSource("/api/events");
-  events.addEventListener("run", (message) => onRunGrew(JSON.parse(message.data).run));
+  events.addEventListener("run", (message) => {
+    comparePanel.scheduleRefresh();
+    onRunGrew(JSON.parse(message.data).run);
+  });
   events.addEventListener("runs", async () => {
     // Runs joined, or the stream (re)connected and may have missed growth: catch up.
     await loadRuns();
+    comparePanel.scheduleRefresh();
     const current = state.runs.find((r) => r.id === state.runId);
     if (current && current.version !== state.version) await onRunGrew(current);
   });
@@ -284,6 +290,13 @@ async function main() {
   elements.prevStage.addEventListener("click", () => jumpStage(-1));
   elements.nextStage.addEventListener("click", () => jumpStage(1));
   elements.picker.addEventListener("change", () => selectRun(elements.picker.value));
+  window.addEventListener("hashchange", () => {
+    // Links such as a sweep's trials point at #run=ID.
+    const wanted = hashParams();
+    if (wanted.run && wanted.run !== state.runId && state.runs.some((r) => r.id === wanted.run)) {
+      selectRun(wanted.run, wanted.step);
+    }
+  });
   elements.showSignals.addEventListener("change", () =>
     drawTimeline(elements.timeline, state.timeline, state.metrics, state.stages,
       steps()[state.index] ?? 0, elements.showSignals.checked),
@@ -296,6 +309,7 @@ async function main() {
   const wanted = hashParams();
   const runId = state.runs.some((r) => r.id === wanted.run) ? wanted.run : state.runs[0].id;
   await selectRun(runId, wanted.step);
+  comparePanel.refresh();
   listen();
   document.body.dataset.ready = "true";
 }

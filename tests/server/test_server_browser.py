@@ -100,3 +100,39 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     page.wait_for_timeout(1500)  # let the Viser iframe draw before the picture
     page.screenshot(path=str(SCREENSHOT), full_page=True)
     assert not errors, errors
+
+
+def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_server, tmp_path,
+                                                                   trained_run):  # fmt: skip
+    import shutil
+
+    from cac_explain.runs.sweeps import write_sweep
+
+    for name in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
+        shutil.copytree(Path("checkpoints") / name, tmp_path / "served" / name)
+    shutil.copytree(trained_run, tmp_path / "served" / "sweep" / "reach-cac-s0")
+    trial = {"trial_id": "reach-cac-s0", "task_id": "metaworld/reach-v3", "algo": "cac",
+             "seed": 0, "overrides": {}, "total_steps": 400, "run_dir": "reach-cac-s0"}  # fmt: skip
+    write_sweep(tmp_path / "served" / "sweep", name="tiny", grid={}, trials=[trial])
+    server = start_server(tmp_path / "served")
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/")
+    page.wait_for_selector("#compare-card[data-ready=true]", state="attached", timeout=60_000)
+    status = page.locator("#compare-status").inner_text()
+    assert status.startswith("3 runs · 2 tasks · 2 variants"), status
+    curve_names = page.evaluate(
+        "() => document.getElementById('compare-curves').data.filter(t => t.name).map(t => t.name)"
+    )
+    assert sorted(set(curve_names)) == ["cac (n=1)", "sac (n=1)"]
+    aggregate_panels = page.evaluate(
+        "() => document.getElementById('compare-aggregates').data.length"
+    )
+    assert aggregate_panels == 4
+    bars = page.evaluate("() => document.getElementById('compare-time').data.map(t => t.name)")
+    assert bars == ["cac", "sac"]
+    assert page.locator("#compare-files a[download]").count() >= 20
+    page.locator("#sweeps summary").click()
+    page.locator("#sweeps a", has_text="reach-cac-s0").click()
+    page.wait_for_function("() => document.getElementById('run-picker').value === 'reach-cac-s0'")
+    assert not errors, errors

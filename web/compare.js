@@ -1,0 +1,203 @@
+// The "Compare runs" card: every served run grouped by task and variant (GET /api/comparison):
+// learning curves with bootstrap bands over seeds, the paper's Fig. 4 aggregates, Fig. 8's
+// training time, and the sweeps that made the runs (GET /api/sweeps).
+
+import { ApiError, getJSON } from "./api.js";
+import { dimensionColor, formatNumber, formatStep } from "./format.js";
+
+const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
+const AGGREGATES = ["Median", "IQM", "Mean", "Optimality Gap"];
+// A training run reports every 0.5 s; a comparison re-reads every run, so it follows more slowly.
+const REFRESH_DELAY_MS = 5000;
+
+function bandColor(hex, alpha) {
+  const n = parseInt(hex.slice(1), 16);
+  return `rgba(${(n >> 16) & 255}, ${(n >> 8) & 255}, ${n & 255}, ${alpha})`;
+}
+
+export class ComparePanel {
+  constructor(card) {
+    this.card = card;
+    this.task = card.querySelector("#compare-task");
+    this.status = card.querySelector("#compare-status");
+    this.files = card.querySelector("#compare-files");
+    this.curves = card.querySelector("#compare-curves");
+    this.aggregates = card.querySelector("#compare-aggregates");
+    this.time = card.querySelector("#compare-time");
+    this.sweeps = card.querySelector("#sweeps");
+    this.view = null;
+    this.timer = null;
+    this.task.addEventListener("change", () => this.drawCurves());
+  }
+
+  // Called on every run event; coalesces them into one reload per REFRESH_DELAY_MS.
+  scheduleRefresh() {
+    if (this.timer !== null) return;
+    this.timer = setTimeout(() => {
+      this.timer = null;
+      this.refresh();
+    }, REFRESH_DELAY_MS);
+  }
+
+  async refresh() {
+    try {
+      const [view, sweeps] = await Promise.all([getJSON("/api/comparison"), getJSON("/api/sweeps")]);
+      this.view = view;
+      this.renderStatus();
+      this.renderTasks();
+      this.drawCurves();
+      this.drawAggregates();
+      this.drawTime();
+      this.renderFiles();
+      this.renderSweeps(sweeps);
+      this.card.dataset.ready = "true";
+    } catch (error) {
+      this.status.textContent = error instanceof ApiError ? error.message : `could not compare: ${error.message}`;
+      this.card.dataset.ready = "true";
+    }
+  }
+
+  colors() {
+    return new Map(this.view.variants.map((v, i) => [v, dimensionColor(i)]));
+  }
+
+  renderStatus() {
+    const { runs, tasks, variants, score_metric: metric, warnings } = this.view;
+    const scored = metric === "success_rate" ? "success rate" : "normalised return";
+    this.status.textContent = `${runs.length} runs · ${tasks.length} tasks · ${variants.length} variants · aggregates of final ${scored}`;
+    this.status.title = warnings.join("\n");
+  }
+
+  renderTasks() {
+    const previous = this.task.value;
+    this.task.replaceChildren(...this.view.tasks.map((t) => new Option(t, t)));
+    if (this.view.tasks.includes(previous)) this.task.value = previous;
+  }
+
+  drawCurves() {
+    if (!this.view) return;
+    const colors = this.colors();
+    const mine = this.view.curves.filter((c) => c.task_id === this.task.value);
+    const metrics = ["success_rate", "mean_return"].filter((m) => mine.some((c) => c.metric === m));
+    const traces = [];
+    metrics.forEach((metric, panel) => {
+      const axis = panel === 0 ? "" : String(panel + 1);
+      for (const curve of mine.filter((c) => c.metric === metric)) {
+        const color = colors.get(curve.variant);
+        const common = { xaxis: `x${axis}`, yaxis: `y${axis}`, legendgroup: curve.variant, hoverinfo: "skip" };
+        traces.push({ ...common, type: "scatter", mode: "lines", x: curve.steps, y: curve.high, line: { width: 0 }, showlegend: false });
+        traces.push({ ...common, type: "scatter", mode: "lines", x: curve.steps, y: curve.low, line: { width: 0 }, fill: "tonexty", fillcolor: bandColor(color, 0.18), showlegend: false });
+        traces.push({
+          ...common, type: "scatter", mode: "lines", x: curve.steps, y: curve.mean, hoverinfo: undefined,
+          name: `${curve.variant} (n=${curve.n_seeds})`, showlegend: panel === 0, line: { color, width: 2 },
+          hovertemplate: `${curve.variant}: %{y:.3f}<extra>step %{x:,}</extra>`,
+        });
+      }
+    });
+    const layout = {
+      font: FONT, margin: { l: 55, r: 15, t: 30, b: 40 }, hovermode: "x unified",
+      legend: { orientation: "h", y: 1.15 }, grid: { rows: 1, columns: Math.max(metrics.length, 1), pattern: "independent" },
+    };
+    metrics.forEach((metric, panel) => {
+      const axis = panel === 0 ? "" : String(panel + 1);
+      layout[`xaxis${axis}`] = { title: { text: "environment steps" } };
+      layout[`yaxis${axis}`] = { title: { text: metric === "success_rate" ? "success rate" : "return" },
+        ...(metric === "success_rate" ? { range: [-0.05, 1.05] } : {}) };
+    });
+    Plotly.react(this.curves, traces, layout, PLOT_CONFIG);
+  }
+
+  drawAggregates() {
+    const colors = this.colors();
+    const traces = [];
+    const layout = { font: FONT, margin: { l: 90, r: 10, t: 30, b: 30 }, showlegend: false,
+      grid: { rows: 1, columns: AGGREGATES.length, pattern: "independent" }, annotations: [] };
+    AGGREGATES.forEach((metric, panel) => {
+      const axis = panel === 0 ? "" : String(panel + 1);
+      const rows = this.view.aggregates.filter((a) => a.metric === metric);
+      traces.push({
+        type: "scatter", mode: "markers", xaxis: `x${axis}`, yaxis: `y${axis}`,
+        x: rows.map((r) => r.estimate), y: rows.map((r) => r.variant),
+        marker: { size: 9, color: rows.map((r) => colors.get(r.variant)) },
+        error_x: { type: "data", symmetric: false, array: rows.map((r) => r.high - r.estimate),
+          arrayminus: rows.map((r) => r.estimate - r.low), thickness: 2, width: 4 },
+        hovertemplate: rows.map((r) => `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${r.n_tasks} tasks, ${r.n_runs} runs</extra>`),
+      });
+      layout[`yaxis${axis}`] = { showticklabels: panel === 0, automargin: true };
+      layout[`xaxis${axis}`] = {};
+      layout.annotations.push({ text: `${metric} ${metric === "Optimality Gap" ? "↓" : "↑"}`, showarrow: false,
+        xref: `x${axis} domain`, yref: `y${axis} domain`, x: 0.5, y: 1.12, font: { size: 12 } });
+    });
+    if (!this.view.aggregates.length) {
+      layout.annotations = [{ text: "no task has scores from every variant", showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5 }];
+    }
+    Plotly.react(this.aggregates, traces, layout, PLOT_CONFIG);
+  }
+
+  drawTime() {
+    const colors = this.colors();
+    const traces = this.view.variants.map((variant) => {
+      const rows = this.view.compute_time.filter((t) => t.variant === variant);
+      return {
+        type: "bar", name: variant, x: rows.map((r) => r.task_id.split("/").pop()),
+        y: rows.map((r) => r.wall_hours), marker: { color: colors.get(variant) },
+        error_y: { type: "data", array: rows.map((r) => r.wall_hours_std ?? 0), visible: true },
+        hovertemplate: rows.map((r) => `${variant}: %{y:.2f} h<extra>${r.n_runs} runs, ${formatStep(Math.round(r.steps))} steps</extra>`),
+      };
+    });
+    const layout = { font: FONT, margin: { l: 55, r: 10, t: 35, b: 40 }, barmode: "group",
+      yaxis: { title: { text: "training time (hours)" } }, legend: { orientation: "h", y: 1.2 } };
+    Plotly.react(this.time, traces, layout, PLOT_CONFIG);
+  }
+
+  renderFiles() {
+    const links = this.view.files.map((name) => {
+      const link = document.createElement("a");
+      link.href = `/api/comparison/files/${encodeURIComponent(name)}`;
+      link.textContent = name;
+      link.setAttribute("download", `comparison-${name}`);
+      return link;
+    });
+    this.files.replaceChildren(...links);
+  }
+
+  renderSweeps(sweeps) {
+    if (!sweeps.length) {
+      this.sweeps.replaceChildren();
+      return;
+    }
+    const blocks = sweeps.map((sweep) => {
+      const block = document.createElement("details");
+      const summary = document.createElement("summary");
+      const counts = Object.entries(sweep.counts).filter(([, n]) => n).map(([s, n]) => `${n} ${s}`).join(", ");
+      summary.textContent = `sweep ${sweep.name}: ${sweep.trials.length} trials (${counts})`;
+      const table = document.createElement("table");
+      table.className = "sweep-table";
+      table.innerHTML = "<thead><tr><th>trial</th><th>task</th><th>algo</th><th>seed</th><th>status</th><th>step</th></tr></thead>";
+      const body = document.createElement("tbody");
+      for (const trial of sweep.trials) {
+        const row = body.insertRow();
+        const name = row.insertCell();
+        if (trial.run_id) {
+          const link = document.createElement("a");
+          link.href = `#run=${encodeURIComponent(trial.run_id)}`;
+          link.textContent = trial.trial_id;
+          name.append(link);
+        } else {
+          name.textContent = trial.trial_id;
+        }
+        for (const text of [trial.task_id, trial.algo, String(trial.seed), trial.status,
+          `${formatStep(trial.checkpoint_step)} / ${formatStep(trial.total_steps)}`]) {
+          row.insertCell().textContent = text;
+        }
+        row.dataset.status = trial.status;
+        if (trial.error) row.title = trial.error;
+      }
+      table.append(body);
+      block.append(summary, table);
+      return block;
+    });
+    this.sweeps.replaceChildren(...blocks);
+  }
+}
