@@ -1,0 +1,300 @@
+"""An interventional check of the causal weights: does perturbing an action dimension matter?
+
+The weights B_{a->r|s} come from a causal model fitted to observational data. This check asks the
+task itself: for a policy checkpoint, run episodes with the policy's deterministic action (the
+evaluation policy) and, for each action dimension d in turn, the same episodes with only
+dimension d perturbed, then measure how much the return and the per-step reward change.
+
+* **Perturbation at the policy's own scale.** The SAC/CAC head is a Gaussian in pre-tanh space
+  with mean m(s) and std sigma(s). The perturbed action is
+  ``a_d = tanh(m_d(s) + noise_scale * sigma_d(s) * eps_t)``, the other dimensions stay
+  ``tanh(m(s))``: with ``noise_scale=1`` dimension d explores exactly as the stochastic policy
+  does there. A deterministic (TD3) head has no sigma; its own exploration noise (the run's
+  `exploration_noise`, in action units) is used: ``a_d = clip(a_d + noise_scale * noise * eps_t)``.
+* **Common random numbers.** Episode k starts from the run's k-th evaluation seed in every
+  variant, and ``eps_t`` of episode k is the same sequence for every dimension (drawn from
+  ``(seed, k)``), so the differences are paired by episode and a zero noise scale gives
+  exactly the unperturbed episodes.
+* **Effects and intervals.** Per episode, the change in return ``R_d - R`` and in mean reward per
+  step; their means over episodes with percentile bootstrap intervals (the same resampled
+  episodes for every dimension).
+* **Against the weights.** The weights are the timeline record nearest to and not after the
+  checkpoint's step (the stage the checkpoint was trained in); the agreement is Spearman's rank
+  correlation between the weights and ``|effect on return|``, with an exact permutation p-value
+  for up to 8 dimensions (with 4 dimensions the smallest possible two-sided p is 1/12).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+_EXACT_PERMUTATION_LIMIT = 8  # 8! = 40,320 rank permutations
+
+
+@dataclass(frozen=True)
+class InterventionResult:
+    """The outcome of `intervention_check`; arrays are indexed by action dimension (and episode)."""
+
+    run_path: str
+    task_id: str
+    step: int
+    action_names: list[str]
+    timeline_step: int | None  # the timeline record the weights come from; None: no record
+    weights: np.ndarray | None  # (A,)
+    action_coefficients: np.ndarray | None  # (A,), the reward row of that record
+    baseline_returns: np.ndarray  # (K,)
+    perturbed_returns: np.ndarray  # (A, K)
+    baseline_mean_rewards: np.ndarray  # (K,), reward per step
+    perturbed_mean_rewards: np.ndarray  # (A, K)
+    return_effects: np.ndarray  # (A,), mean over episodes of R_d - R
+    return_ci: np.ndarray  # (A, 2)
+    reward_effects: np.ndarray  # (A,), mean over episodes of the change in reward per step
+    reward_ci: np.ndarray  # (A, 2)
+    action_shift: np.ndarray  # (A,), mean |perturbed - unperturbed action| per step, action units
+    spearman_rho: float | None  # weights against |return_effects|; None if either is constant
+    spearman_p: float | None
+    settings: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def to_record(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (NaN becomes None)."""
+        return {
+            "run_path": self.run_path,
+            "task_id": self.task_id,
+            "step": self.step,
+            "action_names": list(self.action_names),
+            "timeline_step": self.timeline_step,
+            "weights": _list(self.weights),
+            "action_coefficients": _list(self.action_coefficients),
+            "baseline_returns": _list(self.baseline_returns),
+            "perturbed_returns": _list(self.perturbed_returns),
+            "baseline_mean_rewards": _list(self.baseline_mean_rewards),
+            "perturbed_mean_rewards": _list(self.perturbed_mean_rewards),
+            "return_effects": _list(self.return_effects),
+            "return_ci": _list(self.return_ci),
+            "reward_effects": _list(self.reward_effects),
+            "reward_ci": _list(self.reward_ci),
+            "action_shift": _list(self.action_shift),
+            "spearman_rho": _finite_or_none(self.spearman_rho),
+            "spearman_p": _finite_or_none(self.spearman_p),
+            "settings": dict(self.settings),
+            "seconds": self.seconds,
+        }
+
+
+def intervention_check(
+    run: str | os.PathLike[str] | Run,
+    step: int,
+    *,
+    episodes: int = 10,
+    noise_scale: float = 1.0,
+    seed: int = 0,
+    max_episode_steps: int | None = None,
+    bootstrap_resamples: int = 2000,
+    confidence: float = 0.95,
+) -> InterventionResult:
+    """Perturb one action dimension at a time in rollouts of the policy saved at `step`.
+
+    `step` must be a checkpoint step of the run (NoCheckpointError, listing the available ones,
+    otherwise). Each of the `episodes` episodes is run once unperturbed and once per action
+    dimension; `max_episode_steps` cuts them short (default: the task's limit).
+    """
+    from cac_explain.agents import Policy
+    from cac_explain.causal.direct_lingam import torch_threads
+    from cac_explain.envs import make
+    from cac_explain.rendering.rollout import checkpoint_step_of
+    from cac_explain.runs import open_run
+    from cac_explain.training import episode_seed
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if not (noise_scale >= 0 and math.isfinite(noise_scale)):
+        raise ValueError(f"noise_scale must be a finite number >= 0, got {noise_scale}")
+    if max_episode_steps is not None and max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
+    started = time.perf_counter()
+    if not hasattr(run, "load_policy_tensors"):
+        run = open_run(run)
+    step = checkpoint_step_of(run, step)
+    tensors, metadata = run.load_policy_tensors(step)
+    policy = Policy.from_state_dict(tensors, metadata["policy"])
+    exploration_noise = float((run.config.get("agent") or {}).get("exploration_noise", 0.1))
+    run_seed = int(run.seed or 0)
+
+    task = make(run.task_id, seed=episode_seed(run_seed, 0, evaluation=True))
+    try:
+        limit = max_episode_steps or task.max_episode_steps
+        if limit is None:
+            raise ValueError(f"{run.task_id} has no episode limit; pass max_episode_steps")
+        n_actions = len(task.action_names)
+        returns = np.empty((n_actions + 1, episodes))
+        mean_rewards = np.empty((n_actions + 1, episodes))
+        shifts = np.zeros((n_actions, episodes))
+        with torch_threads(1):
+            for episode in range(episodes):
+                reset_seed = episode_seed(run_seed, episode, evaluation=True)
+                eps = np.random.default_rng([seed, episode]).standard_normal(limit)
+                # Row 0 is the unperturbed episode, row d + 1 the one with dimension d perturbed.
+                for row, dimension in enumerate([None, *range(n_actions)]):
+                    rewards, shift = _episode(
+                        policy, task, reset_seed, limit, dimension, noise_scale, eps,
+                        exploration_noise,
+                    )  # fmt: skip
+                    returns[row, episode] = rewards.sum()
+                    mean_rewards[row, episode] = rewards.mean()
+                    if dimension is not None:
+                        shifts[dimension, episode] = shift
+        action_names = list(task.action_names)
+    finally:
+        task.close()
+
+    return_differences = returns[1:] - returns[0]
+    reward_differences = mean_rewards[1:] - mean_rewards[0]
+    resamples = np.random.default_rng([seed, 2**31 - 1]).integers(
+        0, episodes, (bootstrap_resamples, episodes)
+    )
+    timeline_step, record = stage_record(run.records("timeline"), step)
+    weights = coefficients = None
+    rho = p_value = None
+    return_effects = return_differences.mean(axis=1)
+    if record is not None:
+        weights = np.asarray(record["weights"], dtype=np.float64)
+        if record.get("action_coefficients") is not None:
+            coefficients = np.asarray(record["action_coefficients"], dtype=np.float64)
+        rho, p_value = spearman(weights, np.abs(return_effects))
+    return InterventionResult(
+        run_path=str(run.path),
+        task_id=run.task_id,
+        step=step,
+        action_names=action_names,
+        timeline_step=timeline_step,
+        weights=weights,
+        action_coefficients=coefficients,
+        baseline_returns=returns[0],
+        perturbed_returns=returns[1:],
+        baseline_mean_rewards=mean_rewards[0],
+        perturbed_mean_rewards=mean_rewards[1:],
+        return_effects=return_effects,
+        return_ci=_bootstrap_ci(return_differences, resamples, confidence),
+        reward_effects=reward_differences.mean(axis=1),
+        reward_ci=_bootstrap_ci(reward_differences, resamples, confidence),
+        action_shift=shifts.mean(axis=1),
+        spearman_rho=rho,
+        spearman_p=p_value,
+        settings={
+            "episodes": episodes,
+            "noise_scale": noise_scale,
+            "seed": seed,
+            "max_episode_steps": limit,
+            "bootstrap_resamples": bootstrap_resamples,
+            "confidence": confidence,
+            "perturbation": (
+                "tanh_gaussian_std"
+                if policy.distribution == "tanh_gaussian"
+                else f"exploration_noise={exploration_noise}"
+            ),
+            "reset_seeds": "evaluation episodes 0..episodes-1",
+        },
+        seconds=time.perf_counter() - started,
+    )
+
+
+def _episode(
+    policy: Any,
+    task: Any,
+    reset_seed: int,
+    limit: int,
+    dimension: int | None,
+    noise_scale: float,
+    eps: np.ndarray,
+    exploration_noise: float,
+) -> tuple[np.ndarray, float]:
+    """Rewards of one episode with `dimension` perturbed (None: none), and the mean |change| of
+    that dimension's action."""
+    import torch
+
+    observation, _ = task.reset(seed=reset_seed)
+    rewards: list[float] = []
+    shift = 0.0
+    terminated = truncated = False
+    with torch.no_grad():
+        while not (terminated or truncated) and len(rewards) < limit:
+            mean, log_std = policy(torch.as_tensor(observation, dtype=torch.float32)[None])
+            unperturbed = torch.tanh(mean[0]) if log_std is not None else mean[0]
+            action = unperturbed.clone()
+            if dimension is not None:
+                t = len(rewards)
+                if log_std is not None:
+                    delta = noise_scale * float(log_std[0, dimension].exp()) * float(eps[t])
+                    action[dimension] = torch.tanh(mean[0, dimension] + delta)
+                else:
+                    delta = noise_scale * exploration_noise * float(eps[t])
+                    action[dimension] = torch.clamp(action[dimension] + delta, -1.0, 1.0)
+                shift += abs(float(action[dimension] - unperturbed[dimension]))
+            observation, reward, terminated, truncated, _ = task.step(action.numpy())
+            rewards.append(float(reward))
+    return np.asarray(rewards), shift / max(len(rewards), 1)
+
+
+def stage_record(
+    records: Sequence[Mapping[str, Any]], step: int
+) -> tuple[int | None, Mapping[str, Any] | None]:
+    """The timeline record nearest to and not after `step`: (its step, it), or (None, None)."""
+    earlier = [r for r in records if int(r["step"]) <= step]
+    if not earlier:
+        return None, None
+    record = max(earlier, key=lambda r: int(r["step"]))
+    return int(record["step"]), record
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float | None, float | None]:
+    """Spearman's rho (average ranks for ties) and its two-sided p-value: exact over all rank
+    permutations up to 8 values, scipy's t approximation above. (None, None) if x or y is
+    constant, where the rank correlation is undefined."""
+    from scipy import stats
+
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if x.size < 2 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return None, None
+    rank_x, rank_y = stats.rankdata(x), stats.rankdata(y)
+    rho = float(np.corrcoef(rank_x, rank_y)[0, 1])
+    if x.size > _EXACT_PERMUTATION_LIMIT:
+        return rho, float(stats.spearmanr(x, y).pvalue)
+    permuted = np.array(list(itertools.permutations(rank_y)))
+    centred_x = rank_x - rank_x.mean()
+    centred = permuted - rank_y.mean()
+    rhos = centred @ centred_x / (np.linalg.norm(centred, axis=1) * np.linalg.norm(centred_x))
+    return rho, float(np.mean(np.abs(rhos) >= abs(rho) - 1e-12))
+
+
+def _bootstrap_ci(differences: np.ndarray, resamples: np.ndarray, confidence: float) -> np.ndarray:
+    """Percentile intervals of the mean over episodes, per row of `differences` (A, K)."""
+    means = differences[:, resamples].mean(axis=2)  # (A, B)
+    tail = (1.0 - confidence) / 2.0
+    return np.quantile(means, [tail, 1.0 - tail], axis=1).T
+
+
+def _list(values: np.ndarray | None) -> list[Any] | None:
+    if values is None:
+        return None
+    array = np.asarray(values, dtype=np.float64)
+    out = array.astype(object)
+    out[~np.isfinite(array)] = None
+    return out.tolist()
+
+
+def _finite_or_none(value: float | None) -> float | None:
+    return None if value is None or not math.isfinite(value) else float(value)
