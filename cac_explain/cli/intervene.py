@@ -69,9 +69,10 @@ def format_table(record: dict[str, Any]) -> str:
     """The per-dimension table and the rank correlation, as the CLI prints them."""
     settings = record["settings"]
     confidence = round(100 * settings["confidence"])
+    applied = {True: "applied", False: "recorded, not applied", None: "none"}
     lines = [
         f"{record['task_id']}  checkpoint {record['step']}  weights of the timeline record at "
-        f"{record['timeline_step']}",
+        f"{record['timeline_step']} ({applied[record['weights_applied']]})",
         f"{settings['episodes']} episodes x {settings['max_episode_steps']} steps, noise scale "
         f"{settings['noise_scale']} ({settings['perturbation']}), seed {settings['seed']}; "
         f"baseline return {_mean(record['baseline_returns']):.2f}",

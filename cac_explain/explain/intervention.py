@@ -53,6 +53,7 @@ class InterventionResult:
     timeline_step: int | None  # the timeline record the weights come from; None: no record
     weights: np.ndarray | None  # (A,)
     action_coefficients: np.ndarray | None  # (A,), the reward row of that record
+    weights_applied: bool | None  # whether training used them (CAC) or only recorded them
     baseline_returns: np.ndarray  # (K,)
     perturbed_returns: np.ndarray  # (A, K)
     baseline_mean_rewards: np.ndarray  # (K,), reward per step
@@ -77,6 +78,7 @@ class InterventionResult:
             "timeline_step": self.timeline_step,
             "weights": _list(self.weights),
             "action_coefficients": _list(self.action_coefficients),
+            "weights_applied": self.weights_applied,
             "baseline_returns": _list(self.baseline_returns),
             "perturbed_returns": _list(self.perturbed_returns),
             "baseline_mean_rewards": _list(self.baseline_mean_rewards),
@@ -167,11 +169,12 @@ def intervention_check(
         0, episodes, (bootstrap_resamples, episodes)
     )
     timeline_step, record = stage_record(run.records("timeline"), step)
-    weights = coefficients = None
+    weights = coefficients = applied = None
     rho = p_value = None
     return_effects = return_differences.mean(axis=1)
     if record is not None:
         weights = np.asarray(record["weights"], dtype=np.float64)
+        applied = bool(record.get("applied", True))
         if record.get("action_coefficients") is not None:
             coefficients = np.asarray(record["action_coefficients"], dtype=np.float64)
         rho, p_value = spearman(weights, np.abs(return_effects))
@@ -183,6 +186,7 @@ def intervention_check(
         timeline_step=timeline_step,
         weights=weights,
         action_coefficients=coefficients,
+        weights_applied=applied,
         baseline_returns=returns[0],
         perturbed_returns=returns[1:],
         baseline_mean_rewards=mean_rewards[0],

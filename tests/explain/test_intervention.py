@@ -41,7 +41,7 @@ def test_effects_are_finite_with_ordered_intervals(result):
 
 def test_weights_come_from_the_stage_of_the_checkpoint(result):
     record = next(r for r in open_run(RUN).records("timeline") if r["step"] == STEP)
-    assert result.timeline_step == STEP
+    assert result.timeline_step == STEP and result.weights_applied is True
     np.testing.assert_array_equal(result.weights, record["weights"])
     rho, p = spearman(result.weights, np.abs(result.return_effects))
     assert result.spearman_rho == rho and result.spearman_p == p
