@@ -1,6 +1,7 @@
 """Stage detection finds planted change points and says what happened in each stage."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ from planted_timelines import HAMMER_ACTIONS, INTERVAL, write_staged_run
 
 from cac_explain import open_run
 from cac_explain.explain import Stage, describe_stages, detect_stages, find_change_points
+from cac_explain.explain.changepoints import EXACT_ROWS
 from cac_explain.runs import RunWriter
 
 
@@ -57,6 +59,32 @@ def test_min_size_and_max_segments_bound_the_split():
     values = piecewise(means, [6] * 8, noise=0.02)
     assert len(find_change_points(values, max_segments=3)) == 2
     assert all(np.diff([0, *find_change_points(values, min_size=10), 48]) >= 10)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_long_timelines_get_the_exact_search_answer(seed):
+    # Past EXACT_ROWS the search runs on a grid and refines; it must land where the exact search
+    # does, at the planted change points, with the stage detector's min_size as well.
+    rng = np.random.default_rng(seed)
+    means = rng.uniform(0.6, 1.6, (4, 4))
+    lengths = [300, 900, 500, 700]
+    assert sum(lengths) > EXACT_ROWS
+    values = piecewise(means, lengths, noise=0.15, seed=seed)
+    for min_size in (2, sum(lengths) // 20):
+        exact = find_change_points(values, min_size=min_size, exact=True)
+        assert find_change_points(values, min_size=min_size) == exact == [300, 1200, 1700]
+
+
+def test_ten_thousand_rows_are_split_fast_and_right():
+    # The exhaustive search took 10-20 s and 5 GB here.
+    means = np.array([[1.5, 0.8, 0.9, 0.8], [0.7, 1.3, 1.2, 0.8], [1.2, 0.7, 0.6, 1.5]])
+    values = piecewise(means, [2500, 5000, 2500], noise=0.1)
+    started = time.perf_counter()
+    assert find_change_points(values, min_size=500, min_shift=0.05) == [2500, 7500]
+    assert time.perf_counter() - started < 2.0
+    noise_free = piecewise(means[:2], [4000, 6000], noise=0.0)  # ties everywhere off the jump
+    assert find_change_points(noise_free) == [4000]
+    assert find_change_points(np.random.default_rng(0).normal(1.0, 0.1, (10_000, 4))) == []
 
 
 def test_hammer_like_run_has_three_stages_with_the_right_story(tmp_path):

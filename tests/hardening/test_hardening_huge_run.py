@@ -1,8 +1,7 @@
 """A huge run (10k causal intervals, 200 policy checkpoints) is served with bounded latency.
 
-Slow (about a minute): writing the run takes seconds, and the server's start is dominated by
-stage detection, whose change-point search is quadratic in the number of intervals (see
-docs/hardening.md); that start time is checked by the strict xfail below.
+Slow: writing the run takes most of the time. The server's start includes stage detection over
+the 10k intervals, which took about 30 s and 5 GB while its change-point search was exhaustive.
 """
 
 from __future__ import annotations
@@ -56,11 +55,6 @@ def test_every_endpoint_of_a_huge_run_answers_within_a_second(huge_server):
         assert elapsed < LATENCY_LIMIT_S and view["step"] == step
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="stage detection (cac_explain.explain.changepoints) builds (n+1)^2 cost matrices: "
-    "about 30 s and several GB for 10k intervals, at start and on every refresh",
-)
 def test_a_huge_run_is_served_within_ten_seconds_of_starting(huge_server):
     _, start_seconds = huge_server
     assert start_seconds < 10.0
