@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -68,6 +69,10 @@ def train_trial(sweep_dir: str, spec: TrialSpec, torch_threads: int) -> dict[str
     from cac_explain.runs.layout import RUN_FILE
     from cac_explain.training import Trainer
 
+    # ray.cancel stops a running task by a simulated SIGINT, which does nothing where SIGINT is
+    # ignored (workers of a driver started as a shell's background job inherit that): the
+    # trainer then never gets the KeyboardInterrupt that makes it checkpoint its step.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     run_dir = Path(sweep_dir) / spec.run_dir
     config = spec.config()
     if (run_dir / RUN_FILE).exists():
