@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import sys
 from pathlib import Path
 
@@ -99,9 +98,6 @@ def run(args: argparse.Namespace) -> int:
 
     from cac_explain.sweep import SweepMismatchError, run_sweep
 
-    # A SIGTERM (a batch system's stop) checkpoints the trials like Ctrl-C instead of leaving a
-    # local Ray instance behind.
-    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         result = run_sweep(
             args.out,
