@@ -11,6 +11,7 @@ from sweep_support import TINY_SETS, WorkerKiller, set_args
 
 from cac_explain import open_run
 from cac_explain.cli import main
+from cac_explain.compare import compare_runs
 from cac_explain.runs import find_runs, read_sweep
 from cac_explain.sweep import connect, expand_grid, parse_set, run_sweep
 
@@ -81,6 +82,21 @@ def test_tiny_sweep_end_to_end_and_rerun(tmp_path, capsys):
         "wall_seconds": pytest.approx(0, abs=2),
     }
     assert json.loads((out / "sweep.json").read_text())["created"] == manifest["created"]
+
+    # The sweep's runs compare into curves and aggregates with intervals (cac-explain compare).
+    comparison = compare_runs([out], reps=200)
+    assert comparison.variants == ["cac", "sac"] and comparison.score_metric == "return"
+    assert comparison.tasks == sorted(TASKS.split(","))
+    assert set(comparison.curves["n_seeds"]) == {2}
+    assert (comparison.curves["low"] <= comparison.curves["mean"] + 1e-12).all()
+    assert (comparison.curves["mean"] <= comparison.curves["high"] + 1e-12).all()
+    aggregates = comparison.aggregates
+    assert len(aggregates) == 8 and set(aggregates["n_tasks"]) == {2}
+    assert set(aggregates["n_runs"]) == {4}
+    assert (aggregates["low"] <= aggregates["estimate"]).all()
+    assert (aggregates["estimate"] <= aggregates["high"]).all()
+    assert set(comparison.compute_time["n_runs"]) == {2}
+    assert (comparison.compute_time["wall_hours"] > 0).all()
 
 
 def test_killed_worker_is_retried_and_resumes_from_its_checkpoint(tmp_path):
