@@ -115,9 +115,9 @@ def intervention_check(
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.envs import make
+    from cac_explain.envs.seeding import episode_seed
     from cac_explain.rendering.rollout import checkpoint_step_of
     from cac_explain.runs import open_run
-    from cac_explain.training import episode_seed
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")

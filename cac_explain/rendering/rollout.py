@@ -256,8 +256,8 @@ def record_rollout(
     """
     from cac_explain.agents import Policy
     from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make
+    from cac_explain.envs.seeding import episode_seed
     from cac_explain.runs import open_run
-    from cac_explain.training import episode_seed
 
     run = open_run(run_path)
     step = checkpoint_step_of(run, checkpoint_step)

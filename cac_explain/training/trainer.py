@@ -27,17 +27,10 @@ import torch
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal import ColumnLayout, causal_weights
 from cac_explain.envs import SUCCESS_KEY, make
+from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
 from cac_explain.training.config import TrainConfig
 from cac_explain.training.evaluation import evaluate
-
-_SEED_STRIDE = 1_000_003
-_EVAL_SEED_OFFSET = 2**30
-
-
-def episode_seed(run_seed: int, episode: int, evaluation: bool = False) -> int:
-    """Seed of a training or evaluation episode: distinct, reproducible, below 2**31."""
-    return (run_seed * _SEED_STRIDE + (_EVAL_SEED_OFFSET if evaluation else 0) + episode) % 2**31
 
 
 @dataclass

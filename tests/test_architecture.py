@@ -1,0 +1,77 @@
+"""Data flows one way (env -> trainer -> run store -> server/export): the import graph says so."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def imported_after(*modules: str) -> set[str]:
+    code = (
+        "import importlib, json, sys\n"
+        f"for name in {list(modules)!r}: importlib.import_module(name)\n"
+        "print(json.dumps(sorted(sys.modules)))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=300, check=True)  # fmt: skip
+    return set(json.loads(result.stdout.strip().splitlines()[-1]))
+
+
+def _under(modules: set[str], *packages: str) -> list[str]:
+    return sorted(m for m in modules if any(m == p or m.startswith(p + ".") for p in packages))
+
+
+@pytest.mark.parametrize(
+    "reader",
+    [
+        # Everything the server loads, the lazily imported rendering and explainers included.
+        ("cac_explain.server.app", "cac_explain.rendering", "cac_explain.rendering.rollout",
+         "cac_explain.rendering.scene", "cac_explain.explain.intervention"),
+        ("cac_explain.export", "cac_explain.export.comparison", "cac_explain.compare"),
+        ("cac_explain.runs", "cac_explain.runs.sweeps"),
+    ],
+)  # fmt: skip
+def test_readers_never_import_the_trainer_or_the_sweep_runner(reader):
+    modules = imported_after(*reader)
+    assert not _under(modules, "cac_explain.training", "cac_explain.sweep", "ray")
+
+
+def test_the_trainer_never_imports_the_server_or_exporters():
+    modules = imported_after("cac_explain.training", "cac_explain.sweep")
+    assert not _under(modules, "cac_explain.server", "cac_explain.export", "fastapi", "viser")
+
+
+def _imports_in(package: str) -> dict[str, set[str]]:
+    """Every module each file of ``package`` imports, at any depth (lazy imports included)."""
+    import ast
+    from pathlib import Path
+
+    import cac_explain
+
+    root = Path(cac_explain.__file__).parent
+    found = {}
+    for path in sorted(
+        (root / package.replace("cac_explain.", "").replace(".", "/")).rglob("*.py")
+    ):
+        names = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+        found[str(path.relative_to(root.parent))] = names
+    return found
+
+
+@pytest.mark.parametrize(
+    "package",
+    ["cac_explain.server", "cac_explain.rendering", "cac_explain.explain", "cac_explain.export",
+     "cac_explain.compare", "cac_explain.runs"],
+)  # fmt: skip
+def test_no_reader_module_imports_the_trainer_even_lazily(package):
+    offenders = {
+        path: _under(names, "cac_explain.training", "cac_explain.sweep")
+        for path, names in _imports_in(package).items()
+    }
+    assert not {path: bad for path, bad in offenders.items() if bad}
