@@ -4,6 +4,7 @@ import { getJSON, runPath } from "./api.js";
 import { drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick } from "./charts.js";
 import { ComparePanel } from "./compare.js";
 import { ExportMenu } from "./exports.js";
+import { InterventionPanel } from "./intervention.js";
 import { formatNumber, formatStep } from "./format.js";
 import { Scene } from "./scene.js";
 
@@ -37,6 +38,7 @@ const state = {
 const scene = new Scene($("scene-card"));
 const exportMenu = new ExportMenu($("export-menu"));
 const comparePanel = new ComparePanel($("compare-card"));
+const interventionPanel = new InterventionPanel($("intervention-card"));
 
 function steps() {
   return state.timeline.steps;
@@ -129,6 +131,7 @@ async function selectRun(runId, step = null) {
   renderPicker();
   renderMeta();
   scene.selectRun(runId);
+  interventionPanel.selectRun(runId);
   await showPosition(index >= 0 ? index : steps().length - 1);
 }
 
@@ -186,6 +189,7 @@ async function showPosition(index) {
   drawWeights(elements.weights, view, state.weightRange);
   drawObservations(elements.observations, view);
   scene.show(view.checkpoint_step);
+  interventionPanel.show(view.checkpoint_step);
   // The next position is likely next: ask for it now so a step of the slider shows at once.
   const next = allSteps[state.index + 1];
   if (next !== undefined) intervalView(next).catch(() => {});

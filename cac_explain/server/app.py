@@ -13,11 +13,13 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
+from cac_explain.server.interventions import InterventionService
 from cac_explain.server.routers import (
     checkpoints,
     compare,
     events,
     exports,
+    interventions,
     metrics,
     runs,
     scene,
@@ -51,12 +53,14 @@ def create_app(
         registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
         app.state.registry = registry
         app.state.scenes = SceneService(viser_host=host)
+        app.state.interventions = InterventionService()
         registry.start()
         try:
             yield
         finally:
             await registry.stop()
             await asyncio.to_thread(app.state.scenes.close)
+            app.state.interventions.close()
 
     app = FastAPI(
         title="cac-explain dashboard",
@@ -72,6 +76,7 @@ def create_app(
         app.include_router(router)
     app.include_router(exports.router)
     app.include_router(compare.router)
+    app.include_router(interventions.router)
     app.include_router(events.router)
 
     plotly_js = plotly_js_path()

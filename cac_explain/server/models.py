@@ -245,3 +245,20 @@ class SweepView(BaseModel):
     grid: dict
     counts: dict[str, int] = Field(description="trials per status")
     trials: list[SweepTrialView]
+
+
+class InterventionJob(BaseModel):
+    """An interventional check (docs/intervention.md); ``result`` once ``state`` is done."""
+
+    run_id: str
+    step: int = Field(description="the checkpoint checked")
+    episodes: int
+    noise_scale: float
+    max_episode_steps: int | None
+    seed: int
+    state: Literal["queued", "running", "done", "failed"]
+    error: str | None
+    result: dict | None = Field(
+        description="InterventionResult.to_record(): per dimension the effects on return and "
+        "reward with CIs, the stage's weights, Spearman rho and p"
+    )

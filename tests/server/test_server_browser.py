@@ -136,3 +136,28 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     page.locator("#sweeps a", has_text="reach-cac-s0").click()
     page.wait_for_function("() => document.getElementById('run-picker').value === 'reach-cac-s0'")
     assert not errors, errors
+
+
+def test_the_interventional_check_runs_from_the_page(page, server):
+    errors: list[str] = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.goto(server.url + "/#run=reach-cac&step=400")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_function(
+        "() => document.getElementById('intervention-title').innerText === 'checkpoint 400'"
+    )
+    page.select_option("#intervention-episodes", "3")
+    page.wait_for_function(
+        "() => document.getElementById('intervention-status').innerText.startsWith('not checked')"
+    )
+    page.locator("#intervention-run").click()
+    page.wait_for_function(
+        "() => document.getElementById('intervention-status').innerText.includes('Spearman')",
+        timeout=240_000,
+    )
+    traces = page.evaluate(
+        "() => document.getElementById('intervention-plot').data.map(t => [t.name, t.x.length])"
+    )
+    assert traces == [["causal weight", 4], ["Δ return (95% CI)", 4]]
+    assert "3 episodes" in page.locator("#intervention-status").inner_text()
+    assert not errors, errors

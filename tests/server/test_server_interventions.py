@@ -1,0 +1,64 @@
+"""The interventional check through the API of a real server: start, poll, result, errors."""
+
+import json
+import time
+import urllib.request
+
+import pytest
+
+
+def post(server, path):
+    request = urllib.request.Request(server.url + path, method="POST", data=b"")
+    try:
+        with urllib.request.urlopen(request, timeout=10) as reply:
+            return reply.status, json.loads(reply.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read())
+
+
+def wait_done(server, path, timeout=180):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = server.get(path).json()
+        if job["state"] in ("done", "failed"):
+            return job
+        time.sleep(0.3)
+    raise AssertionError(f"the check at {path} did not finish in {timeout} s")
+
+
+def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(server):
+    path = "/api/runs/reach-cac/interventions?step=400&episodes=2&max_steps=25"
+    assert server.get(path).status == 404  # not started yet
+    status, job = post(server, path)
+    assert status == 202 and job["state"] in ("queued", "running", "done")
+    assert post(server, path)[1]["step"] == 400  # asking again joins the same job
+    job = wait_done(server, path)
+    assert job["state"] == "done", job["error"]
+    result = job["result"]
+    assert result["action_names"][-1] == "gripper effort"
+    assert len(result["return_effects"]) == len(result["weights"]) == 4
+    assert result["timeline_step"] == 400 and result["settings"]["episodes"] == 2
+    for (low, high), effect in zip(result["return_ci"], result["return_effects"], strict=True):
+        assert low <= effect <= high
+    assert "run_path" not in result
+
+    zero = "/api/runs/reach-cac/interventions?step=200&episodes=1&max_steps=10&noise_scale=0"
+    post(server, zero)
+    job = wait_done(server, zero)
+    assert job["state"] == "done" and job["result"]["return_effects"] == [0.0] * 4
+
+
+@pytest.mark.parametrize(
+    ("path", "status", "says"),
+    [
+        ("/api/runs/reach-cac/interventions?step=300", 404, "checkpoints: 200, 400"),
+        ("/api/runs/reach-cac/interventions?step=400&episodes=0", 422, ""),
+        ("/api/runs/reach-cac/interventions?step=400&noise_scale=-1", 422, ""),
+        ("/api/runs/nope/interventions?step=400", 404, "no run"),
+        ("/api/runs/reach-cac/interventions", 422, ""),
+    ],
+)
+def test_bad_requests_are_clear(server, path, status, says):
+    code, body = post(server, path)
+    assert code == status, body
+    assert says in json.dumps(body)
