@@ -38,10 +38,30 @@ def _checkpoint(entry: RunEntry, step: int) -> int:
     return step
 
 
+def _unknown_task(task_id: str) -> HTTPException:
+    return HTTPException(
+        409,
+        f"this run was trained on task {task_id!r}, which this install does not have, so its "
+        "scenes cannot be recorded or drawn (`cac-explain tasks` lists the tasks it has)",
+    )
+
+
+def _known_task(entry: RunEntry) -> None:
+    """Recording and rendering build the run's task: refuse at once, rather than queue a job
+    that fails, when this install does not have it."""
+    from cac_explain.envs import UnknownTaskError, task_spec
+
+    try:
+        task_spec(entry.run.task_id)
+    except UnknownTaskError as error:
+        raise _unknown_task(error.task_id) from error
+
+
 @contextmanager
 def _rendering_errors() -> Iterator[None]:
     """The rendering package's errors as the statuses its docs name (and 409, never 500, for a
-    damaged rollout: rendering it again replaces it)."""
+    damaged rollout: rendering it again replaces it, or for a task this install lacks)."""
+    from cac_explain.envs import UnknownTaskError
     from cac_explain.rendering import CorruptRolloutError, RenderingError
 
     try:
@@ -50,6 +70,8 @@ def _rendering_errors() -> Iterator[None]:
         raise HTTPException(409, f"{error}; render it again to replace it") from error
     except RenderingError as error:
         raise HTTPException(404, str(error)) from error
+    except UnknownTaskError as error:
+        raise _unknown_task(error.task_id) from error
 
 
 def _status(service: SceneService, entry: RunEntry, step: int) -> SceneStatus:
@@ -94,6 +116,7 @@ def get_scene(request: Request, entry: Entry, step: CheckpointStep) -> SceneStat
 def render_scene(request: Request, entry: Entry, step: CheckpointStep) -> SceneStatus:
     service = _service(request)
     step = _checkpoint(entry, step)
+    _known_task(entry)
     try:
         service.worker().submit(entry.path, step)
     except RenderingUnavailable as error:
