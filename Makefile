@@ -28,3 +28,4 @@ bench: setup
 	$(BIN)/python benchmarks/training_throughput.py
 	$(BIN)/python benchmarks/render.py
 	$(BIN)/python benchmarks/serve.py
+	$(BIN)/python benchmarks/serve_load.py
