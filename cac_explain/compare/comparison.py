@@ -170,8 +170,10 @@ def _evaluations(run: Run, metric: str) -> pd.DataFrame:
     frame = run.metrics
     if frame.empty or metric not in frame.columns:
         return pd.DataFrame({"step": [], metric: []})
-    frame = frame[["step", metric]].dropna()
-    return frame.astype({"step": int, metric: float})
+    # Streams may be hand-edited or foreign: a value that is not a number counts as missing.
+    values = pd.to_numeric(frame[metric], errors="coerce").astype(float)
+    frame = pd.DataFrame({"step": frame["step"].astype(int), metric: values}).dropna()
+    return frame.reset_index(drop=True)
 
 
 def bootstrap_band(
@@ -334,16 +336,22 @@ def training_seconds(run: Run) -> tuple[float, float, int]:
     if train.empty:
         return math.nan, math.nan, 0
     steps = int(train["step"].iloc[-1])
-    causal = (
-        float(train["causal_seconds_total"].iloc[-1])
-        if "causal_seconds_total" in train
-        else math.nan
-    )
-    if "wall_seconds" in train and train["wall_seconds"].notna().all():
-        return float(train["wall_seconds"].iloc[-1]), causal, steps
+
+    def column(name: str) -> np.ndarray:
+        if name not in train:
+            return np.full(len(train), np.nan)
+        return pd.to_numeric(train[name], errors="coerce").to_numpy(dtype=float)
+
+    causal = float(column("causal_seconds_total")[-1])
+    wall = column("wall_seconds")
+    if np.isfinite(wall).all():
+        return float(wall[-1]), causal, steps
     step_gaps = np.diff(np.concatenate([[0], train["step"].to_numpy()]))
-    rates = train["steps_per_s"].to_numpy(dtype=float)
-    return float(np.sum(step_gaps / rates)), causal, steps
+    rates = column("steps_per_s")
+    usable = np.isfinite(rates) & (rates > 0)
+    # Without a throughput for every logged interval the total would be an undercount.
+    total = float(np.sum(step_gaps / rates)) if usable.all() else math.nan
+    return total, causal, steps
 
 
 def compute_time_table(entries: Sequence[RunEntry]) -> pd.DataFrame:

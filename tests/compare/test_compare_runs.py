@@ -138,3 +138,21 @@ def test_bad_sources_are_clear_errors(tmp_path):
     comparison = compare_runs([tmp_path], reps=10)
     assert any("skipped" in w and "broken" in w for w in comparison.warnings)
     assert any("has no evaluations yet" in w for w in comparison.warnings)
+
+
+def test_foreign_streams_with_missing_or_odd_values_still_compare(tmp_path):
+    from cac_explain.runs import RunWriter
+
+    writer = RunWriter.create(
+        tmp_path / "odd", task_id="metaworld/reach-v3", algo="cac", config={}, seed=0,
+        action_names=["a"], observation_names=["o"],
+    )  # fmt: skip
+    writer.append_train({"step": 100, "loss": 1.0})  # no throughput, no wall time
+    writer.append_eval({"step": 100, "success_rate": "high", "mean_return": 3.0})
+    writer.append_eval({"step": 200, "success_rate": 0.5, "mean_return": None})
+    writer.close()
+    comparison = compare_runs([tmp_path], reps=20)
+    assert comparison.runs["final_success_rate"].tolist() == [0.5]
+    assert comparison.runs["final_return"].tolist() == [3.0]
+    assert np.isnan(comparison.compute_time["wall_hours"].iloc[0])
+    assert comparison.to_record()["compute_time"][0]["wall_hours"] is None

@@ -29,6 +29,10 @@ RUN_ID = "small"  # the id the server gives the fixture's run (its directory's n
 # sends them hostile input.
 EXCLUDED_METHODS = ("POST",)
 EXCLUDED_PATHS = ("/api/events",)
+# A check's state exists only once a POST started it (and POSTs are left out above), so this GET
+# can only answer 404 (never started) or 422 here; tests/server/test_server_interventions.py
+# starts checks and reads them.
+WITHOUT_DATA_UNTIL_POSTED = ("GET /api/runs/{run_id}/interventions",)
 
 
 def _fuzzed_labels() -> list[str]:
@@ -111,5 +115,5 @@ def test_every_operation_conforms_to_its_schema_and_never_answers_5xx(
     check()
     assert all(status < 500 for status in statuses)
     parameters = set(re.findall(r"{(\w+)}", operation.path))
-    if parameters <= set(REAL_PATH_PARAMETERS):
+    if parameters <= set(REAL_PATH_PARAMETERS) and label not in WITHOUT_DATA_UNTIL_POSTED:
         assert 200 in statuses, f"{label} never reached real data: {sorted(statuses)}"
