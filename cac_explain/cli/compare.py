@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cac_explain.cli._help import DefaultsHelpFormatter
+
 TABLE_FORMATS = ("csv", "json", "parquet")
 FIGURE_FORMATS = ("pdf", "svg", "png")
 
@@ -18,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "return against steps (mean over seeds, bootstrap band), the paper's Fig. 4 aggregates "
         "over tasks (Median, IQM, Mean, Optimality Gap, stratified bootstrap CIs), the "
         "probability of improvement, and training time per task (Fig. 8).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("sources", nargs="+", help="run directories or folders of runs")
     parser.add_argument("--metric", choices=("auto", "success_rate", "return"), default="auto",

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from cac_explain.cli._help import DefaultsHelpFormatter
+
 WHATS = ("timeline", "curves", "stages", "rollout")
 FORMATS = ("csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv")
 
@@ -20,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "json | csv | parquet | txt, or pdf | svg | png | mp4 | gif (a filmstrip: each stage's "
         "checkpoint rolled out, its weights beside). rollout: mp4 | gif (a checkpoint's episode "
         "with the weights beside it), rrd (the run plus the rollout on an env_step timeline).",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("run", help="the run directory")
     parser.add_argument("--what", choices=WHATS, default="timeline", help="what to export")

@@ -8,6 +8,8 @@ import socket
 import sys
 from pathlib import Path
 
+from cac_explain.cli._help import DefaultsHelpFormatter
+
 # The shipped demo runs live in the repository's checkpoints/ folder (see README).
 DEFAULT_RUNS = Path(__file__).resolve().parents[2] / "checkpoints"
 
@@ -18,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="open the dashboard (causal weights, stages, scene) for one or more runs",
         description="Serve the dashboard for run directories, or folders scanned for runs. "
         "Runs still being trained update live. API docs at /docs.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument(
         "runs",

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from cac_explain.cli._choices import LazyChoices
+from cac_explain.cli._help import DefaultsHelpFormatter
 
 
 def _names(text: str) -> list[str]:
@@ -24,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Re-running the same command skips finished trials and resumes the others from their "
             "checkpoints. Exit status 1 if a trial failed after its retries. See docs/sweep.md."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument(
         "--tasks", type=_names, required=True, help="comma-separated task ids (see `tasks`)"

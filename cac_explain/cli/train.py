@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from cac_explain.cli._choices import LazyChoices
+from cac_explain.cli._help import DefaultsHelpFormatter
 
 _PAPER_DEFAULTS = (
     "paper preset (Table 1): hidden 512x2, batch 512, lr 3e-4, gamma 0.99, tau 0.005, "
@@ -26,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             f"{_PAPER_DEFAULTS}. Unset options take the preset's value; the resolved "
             "configuration is printed and stored in run.json."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("task", nargs="?", help="task id, e.g. metaworld/hammer-v3 (see `tasks`)")
     parser.add_argument("--algo", choices=("cac", "sac", "td3"), default="cac")

@@ -26,3 +26,23 @@ def test_console_script_runs_in_a_fresh_process():
         [sys.executable, "-m", "cac_explain", "--help"], capture_output=True, text=True, check=True
     )
     assert "usage: cac-explain" in result.stdout
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    # `cac-explain tasks --json | head -1` (78 kB, more than a pipe holds): the reader leaves.
+    producer = subprocess.Popen([sys.executable, "-m", "cac_explain", "tasks", "--json"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    producer.stdout.readline()
+    producer.stdout.close()
+    stderr = producer.stderr.read().decode()
+    assert producer.wait(timeout=60) in (0, 1)
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr
+
+
+def test_help_never_shows_a_none_default(capsys):
+    for command in ("train", "compare", "export", "serve", "sweep"):
+        try:
+            main([command, "--help"])
+        except SystemExit:
+            pass
+        assert "(default: None)" not in capsys.readouterr().out, command
