@@ -12,8 +12,10 @@ import logging
 import os
 import signal
 import sys
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -225,11 +227,34 @@ def run_sweep(
     if todo:
         owns_ray = connect(address)
         try:
-            _run_trials(out, todo, outcomes, max_retries, cpus_per_trial, progress_every, write)
+            with _signals_interrupt():
+                _run_trials(out, todo, outcomes, max_retries, cpus_per_trial, progress_every, write)
         finally:
             if owns_ray:
                 ray.shutdown()
     return SweepResult(out, outcomes, time.monotonic() - started)
+
+
+@contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """SIGTERM and SIGINT raise KeyboardInterrupt in the driver while trials run, so a batch
+    system's stop or a Ctrl-C cancels the trials and each trainer checkpoints its step.
+
+    Installed after ``ray.init``, which sets a SIGTERM handler of its own that just exits; SIGINT
+    is set too because a driver started as a shell's background job inherits it ignored."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread may set handlers; a caller's thread keeps the caller's
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _run_trials(
