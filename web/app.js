@@ -21,6 +21,7 @@ const elements = {
 
 const state = {
   runs: [],
+  sweepOf: new Map(), // run id -> the name of the sweep it belongs to
   runId: null,
   version: -1,
   detail: null,
@@ -77,20 +78,35 @@ function renderMeta() {
 }
 
 function renderPicker() {
+  // A sweep's runs are grouped under its name; runs outside any sweep come first.
   const picker = elements.picker;
   picker.innerHTML = "";
+  const groups = new Map([[null, picker]]);
   for (const run of state.runs) {
+    const sweep = state.sweepOf.get(run.id) ?? null;
+    if (!groups.has(sweep)) {
+      const group = document.createElement("optgroup");
+      group.label = `sweep ${sweep}`;
+      picker.append(group);
+      groups.set(sweep, group);
+    }
     const option = document.createElement("option");
     option.value = run.id;
     option.textContent = `${run.name} — ${run.task_id} (${run.algo})`;
-    picker.append(option);
+    groups.get(sweep).append(option);
   }
   picker.value = state.runId ?? "";
   picker.disabled = state.runs.length < 2;
 }
 
 async function loadRuns() {
-  state.runs = await getJSON("/api/runs");
+  const [runs, sweeps] = await Promise.all([getJSON("/api/runs"), getJSON("/api/sweeps").catch(() => [])]);
+  state.runs = runs;
+  state.sweepOf = new Map(sweeps.flatMap((sweep) =>
+    sweep.trials.filter((t) => t.run_id).map((t) => [t.run_id, sweep.name])));
+  // Grouped runs are listed together, each group in the order the server found its runs.
+  const order = (run) => (state.sweepOf.has(run.id) ? 1 : 0);
+  state.runs.sort((a, b) => order(a) - order(b) || String(state.sweepOf.get(a.id) ?? "").localeCompare(String(state.sweepOf.get(b.id) ?? "")));
   renderPicker();
   renderMeta();
 }

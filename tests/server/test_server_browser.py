@@ -132,6 +132,11 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     bars = page.evaluate("() => document.getElementById('compare-time').data.map(t => t.name)")
     assert bars == ["cac", "sac"]
     assert page.locator("#compare-files a[download]").count() >= 20
+    grouped = page.evaluate(
+        "() => [...document.querySelectorAll('#run-picker optgroup')]"
+        ".map(g => [g.label, [...g.querySelectorAll('option')].map(o => o.value)])"
+    )
+    assert grouped == [["sweep tiny", ["reach-cac-s0"]]]
     page.locator("#sweeps summary").click()
     page.locator("#sweeps a", has_text="reach-cac-s0").click()
     page.wait_for_function("() => document.getElementById('run-picker').value === 'reach-cac-s0'")
