@@ -3,7 +3,8 @@
 Starts `cac-explain serve` on a free port, opens the page in Debian's headless chromium through
 Playwright, moves the slider to the interval nearest `--step`, waits for the scene's frame, saves
 a PNG.
-Usage: python scripts/screenshot_dashboard.py [RUN_OR_FOLDER ...] [--step S] [--out PNG]
+Usage: python scripts/screenshot_dashboard.py [RUN_OR_FOLDER ...] [--step S] [--intervene K]
+[--out PNG]
 """
 
 from __future__ import annotations
@@ -53,6 +54,8 @@ def main() -> None:
     parser.add_argument("--frame", type=int, default=150, help="rollout frame to show")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "dashboard.png")
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds to wait for a render")
+    parser.add_argument("--intervene", type=int, metavar="EPISODES",
+                        help="also run the interventional check, this many episodes")  # fmt: skip
     args = parser.parse_args()
 
     port = free_port()
@@ -85,6 +88,14 @@ def main() -> None:
                     nearest_interval(url, args.step),
                 )
             page.wait_for_function(FRAME_LOADED, timeout=args.timeout * 1000)
+            if args.intervene:
+                page.select_option("#intervention-episodes", str(args.intervene))
+                page.locator("#intervention-run").click()
+                page.wait_for_function(
+                    "() => document.getElementById('intervention-status').innerText"
+                    ".includes('Spearman')",
+                    timeout=args.timeout * 1000,
+                )
             page.locator("#scene-body input[type=range]").fill(str(args.frame))
             page.wait_for_timeout(2500)  # the frame and the Viser iframe draw
             args.out.parent.mkdir(parents=True, exist_ok=True)

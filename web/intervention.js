@@ -37,6 +37,7 @@ export class InterventionPanel {
     clearTimeout(this.poll);
     this.step = step;
     Plotly.purge(this.plot);
+    this.plot.hidden = true; // no empty axes until there is a result to draw
     if (step === null) {
       this.title.textContent = "";
       this.status.textContent = "no checkpoint yet";
@@ -94,6 +95,7 @@ export class InterventionPanel {
     const stage = result.timeline_step === null ? "no causal interval yet"
       : `weights of step ${formatStep(result.timeline_step)}${result.weights_applied ? "" : " (recorded, not applied)"}`;
     this.status.textContent = `Spearman ρ(weight, |Δ return|) = ${rho} · ${stage} · ${result.settings.episodes} episodes, ${formatNumber(result.seconds, 2)} s`;
+    this.plot.hidden = false;
     const colors = names.map((_, i) => dimensionColor(i));
     const traces = [{
       type: "bar", name: "causal weight", x: names, y: result.weights ?? names.map(() => null),
