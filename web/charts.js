@@ -2,8 +2,8 @@
 
 import { dimensionColor } from "./format.js";
 
-const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
-const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
+export const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+export const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
 const STAGE_FILLS = ["rgba(47, 111, 222, 0.07)", "rgba(255, 160, 40, 0.08)"];
 const CURSOR_COLOR = "#2f6fde";
 

@@ -3,10 +3,9 @@
 // training time, and the sweeps that made the runs (GET /api/sweeps).
 
 import { ApiError, getJSON } from "./api.js";
+import { FONT, PLOT_CONFIG } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 
-const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
-const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
 const AGGREGATES = ["Median", "IQM", "Mean", "Optimality Gap"];
 // A training run reports every 0.5 s; a comparison re-reads every run, so it follows more slowly.
 const REFRESH_DELAY_MS = 5000;

@@ -3,10 +3,9 @@
 // in return beside that stage's causal weights, with their Spearman rank correlation.
 
 import { ApiError, getJSON, runPath } from "./api.js";
+import { FONT, PLOT_CONFIG } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 
-const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
-const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
 const POLL_MS = 1000;
 
 export class InterventionPanel {

@@ -21,7 +21,13 @@ import pandas as pd
 from cac_explain.compare.aggregates import AGGREGATES, HIGHER_IS_BETTER
 from cac_explain.compare.comparison import CURVE_METRICS
 from cac_explain.explain.stages import format_step
-from cac_explain.export.figures import FIGURE_FORMATS, FIGURE_WIDTHS, figure_bytes, paper_style
+from cac_explain.export.figures import (
+    FIGURE_FORMATS,
+    FIGURE_WIDTHS,
+    figure_bytes,
+    paper_style,
+    step_axis,
+)
 from cac_explain.export.output import check_format, deliver
 from cac_explain.export.style import OKABE_ITO
 from cac_explain.export.tables import TABLE_FORMATS
@@ -59,13 +65,6 @@ def _new_figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), layout="constrained")
 
 
-def _step_axis(axes) -> None:
-    from matplotlib.ticker import FuncFormatter, MaxNLocator
-
-    axes.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
-    axes.xaxis.set_major_formatter(FuncFormatter(lambda value, _: format_step(int(value))))
-
-
 def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Figure:
     """One row per task, a column per metric the runs report (success rate, return)."""
     curves = comparison.curves
@@ -92,7 +91,7 @@ def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Fi
                 axes.set_ylabel(CURVE_METRICS[metric])
                 if metric == "success_rate":
                     axes.set_ylim(-0.05, 1.05)
-                _step_axis(axes)
+                step_axis(axes, bins=5)
                 if mine.empty:
                     axes.text(0.5, 0.5, "no data", transform=axes.transAxes, ha="center")
         for axes in grid[-1]:

@@ -93,10 +93,11 @@ def paper_style() -> Iterator[None]:
         yield
 
 
-def _step_axis(axes: Axes) -> None:
+def step_axis(axes: Axes, bins: int = 6) -> None:
+    """Environment steps on the x axis, as 80k / 1.2M."""
     from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-    axes.xaxis.set_major_locator(MaxNLocator(nbins=6, integer=True))
+    axes.xaxis.set_major_locator(MaxNLocator(nbins=bins, integer=True))
     axes.xaxis.set_major_formatter(FuncFormatter(lambda value, _: format_step(int(value))))
     axes.set_xlabel("environment steps")
 
@@ -219,9 +220,9 @@ def timeline_figure(
             if signal == SUCCESS_SIGNAL:
                 progress_axes.set_ylim(-0.05, 1.08)
                 progress_axes.set_yticks([0, 0.5, 1])
-            _step_axis(progress_axes)
+            step_axis(progress_axes)
         else:
-            _step_axis(weights_axes)
+            step_axis(weights_axes)
         _limit_steps(figure, timeline["step"], stages)
         figure.align_ylabels(axes)
     return figure
@@ -265,7 +266,7 @@ def curves_figure(run: Run | str | os.PathLike[str], size: Size = "single") -> F
             if axes is figure.axes[0]:
                 low, high = axes.get_ylim()
                 axes.set_ylim(low, low + (high - low) * HEADROOM)
-        _step_axis(figure.axes[-1])
+        step_axis(figure.axes[-1])
         _limit_steps(figure, metrics["step"], stages)
         figure.align_ylabels(figure.axes)
     return figure
