@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from cac_explain.cli._help import DefaultsHelpFormatter
+
+if TYPE_CHECKING:
+    from cac_explain.compare import Comparison
 
 TABLE_FORMATS = ("csv", "json", "parquet")
 FIGURE_FORMATS = ("pdf", "svg", "png")
@@ -84,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def summary(comparison) -> str:
+def summary(comparison: Comparison) -> str:
     """The comparison as plain-text tables."""
     import pandas as pd
 

@@ -35,6 +35,7 @@ CURVE_METRICS = {"success_rate": "success rate", "mean_return": "return"}
 # so one lucky evaluation does not decide a comparison.
 FINAL_WINDOW = 0.1
 METRIC_CHOICES = ("auto", "success_rate", "return")
+TABLES = ("runs", "curves", "aggregates", "improvement", "compute_time")
 
 
 class ComparisonError(ValueError):
@@ -77,8 +78,8 @@ class Comparison:
     def tasks(self) -> list[str]:
         return sorted(self.runs["task_id"].unique())
 
-    def to_record(self) -> dict[str, Any]:
-        """JSON-able, non-finite numbers as None."""
+    def summary_record(self) -> dict[str, Any]:
+        """What was compared and how, without the tables (JSON-able)."""
         return {
             "score_metric": self.score_metric,
             "budget_steps": self.budget_steps,
@@ -86,11 +87,17 @@ class Comparison:
             "warnings": self.warnings,
             "tasks": self.tasks,
             "variants": self.variants,
-            **{
-                name: _records(getattr(self, name))
-                for name in ("runs", "curves", "aggregates", "improvement", "compute_time")
-            },
         }
+
+    def table_records(self, table: str) -> list[dict[str, Any]]:
+        """One of TABLES as JSON-able rows, non-finite numbers as None."""
+        if table not in TABLES:
+            raise ValueError(f"a comparison table is one of {', '.join(TABLES)}; not {table!r}")
+        return _records(getattr(self, table))
+
+    def to_record(self) -> dict[str, Any]:
+        """The summary and every table, JSON-able."""
+        return {**self.summary_record(), **{t: self.table_records(t) for t in TABLES}}
 
 
 def _records(frame: pd.DataFrame) -> list[dict[str, Any]]:

@@ -114,6 +114,7 @@ def intervention_check(
     """
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
+    from cac_explain.compare.comparison import bootstrap_band
     from cac_explain.envs import make
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.rendering.rollout import checkpoint_step_of
@@ -165,9 +166,13 @@ def intervention_check(
 
     return_differences = returns[1:] - returns[0]
     reward_differences = mean_rewards[1:] - mean_rewards[0]
-    resamples = np.random.default_rng([seed, 2**31 - 1]).integers(
-        0, episodes, (bootstrap_resamples, episodes)
-    )
+
+    def interval(differences: np.ndarray) -> np.ndarray:
+        # Episodes resampled with replacement, the same draws for every row and quantity.
+        rng = np.random.default_rng([seed, 2**31 - 1])
+        _, low, high = bootstrap_band(differences.T, bootstrap_resamples, confidence, rng)
+        return np.stack([low, high], axis=1)
+
     timeline_step, record = stage_record(run.records("timeline"), step)
     weights = coefficients = applied = None
     rho = p_value = None
@@ -192,9 +197,9 @@ def intervention_check(
         baseline_mean_rewards=mean_rewards[0],
         perturbed_mean_rewards=mean_rewards[1:],
         return_effects=return_effects,
-        return_ci=_bootstrap_ci(return_differences, resamples, confidence),
+        return_ci=interval(return_differences),
         reward_effects=reward_differences.mean(axis=1),
-        reward_ci=_bootstrap_ci(reward_differences, resamples, confidence),
+        reward_ci=interval(reward_differences),
         action_shift=shifts.mean(axis=1),
         spearman_rho=rho,
         spearman_p=p_value,
@@ -282,13 +287,6 @@ def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float | None, float | None]:
     centred = permuted - rank_y.mean()
     rhos = centred @ centred_x / (np.linalg.norm(centred, axis=1) * np.linalg.norm(centred_x))
     return rho, float(np.mean(np.abs(rhos) >= abs(rho) - 1e-12))
-
-
-def _bootstrap_ci(differences: np.ndarray, resamples: np.ndarray, confidence: float) -> np.ndarray:
-    """Percentile intervals of the mean over episodes, per row of `differences` (A, K)."""
-    means = differences[:, resamples].mean(axis=2)  # (A, B)
-    tail = (1.0 - confidence) / 2.0
-    return np.quantile(means, [tail, 1.0 - tail], axis=1).T
 
 
 def _list(values: np.ndarray | None) -> list[Any] | None:

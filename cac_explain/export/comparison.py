@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from cac_explain.compare.aggregates import AGGREGATES, HIGHER_IS_BETTER
-from cac_explain.compare.comparison import CURVE_METRICS
+from cac_explain.compare.comparison import CURVE_METRICS, TABLES
 from cac_explain.explain.stages import format_step
 from cac_explain.export.figures import (
     FIGURE_FORMATS,
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from cac_explain.compare import Comparison
 
 COMPARISON_FIGURES = ("curves", "aggregates", "compute-time")
-COMPARISON_TABLES = ("runs", "curves", "aggregates", "improvement", "compute_time")
+COMPARISON_TABLES = TABLES
 BAND_ALPHA = 0.2
 
 
@@ -207,11 +207,11 @@ def comparison_table_bytes(comparison: Comparison, table: str, fmt: str = "csv")
     if fmt == "csv":
         return frame.to_csv(index=False).encode()
     if fmt == "json":
-        record = comparison.to_record()
+        record = comparison.summary_record()
         document = {
             key: record[key] for key in ("score_metric", "budget_steps", "settings", "warnings")
         }
-        document[table] = record[table]
+        document[table] = comparison.table_records(table)
         return json.dumps(document, indent=1).encode()
     buffer = io.BytesIO()
     frame.to_parquet(buffer, index=False)

@@ -1,5 +1,6 @@
 """A signal to the sweep's driver stops the trials at a checkpoint of their current step."""
 
+import json
 import os
 import signal
 import subprocess
@@ -18,7 +19,7 @@ def newest_train_step(run_dir) -> int:
         lines = (run_dir / "train.jsonl").read_text().splitlines()
     except FileNotFoundError:
         return 0
-    return int(lines[-1].split('"step": ')[1].split(",")[0]) if lines else 0
+    return int(json.loads(lines[-1])["step"]) if lines else 0
 
 
 @pytest.mark.slow

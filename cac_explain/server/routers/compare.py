@@ -115,8 +115,10 @@ def _finite(value: Any) -> Any:
 
 def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> ComparisonView:
     ids_by_path = {str(path): run_id for run_id, path, _ in selected}
-    record = comparison.to_record()
-    runs = [{**row, "run_id": ids_by_path.get(row["path"])} for row in record["runs"]]
+    record = comparison.summary_record()
+    runs = [
+        {**row, "run_id": ids_by_path.get(row["path"])} for row in comparison.table_records("runs")
+    ]
     curves = []
     for (task_id, variant, metric), group in comparison.curves.groupby(
         ["task_id", "variant", "metric"], sort=True
@@ -136,9 +138,9 @@ def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> 
         variants=record["variants"],
         runs=runs,
         curves=sorted(curves, key=lambda c: (c["task_id"], list(CURVE_METRICS).index(c["metric"]))),
-        aggregates=record["aggregates"],
-        improvement=record["improvement"],
-        compute_time=record["compute_time"],
+        aggregates=comparison.table_records("aggregates"),
+        improvement=comparison.table_records("improvement"),
+        compute_time=comparison.table_records("compute_time"),
         files=FILES,
     )
 
