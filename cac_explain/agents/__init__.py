@@ -5,48 +5,56 @@ agent.set_causal_weights(w)            # CAC only; w has shape (act_dim,) and me
 action = agent.act(obs, deterministic=False)
 scalars = agent.update(replay.sample(agent.config.batch_size, generator))
 policy = Policy.from_state_dict(agent.policy_state_dict(), agent.policy_config())
+
+Names are imported on first use (PEP 562): the hyperparameter dataclasses of `agents.config` are
+read by the command line, which should not pay for importing torch.
 """
 
 from __future__ import annotations
 
-import torch
-
-from cac_explain.agents.base import Agent, resolve_device
-from cac_explain.agents.config import SACConfig, TD3Config
-from cac_explain.agents.networks import (
-    Policy,
-    TwinCritic,
-    sample_tanh_gaussian,
-    tanh_gaussian_log_prob_per_dim,
-)
-from cac_explain.agents.replay import Batch, ReplayBuffer
-from cac_explain.agents.sac import CausalSAC, causal_log_prob
-from cac_explain.agents.state import AgentState
-from cac_explain.agents.td3 import TD3
+import importlib
+from typing import TYPE_CHECKING, Any
 
 ALGOS: tuple[str, ...] = ("cac", "sac", "td3")
 
+_EXPORTS = {
+    "Agent": "base",
+    "resolve_device": "base",
+    "SACConfig": "config",
+    "TD3Config": "config",
+    "Policy": "networks",
+    "TwinCritic": "networks",
+    "sample_tanh_gaussian": "networks",
+    "tanh_gaussian_log_prob_per_dim": "networks",
+    "Batch": "replay",
+    "ReplayBuffer": "replay",
+    "CausalSAC": "sac",
+    "causal_log_prob": "sac",
+    "AgentState": "state",
+    "TD3": "td3",
+    "make_agent": "factory",
+}
 
-def make_agent(
-    algo: str,
-    obs_dim: int,
-    act_dim: int,
-    config: SACConfig | TD3Config | None = None,
-    *,
-    device: torch.device | str = "cpu",
-    seed: int = 0,
-) -> CausalSAC | TD3:
-    """'cac': CausalSAC with settable weights; 'sac': CausalSAC with weights fixed to ones;
-    'td3': TD3. `config` defaults to the algorithm's dataclass defaults (paper Table 1)."""
-    if algo in ("cac", "sac"):
-        if config is not None and not isinstance(config, SACConfig):
-            raise TypeError(f"{algo} takes a SACConfig, got {type(config).__name__}")
-        return CausalSAC(obs_dim, act_dim, config, causal=algo == "cac", device=device, seed=seed)
-    if algo == "td3":
-        if config is not None and not isinstance(config, TD3Config):
-            raise TypeError(f"td3 takes a TD3Config, got {type(config).__name__}")
-        return TD3(obs_dim, act_dim, config, device=device, seed=seed)
-    raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
+if TYPE_CHECKING:
+    from cac_explain.agents.base import Agent, resolve_device
+    from cac_explain.agents.config import SACConfig, TD3Config
+    from cac_explain.agents.factory import make_agent
+    from cac_explain.agents.networks import (
+        Policy,
+        TwinCritic,
+        sample_tanh_gaussian,
+        tanh_gaussian_log_prob_per_dim,
+    )
+    from cac_explain.agents.replay import Batch, ReplayBuffer
+    from cac_explain.agents.sac import CausalSAC, causal_log_prob
+    from cac_explain.agents.state import AgentState
+    from cac_explain.agents.td3 import TD3
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
 
 
 __all__ = [

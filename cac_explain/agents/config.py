@@ -1,74 +1,187 @@
-"""Hyperparameters of the agents, every one visible in a dataclass (defaults: paper Table 1)."""
+"""Hyperparameters of the agents, every one a named dataclass field with its help text.
+
+Defaults are the `paper` preset: Table 1 where it speaks, the official ACE code where it is silent
+(GitHub jity16/ACE-Off-Policy-Actor-Critic-with-Causality-Aware-Entropy-Regularization, read for
+this: `model/model.py` builds the networks, `model/algorithm.py` the update, `utilis/
+default_config.py` the defaults). `LEGACY_SAC_FIELDS` are the values this project used before it
+followed ACE (pytorch_sac-style), kept as the `pytorch-sac` presets so old results can be re-run.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
+
+ACTIVATIONS = ("relu", "elu")
+WEIGHT_INITS = ("xavier_uniform", "torch_default")
+LOG_STD_BOUNDS = ("clamp", "tanh")
+TEMPERATURE_LOSSES = ("log_alpha", "alpha")
+
+
+def _field(default: Any, help: str, choices: tuple[str, ...] | None = None) -> Any:
+    metadata = {"help": help, "choices": choices}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: default, metadata=metadata)
+    return field(default=default, metadata=metadata)
 
 
 @dataclass(frozen=True)
 class SACConfig:
-    """SAC / CAC (paper Table 1; unspecified values follow the official ACE code, pytorch_sac).
+    """SAC / CAC: Table 1, and the ACE code where Table 1 is silent (see each field)."""
 
-    Table 1 says "MLP with hidden size 512"; the ACE code (and SB3, CleanRL) build that MLP with two
-    hidden layers, so `hidden_sizes` is (512, 512) for the actor and for each critic.
-    """
+    hidden_sizes: tuple[int, ...] = _field(
+        (512, 512, 512),
+        "hidden layer widths of the actor and of each critic (Table 1: 512; ACE's model.py "
+        "builds 3 hidden layers)",
+    )
+    first_activation: str = _field(
+        "elu", "activation after the first hidden layer (ACE model.py: ELU)", ACTIVATIONS
+    )
+    activation: str = _field(
+        "relu", "activation after every later hidden layer (ACE model.py: ReLU)", ACTIVATIONS
+    )
+    weight_init: str = _field(
+        "xavier_uniform",
+        "xavier_uniform: Xavier-uniform weights and zero biases (ACE model.py weights_init_); "
+        "torch_default: nn.Linear's own",
+        WEIGHT_INITS,
+    )
+    batch_size: int = _field(512, "mini-batch size N (Table 1)")
+    actor_lr: float = _field(3e-4, "actor learning rate (Table 1)")
+    critic_lr: float = _field(3e-4, "critic learning rate (Table 1)")
+    alpha_lr: float = _field(3e-4, "temperature learning rate (ACE: the same lr)")
+    gamma: float = _field(0.99, "discount factor (Table 1)")
+    tau: float = _field(0.005, "Polyak factor of the target critics (Table 1)")
+    policy_update_interval: int = _field(
+        2,
+        "the actor and the temperature are updated at updates 0, k, 2k, ... (ACE algorithm.py: "
+        "`updates % target_update_interval == 0`, so k = 2)",
+    )
+    target_update_interval: int = _field(
+        2, "Polyak step of the target critics at updates 0, k, 2k, ... (Table 1: 2)"
+    )
+    autotune_alpha: bool = _field(True, "learn the temperature (ACE: automatic_entropy_tuning)")
+    initial_alpha: float = _field(
+        1.0,
+        "temperature at the start (ACE algorithm.py: log_alpha = 0, so alpha = 1 from the first "
+        "temperature step on)",
+    )
+    temperature_loss: str = _field(
+        "log_alpha",
+        "log_alpha: -log_alpha (log pi + target), ACE algorithm.py; alpha: alpha (-log pi - "
+        "target), the gradient scaled by alpha",
+        TEMPERATURE_LOSSES,
+    )
+    target_entropy: float | None = _field(
+        None,
+        "entropy target; unset: -dim_A. CAC's weights average 1, so the weighted entropy keeps "
+        "the same target",
+    )
+    log_std_min: float = _field(-20.0, "lower log-std bound (ACE model.py: LOG_SIG_MIN = -20)")
+    log_std_max: float = _field(2.0, "upper log-std bound (ACE model.py: LOG_SIG_MAX = 2)")
+    log_std_bounds: str = _field(
+        "clamp",
+        "clamp: the head's log std is clamped into the bounds (ACE model.py); tanh: squashed "
+        "into them by tanh (pytorch_sac)",
+        LOG_STD_BOUNDS,
+    )
+    critic_head_fp32: bool = _field(
+        True,
+        "the critics' output layer in fp32 under bf16 autocast: bf16 Q values near 100 are "
+        "spaced 0.5 apart, as coarse as the action-value differences the actor learns from",
+    )
+    bf16: bool = _field(
+        True,
+        "bf16 autocast for the hidden layers' matmuls (AMX on this CPU, tensor cores on CUDA); "
+        "master weights, log-probabilities, entropies and losses stay fp32",
+    )
 
-    hidden_sizes: tuple[int, ...] = (512, 512)
-    batch_size: int = 512
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    gamma: float = 0.99
-    tau: float = 0.005
-    # Polyak-update the target critics every this many updates (Table 1: "value target updates
-    # interval 2"); the actor and the temperature are updated at every update.
-    target_update_interval: int = 2
-    autotune_alpha: bool = True
-    initial_alpha: float = 0.1
-    # None: -dim_A (Haarnoja et al. 2018). CAC's weights average 1, so the weighted entropy lives on
-    # the same scale and keeps the same target.
-    target_entropy: float | None = None
-    # log std is squashed into [min, max] by tanh, as in pytorch_sac / ACE.
-    log_std_min: float = -5.0
-    log_std_max: float = 2.0
-    # bf16 autocast for the matmuls (AMX on this CPU, tensor cores on CUDA); master weights, the
-    # log-probabilities, the entropy, the temperature and the losses stay fp32.
-    bf16: bool = True
+    def __post_init__(self) -> None:
+        _validate(self)
 
     def to_dict(self) -> dict[str, Any]:
         return _json_dict(self)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> SACConfig:
-        return _from_json_dict(cls, values)
+        """From `to_dict()`. Fields a run.json written before they existed lacks take their
+        pre-ACE values (LEGACY_SAC_FIELDS): that is what such a run trained with."""
+        return _from_json_dict(cls, {**LEGACY_SAC_FIELDS, **values})
+
+
+# What the code computed before the ACE backbone, for every field added since.
+LEGACY_SAC_FIELDS: dict[str, Any] = {
+    "hidden_sizes": [512, 512],
+    "first_activation": "relu",
+    "activation": "relu",
+    "weight_init": "torch_default",
+    "policy_update_interval": 1,
+    "initial_alpha": 0.1,
+    "temperature_loss": "alpha",
+    "log_std_min": -5.0,
+    "log_std_max": 2.0,
+    "log_std_bounds": "tanh",
+    "critic_head_fp32": False,
+}
 
 
 @dataclass(frozen=True)
 class TD3Config:
-    """TD3 (Fujimoto et al. 2018) at the widths and batch of Table 1 so the baselines compare."""
+    """TD3 (Fujimoto et al. 2018) at the widths and batch of Table 1 so the baselines compare; the
+    ACE code has no TD3, so its networks keep the TD3 paper's two hidden layers."""
 
-    hidden_sizes: tuple[int, ...] = (512, 512)
-    batch_size: int = 512
-    actor_lr: float = 3e-4
-    critic_lr: float = 3e-4
-    gamma: float = 0.99
-    tau: float = 0.005
-    # Target policy smoothing: noise added to the target action, clipped, in action units [-1, 1].
-    policy_noise: float = 0.2
-    noise_clip: float = 0.5
-    # Actor and both targets are updated once every `policy_delay` critic updates.
-    policy_delay: int = 2
-    # Std of the Gaussian noise act(deterministic=False) adds to explore.
-    exploration_noise: float = 0.1
-    bf16: bool = True
+    hidden_sizes: tuple[int, ...] = _field((512, 512), "hidden layer widths, actor and critics")
+    batch_size: int = _field(512, "mini-batch size")
+    actor_lr: float = _field(3e-4, "actor learning rate")
+    critic_lr: float = _field(3e-4, "critic learning rate")
+    gamma: float = _field(0.99, "discount factor")
+    tau: float = _field(0.005, "Polyak factor of the targets")
+    policy_noise: float = _field(
+        0.2, "std of the target policy smoothing noise, in action units [-1, 1]"
+    )
+    noise_clip: float = _field(0.5, "clip of the smoothing noise")
+    policy_delay: int = _field(2, "actor and both targets updated once every this many updates")
+    exploration_noise: float = _field(0.1, "std of the Gaussian noise added to explore")
+    critic_head_fp32: bool = _field(True, "the critics' output layer in fp32 under bf16")
+    bf16: bool = _field(True, "bf16 autocast for the hidden layers' matmuls")
+
+    def __post_init__(self) -> None:
+        _validate(self)
 
     def to_dict(self) -> dict[str, Any]:
         return _json_dict(self)
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TD3Config:
-        return _from_json_dict(cls, values)
+        return _from_json_dict(cls, {"critic_head_fp32": False, **values})
+
+
+AgentConfig = SACConfig | TD3Config
+
+
+def field_help(config_class: type) -> dict[str, tuple[str, tuple[str, ...] | None]]:
+    """Each field's (help, choices), for the command line."""
+    return {f.name: (f.metadata["help"], f.metadata["choices"]) for f in fields(config_class)}
+
+
+def default_values(config_class: type) -> dict[str, Any]:
+    return {
+        f.name: f.default if f.default is not MISSING else f.default_factory()
+        for f in fields(config_class)
+    }
+
+
+def _validate(config: SACConfig | TD3Config) -> None:
+    object.__setattr__(config, "hidden_sizes", tuple(int(h) for h in config.hidden_sizes))
+    if not config.hidden_sizes or min(config.hidden_sizes) <= 0:
+        raise ValueError(f"hidden_sizes must be positive widths, got {config.hidden_sizes}")
+    for f in fields(config):
+        choices = f.metadata["choices"]
+        if choices and getattr(config, f.name) not in choices:
+            raise ValueError(f"{f.name} must be one of {choices}, got {getattr(config, f.name)!r}")
+    for name in ("batch_size", "policy_update_interval", "target_update_interval", "policy_delay"):
+        if hasattr(config, name) and getattr(config, name) <= 0:
+            raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
 
 
 def _json_dict(config: SACConfig | TD3Config) -> dict[str, Any]:
@@ -82,7 +195,4 @@ def _from_json_dict(cls, values: dict[str, Any]):
     unknown = set(values) - known
     if unknown:
         raise ValueError(f"unknown {cls.__name__} fields: {sorted(unknown)}")
-    values = dict(values)
-    if "hidden_sizes" in values:
-        values["hidden_sizes"] = tuple(int(h) for h in values["hidden_sizes"])
-    return cls(**values)
+    return cls(**{k: v for k, v in values.items() if k in known})

@@ -44,11 +44,37 @@ def sample_tanh_gaussian(
     return torch.tanh(pre_tanh), tanh_gaussian_log_prob_per_dim(pre_tanh, noise, log_std)
 
 
-def _init_linear_(weight: torch.Tensor, bias: torch.Tensor, fan_in: int, generator) -> None:
-    # nn.Linear's default initialisation, drawn from our generator so an agent is seeded alone.
-    bound = 1.0 / math.sqrt(fan_in)
-    weight.uniform_(-bound, bound, generator=generator)
-    bias.uniform_(-bound, bound, generator=generator)
+def _init_linear_(
+    weight: torch.Tensor, bias: torch.Tensor, fan_in: int, fan_out: int, init: str, generator
+) -> None:
+    """Draw from our generator, so an agent is seeded alone. "xavier_uniform": Xavier-uniform
+    weights, zero biases (ACE model.py `weights_init_`); "torch_default": nn.Linear's own."""
+    if init == "xavier_uniform":
+        bound = math.sqrt(6.0 / (fan_in + fan_out))
+        weight.uniform_(-bound, bound, generator=generator)
+        bias.zero_()
+    elif init == "torch_default":
+        bound = 1.0 / math.sqrt(fan_in)
+        weight.uniform_(-bound, bound, generator=generator)
+        bias.uniform_(-bound, bound, generator=generator)
+    else:
+        raise ValueError(f"unknown weight init {init!r}")
+
+
+_ACTIVATION_MODULES = {"relu": nn.ReLU, "elu": nn.ELU}
+
+
+def _activation(name: str) -> nn.Module:
+    if name not in _ACTIVATION_MODULES:
+        raise ValueError(
+            f"unsupported activation {name!r}; choose from {tuple(_ACTIVATION_MODULES)}"
+        )
+    return _ACTIVATION_MODULES[name](inplace=True)
+
+
+def layer_activations(n_layers: int, first: str, rest: str) -> tuple[str, ...]:
+    """The activation after each of `n_layers` hidden layers."""
+    return tuple(first if i == 0 else rest for i in range(n_layers))
 
 
 class Policy(nn.Module):
@@ -56,6 +82,8 @@ class Policy(nn.Module):
 
     `distribution="tanh_gaussian"` (SAC, CAC): the head gives mean and log std of a Gaussian that
     tanh squashes; `"deterministic"` (TD3): the head gives the action through tanh.
+    `log_std_bounds="clamp"` clamps the head's log std into [log_std_min, log_std_max] (ACE
+    model.py `GaussianCausalPolicy.forward`); `"tanh"` squashes it into them (pytorch_sac).
     This class is all a renderer needs to act from a checkpoint (`from_state_dict`).
     """
 
@@ -69,26 +97,49 @@ class Policy(nn.Module):
         log_std_max: float = 2.0,
         algo: str = "sac",
         generator: torch.Generator | None = None,
+        *,
+        activations: tuple[str, ...] | None = None,
+        log_std_bounds: str = "tanh",
+        weight_init: str = "torch_default",
     ) -> None:
         super().__init__()
         if distribution not in DISTRIBUTIONS:
             raise ValueError(f"distribution must be one of {DISTRIBUTIONS}, got {distribution!r}")
+        if log_std_bounds not in ("clamp", "tanh"):
+            raise ValueError(f"log_std_bounds must be clamp or tanh, got {log_std_bounds!r}")
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.activations = tuple(activations or ("relu",) * len(self.hidden_sizes))
+        if len(self.activations) != len(self.hidden_sizes):
+            raise ValueError("one activation per hidden layer")
         self.distribution = distribution
         self.log_std_min, self.log_std_max = float(log_std_min), float(log_std_max)
+        self.log_std_bounds = log_std_bounds
         self.algo = algo
         widths = (self.obs_dim, *self.hidden_sizes)
         layers: list[nn.Module] = []
-        for fan_in, fan_out in itertools.pairwise(widths):
-            layers += [nn.Linear(fan_in, fan_out), nn.ReLU(inplace=True)]
+        for (fan_in, fan_out), name in zip(
+            itertools.pairwise(widths), self.activations, strict=True
+        ):
+            layers += [nn.Linear(fan_in, fan_out), _activation(name)]
         self.trunk = nn.Sequential(*layers)
         head_out = 2 * self.act_dim if distribution == "tanh_gaussian" else self.act_dim
         self.head = nn.Linear(widths[-1], head_out)
         with torch.no_grad():
-            for module in [*self.trunk, self.head]:
+            for module in self.trunk:
                 if isinstance(module, nn.Linear):
-                    _init_linear_(module.weight, module.bias, module.in_features, generator)
+                    _init_linear_(
+                        module.weight, module.bias, module.in_features, module.out_features,
+                        weight_init, generator,
+                    )  # fmt: skip
+            # ACE's head is two layers of act_dim outputs (mean_linear, log_std_linear), so each
+            # half gets the Xavier bound of its own fan_out.
+            halves = 2 if distribution == "tanh_gaussian" and weight_init == "xavier_uniform" else 1
+            rows = head_out // halves
+            for weight, bias in zip(
+                self.head.weight.split(rows), self.head.bias.split(rows), strict=True
+            ):
+                _init_linear_(weight, bias, widths[-1], rows, weight_init, generator)
 
     def config(self) -> dict[str, Any]:
         """JSON-able description; with `state_dict()` it rebuilds the policy."""
@@ -97,10 +148,11 @@ class Policy(nn.Module):
             "obs_dim": self.obs_dim,
             "act_dim": self.act_dim,
             "hidden_sizes": list(self.hidden_sizes),
-            "activation": "relu",
+            "activations": list(self.activations),
             "distribution": self.distribution,
             "log_std_min": self.log_std_min,
             "log_std_max": self.log_std_max,
+            "log_std_bounds": self.log_std_bounds,
         }
 
     @classmethod
@@ -110,17 +162,23 @@ class Policy(nn.Module):
         config: dict[str, Any],
         device: torch.device | str = "cpu",
     ) -> Policy:
-        """A policy from `Agent.policy_state_dict()` and `Agent.policy_config()`, in eval mode."""
-        if config.get("activation", "relu") != "relu":
-            raise ValueError(f"unsupported activation {config['activation']!r}")
+        """A policy from `Agent.policy_state_dict()` and `Agent.policy_config()`, in eval mode.
+        Checkpoints written before the ACE backbone (one "activation", no "log_std_bounds") are
+        ReLU networks whose log std tanh squashes: they load as such."""
+        hidden_sizes = tuple(config["hidden_sizes"])
+        activations = config.get("activations") or [config.get("activation", "relu")] * len(
+            hidden_sizes
+        )
         policy = cls(
             obs_dim=config["obs_dim"],
             act_dim=config["act_dim"],
-            hidden_sizes=tuple(config["hidden_sizes"]),
+            hidden_sizes=hidden_sizes,
             distribution=config["distribution"],
             log_std_min=config.get("log_std_min", -5.0),
             log_std_max=config.get("log_std_max", 2.0),
             algo=config.get("algo", "sac"),
+            activations=tuple(activations),
+            log_std_bounds=config.get("log_std_bounds", "tanh"),
         )
         policy.load_state_dict(tensors)
         return policy.to(device).eval()
@@ -132,6 +190,8 @@ class Policy(nn.Module):
         if self.distribution == "deterministic":
             return torch.tanh(out), None
         mean, raw_log_std = out.chunk(2, dim=-1)
+        if self.log_std_bounds == "clamp":
+            return mean, raw_log_std.clamp(self.log_std_min, self.log_std_max)
         log_std = self.log_std_min + 0.5 * (self.log_std_max - self.log_std_min) * (
             torch.tanh(raw_log_std) + 1.0
         )
@@ -171,7 +231,12 @@ class Policy(nn.Module):
 
 
 class TwinCritic(nn.Module):
-    """Two Q(s, a) MLPs evaluated together: forward gives Q values shaped (2, B)."""
+    """Two Q(s, a) MLPs evaluated together: forward gives Q values shaped (2, B).
+
+    With `head_fp32`, the output layer runs in fp32 also under bf16 autocast: bf16 keeps 8
+    significant bits, so Q values near 100 come out 0.5 apart, as coarse as the differences
+    Q(s, a') - Q(s, a) the actor climbs and the TD errors the critic learns from.
+    """
 
     def __init__(
         self,
@@ -180,18 +245,28 @@ class TwinCritic(nn.Module):
         hidden_sizes: tuple[int, ...],
         generator: torch.Generator | None = None,
         n_critics: int = 2,
+        *,
+        activations: tuple[str, ...] | None = None,
+        weight_init: str = "torch_default",
+        head_fp32: bool = False,
     ) -> None:
         super().__init__()
         widths = (obs_dim + act_dim, *hidden_sizes, 1)
+        self.activations = tuple(activations or ("relu",) * len(hidden_sizes))
+        if len(self.activations) != len(hidden_sizes):
+            raise ValueError("one activation per hidden layer")
+        for name in self.activations:
+            _activation(name)  # validates
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
         for fan_in, fan_out in itertools.pairwise(widths):
             weight = torch.empty(n_critics, fan_in, fan_out)
             bias = torch.empty(n_critics, 1, fan_out)
-            _init_linear_(weight, bias, fan_in, generator)
+            _init_linear_(weight, bias, fan_in, fan_out, weight_init, generator)
             self.weights.append(nn.Parameter(weight))
             self.biases.append(nn.Parameter(bias))
         self.n_critics = n_critics
+        self.head_fp32 = head_fp32
 
     def forward(
         self, obs: torch.Tensor, action: torch.Tensor, detach_params: bool = False
@@ -199,12 +274,18 @@ class TwinCritic(nn.Module):
         """Q values (n_critics, B). `detach_params`: gradients reach the action but no critic
         weight, which saves the weight-gradient matmuls in the actor's backward pass."""
         x = torch.cat([obs, action], dim=-1).expand(self.n_critics, -1, -1)
-        last = len(self.weights) - 1
-        for i, (weight, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
-            if detach_params:
-                weight, bias = weight.detach(), bias.detach()
+        params = list(zip(self.weights, self.biases, strict=True))
+        if detach_params:
+            params = [(weight.detach(), bias.detach()) for weight, bias in params]
+        for (weight, bias), name in zip(params[:-1], self.activations, strict=True):
             x = torch.baddbmm(bias, x, weight)
-            if i < last:
-                x = torch.relu_(x)  # in place: one activation buffer less per layer
+            # in place: one activation buffer less per layer
+            x = torch.relu_(x) if name == "relu" else nn.functional.elu_(x)
+        weight, bias = params[-1]
+        if self.head_fp32:
+            with torch.autocast(x.device.type, enabled=False):
+                x = torch.baddbmm(bias.float(), x.float(), weight.float())
+        else:
+            x = torch.baddbmm(bias, x, weight)
         # fp32 Q values under autocast too: the TD error and the losses are computed in fp32.
         return x.squeeze(-1).float()

@@ -7,9 +7,12 @@ multiplied by w before the sum, in all three places the entropy appears:
   (c) the soft Bellman target   y = r + gamma (1 - d) (min_j Q'_j(s', a')
                                                     - alpha sum_i w_i log pi(a'_i|s'))
   (a) the actor loss            E[ alpha sum_i w_i log pi(a_i|s) - min_j Q_j(s, a) ]
-  (b) the temperature loss      E[ alpha (-sum_i w_i log pi(a_i|s) - target_entropy) ]
-Order per update as in the ACE code (pytorch_sac): critics, then actor and temperature, then every
-`target_update_interval` updates a Polyak step of the target critics.
+  (b) the temperature loss      E[ log alpha (-sum_i w_i log pi(a_i|s) - target_entropy) ]
+Order per update k = 0, 1, 2, ... as in ACE's model/algorithm.py (`ACE_agent.update_parameters`):
+the critics; then, when k % policy_update_interval == 0, the actor and the temperature; then, when
+k % target_update_interval == 0, a Polyak step of the target critics. ACE updates the actor, the
+temperature and the targets together every 2nd update; pytorch_sac (`pytorch-sac` presets)
+updates the actor and the temperature at every update.
 """
 
 from __future__ import annotations
@@ -30,7 +33,12 @@ from cac_explain.agents.base import (
     scalars,
 )
 from cac_explain.agents.config import SACConfig
-from cac_explain.agents.networks import Policy, TwinCritic, sample_tanh_gaussian
+from cac_explain.agents.networks import (
+    Policy,
+    TwinCritic,
+    layer_activations,
+    sample_tanh_gaussian,
+)
 from cac_explain.agents.replay import Batch
 from cac_explain.agents.state import AgentState, pack_agent_state, unpack_agent_state
 
@@ -64,6 +72,7 @@ class CausalSAC:
         # Initial weights come from a CPU generator: the same seed gives the same network anywhere.
         init_generator = torch.Generator().manual_seed(int(seed))
         self.generator = make_generator(seed, self.device)  # action sampling and update noise
+        activations = layer_activations(len(cfg.hidden_sizes), cfg.first_activation, cfg.activation)
 
         self.actor = Policy(
             self.obs_dim,
@@ -74,9 +83,18 @@ class CausalSAC:
             log_std_max=cfg.log_std_max,
             algo=self.algo,
             generator=init_generator,
+            activations=activations,
+            log_std_bounds=cfg.log_std_bounds,
+            weight_init=cfg.weight_init,
         ).to(self.device)
         self.critic = TwinCritic(
-            self.obs_dim, self.act_dim, cfg.hidden_sizes, generator=init_generator
+            self.obs_dim,
+            self.act_dim,
+            cfg.hidden_sizes,
+            generator=init_generator,
+            activations=activations,
+            weight_init=cfg.weight_init,
+            head_fp32=cfg.critic_head_fp32,
         ).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(
@@ -96,6 +114,16 @@ class CausalSAC:
         self._critic_target_params = list(self.critic_target.parameters())
         self._noise: torch.Tensor | None = None
         self.num_updates = 0
+        nan = torch.full((), float("nan"), device=self.device)
+        # Diagnostics of the newest actor step (NaN before the first), reported at every update.
+        self._policy_diagnostics: dict[str, torch.Tensor] = {
+            "actor_loss": nan,
+            "alpha_loss": nan,
+            "entropy": nan,
+            "weighted_entropy": nan,
+            "entropy_per_dim": torch.full((self.act_dim,), float("nan"), device=self.device),
+            "log_std_per_dim": torch.full((self.act_dim,), float("nan"), device=self.device),
+        }
 
     # ----------------------------------------------------------------------------- interface
     def set_causal_weights(self, weights: np.ndarray) -> None:
@@ -122,13 +150,18 @@ class CausalSAC:
         return float(self.log_alpha.detach().exp())
 
     # ----------------------------------------------------------------------------- update
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One gradient step of the critics, the actor and the temperature on `batch`."""
+    def update(self, batch: Batch) -> dict[str, Any]:
+        """One gradient step of the critics and, on their schedules, of the actor, the temperature
+        and the target critics. Returns floats, plus `entropy_per_dim` and `log_std_per_dim`
+        (lists, one value per action dimension) of the newest actor step."""
+        cfg = self.config
+        update_index = self.num_updates
         noise = self._draw_noise(batch.obs.shape[0])
+        alpha = self.log_alpha.detach().exp()
 
         # Policy evaluation with the causal soft Bellman target (Eq. E.1).
         target_q = self.soft_bellman_target(batch, noise[0])
-        with bf16_autocast(self.device, self.config.bf16):
+        with bf16_autocast(self.device, cfg.bf16):
             q = self.critic(batch.obs, batch.actions)
         critic_loss = (q - target_q).square().mean(1).sum()  # MSE of each critic, summed
         self.critic_optimizer.zero_grad(set_to_none=True)
@@ -136,32 +169,45 @@ class CausalSAC:
         self.critic_optimizer.step()
 
         # Policy optimisation with the causal entropy (Eq. 2.1), against the updated critics.
-        losses = self.policy_losses(batch, noise[1])
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        if self.alpha_optimizer is not None:
-            self.alpha_optimizer.zero_grad(set_to_none=True)
-            # The two graphs share no parameter (each loss detaches the other's input): one
-            # backward pass fills both gradients.
-            (losses["actor_loss"] + losses["alpha_loss"]).backward()
-            self.alpha_optimizer.step()
-        else:
-            losses["actor_loss"].backward()
-        self.actor_optimizer.step()
+        if update_index % cfg.policy_update_interval == 0:
+            losses = self.policy_losses(batch, noise[1])
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            if self.alpha_optimizer is not None:
+                self.alpha_optimizer.zero_grad(set_to_none=True)
+                # The two graphs share no parameter (each loss detaches the other's input): one
+                # backward pass fills both gradients.
+                (losses["actor_loss"] + losses["alpha_loss"]).backward()
+                self.alpha_optimizer.step()
+            else:
+                losses["actor_loss"].backward()
+            self.actor_optimizer.step()
+            self._policy_diagnostics = {
+                "actor_loss": losses["actor_loss"].detach(),
+                "alpha_loss": losses["alpha_loss"].detach(),
+                "entropy": -losses["log_prob_per_dim"].sum(-1).mean(),
+                "weighted_entropy": -losses["causal_log_prob"].mean(),
+                "entropy_per_dim": -losses["log_prob_per_dim"].mean(0),
+                "log_std_per_dim": losses["log_std"].mean(0),
+            }
 
+        if update_index % cfg.target_update_interval == 0:
+            polyak_update_(self._critic_target_params, self._critic_params, cfg.tau)
         self.num_updates += 1
-        if self.num_updates % self.config.target_update_interval == 0:
-            polyak_update_(self._critic_target_params, self._critic_params, self.config.tau)
 
-        return scalars(
+        diagnostics = self._policy_diagnostics
+        values = scalars(
             critic_loss=critic_loss,
-            actor_loss=losses["actor_loss"],
-            alpha_loss=losses["alpha_loss"],
-            alpha=losses["alpha"],
-            entropy=-losses["log_prob_per_dim"].sum(-1).mean(),
-            weighted_entropy=-losses["causal_log_prob"].mean(),
+            actor_loss=diagnostics["actor_loss"],
+            alpha_loss=diagnostics["alpha_loss"],
+            alpha=alpha,
+            entropy=diagnostics["entropy"],
+            weighted_entropy=diagnostics["weighted_entropy"],
             q_mean=q.mean(),
             target_q_mean=target_q.mean(),
         )
+        per_dim = torch.stack([diagnostics["entropy_per_dim"], diagnostics["log_std_per_dim"]])
+        values["entropy_per_dim"], values["log_std_per_dim"] = per_dim.tolist()
+        return values
 
     @torch.no_grad()
     def soft_bellman_target(self, batch: Batch, noise: torch.Tensor) -> torch.Tensor:
@@ -187,14 +233,21 @@ class CausalSAC:
             # Critic weights detached: the actor's gradient flows through Q into the action only.
             q_pi = self.critic(batch.obs, action, detach_params=True).amin(0)
         actor_loss = (alpha * weighted - q_pi).mean()
-        # d/d log_alpha = alpha (H_c - target): alpha grows while H_c is below the target.
-        alpha_loss = (self.log_alpha.exp() * (-weighted.detach() - self.target_entropy)).mean()
+        entropy_gap = (-weighted.detach() - self.target_entropy).mean()
+        # Both push log_alpha up while H_c is below its target. "log_alpha" is ACE's
+        # -(log_alpha (log pi + target)).mean() (model/algorithm.py); "alpha" scales the
+        # gradient by alpha.
+        if self.config.temperature_loss == "log_alpha":
+            alpha_loss = self.log_alpha * entropy_gap
+        else:
+            alpha_loss = self.log_alpha.exp() * entropy_gap
         return {
             "actor_loss": actor_loss,
             "alpha_loss": alpha_loss,
             "alpha": alpha,
             "log_prob_per_dim": log_prob_per_dim.detach(),
             "causal_log_prob": weighted.detach(),
+            "log_std": log_std.detach(),
         }
 
     def _draw_noise(self, batch_size: int) -> torch.Tensor:
@@ -218,6 +271,10 @@ class CausalSAC:
         extra = {
             "log_alpha": self.log_alpha.detach().clone().reshape(1),
             "causal_weights": self.causal_weights.clone(),
+            **{
+                f"policy_diagnostics.{name}": value.clone().reshape(-1)
+                for name, value in self._policy_diagnostics.items()
+            },
         }
         return pack_agent_state(self, _SAC_MODULES, self._optimizers(), extra)
 
@@ -226,6 +283,11 @@ class CausalSAC:
         with torch.no_grad():
             self.log_alpha.copy_(tensors["log_alpha"].reshape(()))
         self.causal_weights.copy_(tensors["causal_weights"])
+        # States saved before diagnostics were kept report NaN until the next actor step.
+        for name, value in self._policy_diagnostics.items():
+            saved = tensors.get(f"policy_diagnostics.{name}")
+            if saved is not None:
+                self._policy_diagnostics[name] = saved.to(self.device).reshape(value.shape)
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         optimizers = {

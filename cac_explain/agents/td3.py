@@ -53,7 +53,11 @@ class TD3:
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic = TwinCritic(
-            self.obs_dim, self.act_dim, cfg.hidden_sizes, generator=init_generator
+            self.obs_dim,
+            self.act_dim,
+            cfg.hidden_sizes,
+            generator=init_generator,
+            head_fp32=cfg.critic_head_fp32,
         ).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = make_adam(self.actor.parameters(), cfg.actor_lr, self.device)

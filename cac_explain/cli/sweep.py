@@ -33,7 +33,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--algos", type=_names, default="cac,sac,td3", help="comma-separated")
     parser.add_argument("--seeds", type=int, required=True, help="N: seeds 0 .. N-1")
     parser.add_argument("--steps", type=int, help="env steps of each trial (preset: 1000000)")
-    parser.add_argument("--preset", choices=("paper", "fast"), default="paper")
+    parser.add_argument(
+        "--preset",
+        type=_names,
+        default="paper",
+        help="a preset of `train` (paper, fast, pytorch-sac, pytorch-sac-fast); several, "
+        "comma-separated, are one more axis of the grid",
+    )
     parser.add_argument(
         "--set",
         action="append",
@@ -89,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         "tasks": args.tasks,
         "algos": args.algos,
         "seeds": seeds,
-        "preset": args.preset,
+        "preset": args.preset[0] if len(args.preset) == 1 else args.preset,
         "overrides": overrides,
         "study": args.study,
         "variants": [

@@ -1,20 +1,85 @@
-"""`cac-explain train`: CAC, SAC or TD3 on a task, into a resumable run directory."""
+"""`cac-explain train`: CAC, SAC or TD3 on a task, into a resumable run directory.
+
+Every hyperparameter option, its default and its help come from `TrainConfig`, `SACConfig`,
+`TD3Config` and `PRESETS` (training/config.py, agents/config.py): nothing is restated here.
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import signal
 import sys
 from pathlib import Path
+from typing import Any
 
+from cac_explain.agents import ALGOS
+from cac_explain.agents.config import SACConfig, TD3Config, field_help
 from cac_explain.cli._choices import LazyChoices
 from cac_explain.cli._help import DefaultsHelpFormatter
+from cac_explain.training.config import PRESETS, TrainConfig, preset_values
 
-_PAPER_DEFAULTS = (
-    "paper preset (Table 1): hidden 512x2, batch 512, lr 3e-4, gamma 0.99, tau 0.005, "
-    "1 update/step, target interval 2, N_c = I = 5000; fast preset: hidden 256x2, batch 256"
-)
+# Set by their own options or by the command's structure, not generated.
+_STRUCTURAL = ("task_id", "algo", "preset", "agent", "total_steps")
+# Shorter spellings kept from earlier versions of the command line.
+_ALIASES = {"hidden_sizes": ["--hidden"]}
+
+
+def _option(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _preset_note(name: str, agent: bool) -> str:
+    """Each preset's value of a field, for CAC/SAC and (where different) TD3."""
+    notes = []
+    for preset in PRESETS:
+        per_algo = []
+        for algo, config_class in (("cac", SACConfig), ("td3", TD3Config)):
+            if agent and name not in {f.name for f in dataclasses.fields(config_class)}:
+                continue
+            values = preset_values(preset, algo)
+            if agent:
+                value = values["agent"].get(name, config_class().to_dict()[name])
+            else:
+                value = values.get(name, TrainConfig.__dataclass_fields__[name].default)
+            per_algo.append((algo, value))
+        if len({json.dumps(v) for _, v in per_algo}) == 1:
+            notes.append((preset, _show(per_algo[0][1])))
+        else:
+            (_, first), *others = per_algo
+            rest = ", ".join(f"{algo} {_show(value)}" for algo, value in others)
+            notes.append((preset, f"{_show(first)} ({rest})"))
+    if len({text for _, text in notes}) == 1:
+        return f"default: {notes[0][1]}"
+    return " | ".join(f"{preset}: {text}" for preset, text in notes)
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return ",".join(str(v) for v in value)
+    return "unset" if value is None else str(value)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, got {text!r}"
+        ) from None
+
+
+def _add_field_option(group, name: str, default: Any, help: str, choices, note: str) -> None:
+    flags = [_option(name), *_ALIASES.get(name, [])]
+    text = f"{help} ({note})".replace("%", "%%")
+    if isinstance(default, bool):
+        group.add_argument(*flags, dest=name, action=argparse.BooleanOptionalAction, help=text)
+    elif isinstance(default, tuple):
+        group.add_argument(*flags, dest=name, type=_int_list, metavar="W,W,...", help=text)
+    else:
+        kind = float if isinstance(default, float) or default is None else type(default)
+        group.add_argument(*flags, dest=name, type=kind, choices=choices, help=text)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,43 +88,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="train CAC / SAC / TD3 and write a run directory",
         description=(
             "Train an agent (Algorithm 1 of the CAC paper) and write checkpoints, the "
-            "causal-weight timeline and evaluation metrics to --run. "
-            f"{_PAPER_DEFAULTS}. Unset options take the preset's value; the resolved "
-            "configuration is printed and stored in run.json."
+            "causal-weight timeline and evaluation metrics to --run. Unset options take the "
+            "preset's value (each option's help lists them); the resolved configuration is "
+            "printed and stored in run.json. Presets: paper = Table 1, and the ACE code where "
+            "Table 1 is silent; fast = paper at width and batch 256; pytorch-sac and "
+            "pytorch-sac-fast = this project's earlier pytorch_sac-style backbone."
         ),
         formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("task", nargs="?", help="task id, e.g. metaworld/hammer-v3 (see `tasks`)")
-    parser.add_argument("--algo", choices=("cac", "sac", "td3"), default="cac")
-    parser.add_argument("--steps", type=int, default=None, help="env steps (default 1000000)")
+    parser.add_argument("--algo", choices=ALGOS, default="cac")
     parser.add_argument("--run", type=Path, required=True, help="run directory")
-    parser.add_argument("--preset", choices=("paper", "fast"), default="paper")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--causal-interval", type=int, help="I: steps between causal steps (5000)")
-    parser.add_argument("--causal-samples", type=int, help="N_c: newest transitions used (5000)")
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="paper")
     parser.add_argument(
-        "--causal-prior",
-        choices=("sink", "order", "raw"),
-        help="sink: the reward is declared a sink (r_t comes after s_t, a_t); order: DirectLiNGAM "
-        "orders the varying columns, reward included; raw: the ACE code's lingam on raw columns "
-        "(default: sink)",
+        "--steps",
+        dest="total_steps",
+        type=int,
+        help=f"env steps ({_preset_note('total_steps', agent=False)})",
     )
-    parser.add_argument(
-        "--causal-method",
-        metavar="METHOD",
-        choices=LazyChoices("cac_explain.causal", "METHODS"),
-        help="causal discovery method, one of %(choices)s (default: directlingam)",
-    )
-    parser.add_argument("--learning-starts", type=int, help="random-action steps first (5000)")
-    parser.add_argument("--eval-every", type=int, help="E: steps between evaluations (10000)")
-    parser.add_argument("--eval-episodes", type=int, help="k: deterministic episodes (10)")
-    parser.add_argument("--checkpoint-every", type=int, help="C: steps between checkpoints (25000)")
-    parser.add_argument("--train-log-every", type=int, help="steps between train records (1000)")
-    parser.add_argument("--hidden", type=str, help="hidden sizes, e.g. 512,512")
-    parser.add_argument("--batch-size", type=int, help="mini-batch size")
-    parser.add_argument("--no-bf16", action="store_true", help="fp32 matmuls instead of bf16")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")
-    parser.add_argument("--torch-threads", type=int, help="CPU intra-op threads, 0 = torch's (1)")
     parser.add_argument(
         "--resume",
         action="store_true",
@@ -67,6 +113,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "exist); --steps then sets the new total",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    run_group = parser.add_argument_group("run (TrainConfig)")
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in _STRUCTURAL:
+            continue
+        choices = f.metadata.get("choices")
+        if f.name == "causal_method":
+            choices = LazyChoices("cac_explain.causal", "METHODS")
+        note = _preset_note(f.name, agent=False)
+        _add_field_option(run_group, f.name, f.default, f.metadata["help"], choices, note)
+
+    agent_group = parser.add_argument_group("agent (SACConfig for cac and sac, TD3Config for td3)")
+    sac_help, td3_help = field_help(SACConfig), field_help(TD3Config)
+    for name in [*sac_help, *(n for n in td3_help if n not in sac_help)]:
+        help, choices = sac_help.get(name) or td3_help[name]
+        owner = (
+            ""
+            if name in sac_help and name in td3_help
+            else ("cac/sac: " if name in sac_help else "td3: ")
+        )
+        default = SACConfig().to_dict().get(name, TD3Config().to_dict().get(name))
+        if name == "hidden_sizes":
+            default = tuple(default)
+        note = _preset_note(name, agent=True)
+        _add_field_option(agent_group, name, default, owner + help, choices, note)
     parser.set_defaults(handler=run)
 
 
@@ -77,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         if args.resume and (args.run / "run.json").exists():
-            trainer = Trainer.resume(args.run, total_steps=args.steps)
+            trainer = Trainer.resume(args.run, total_steps=args.total_steps)
             print(f"resuming {args.run} at step {trainer.step}", file=sys.stderr)
         else:
             if args.task is None:
@@ -116,32 +187,30 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _config_from_args(args: argparse.Namespace, preset_config):
-    agent: dict = {}
-    if args.hidden:
-        agent["hidden_sizes"] = [int(h) for h in args.hidden.split(",")]
-    if args.batch_size:
-        agent["batch_size"] = args.batch_size
-    if args.no_bf16:
-        agent["bf16"] = False
+def _config_from_args(args: argparse.Namespace, preset_config) -> TrainConfig:
+    config_class = TD3Config if args.algo == "td3" else SACConfig
+    agent_fields = {f.name for f in dataclasses.fields(config_class)}
+    other_fields = {f.name for f in dataclasses.fields(SACConfig) + dataclasses.fields(TD3Config)}
+    agent: dict[str, Any] = {}
+    for name in sorted(other_fields):
+        value = getattr(args, name)
+        if value is None:
+            continue
+        if name not in agent_fields:
+            raise ValueError(f"{_option(name)} does not apply to --algo {args.algo}")
+        agent[name] = value
+    train = {
+        f.name: getattr(args, f.name)
+        for f in dataclasses.fields(TrainConfig)
+        if f.name not in _STRUCTURAL
+    }
     return preset_config(
         args.preset,
         task_id=args.task,
         algo=args.algo,
-        total_steps=args.steps,
-        seed=args.seed,
-        causal_interval=args.causal_interval,
-        causal_samples=args.causal_samples,
-        causal_prior=args.causal_prior,
-        causal_method=args.causal_method,
-        learning_starts=args.learning_starts,
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        checkpoint_every=args.checkpoint_every,
-        train_log_every=args.train_log_every,
-        device=args.device,
-        torch_threads=args.torch_threads,
+        total_steps=args.total_steps,
         agent=agent,
+        **train,
     )
 
 

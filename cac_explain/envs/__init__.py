@@ -14,7 +14,13 @@ from cac_explain.envs.base import (
     Task,
     TaskSpec,
 )
-from cac_explain.envs.registry import UnknownTaskError, list_tasks, make, task_spec
+from cac_explain.envs.registry import (
+    UnknownTaskError,
+    list_tasks,
+    make,
+    run_episode_steps,
+    task_spec,
+)
 
 __all__ = [
     "REWARD_COMPONENTS_KEY",
@@ -25,5 +31,6 @@ __all__ = [
     "UnknownTaskError",
     "list_tasks",
     "make",
+    "run_episode_steps",
     "task_spec",
 ]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import difflib
 import importlib
+from collections.abc import Mapping
+from typing import Any
 
 from cac_explain.envs.base import Task, TaskSpec
 
@@ -36,18 +38,43 @@ class UnknownTaskError(KeyError):
         return self.message
 
 
-def make(task_id: str, *, seed: int | None = None, render: bool = False) -> Task:
-    """Build a task: `seed` seeds its first reset and action space, `render` enables rgb_array."""
+def make(
+    task_id: str,
+    *,
+    seed: int | None = None,
+    render: bool = False,
+    max_episode_steps: int | None = None,
+) -> Task:
+    """Build a task: `seed` seeds its first reset and action space, `render` enables rgb_array,
+    `max_episode_steps` replaces the suite's episode limit (None keeps it)."""
     suite, _, name = task_id.partition("/")
     if suite not in SUITE_MODULES or not name:
         raise _unknown(task_id)
+    if max_episode_steps is not None and max_episode_steps < 1:
+        raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
     module = importlib.import_module(SUITE_MODULES[suite])
     try:
-        return module.make(name, seed=seed, render=render)
+        task = module.make(name, seed=seed, render=render)
     except KeyError as error:
         if isinstance(error, UnknownTaskError):
             raise
         raise _unknown(task_id) from None
+    if max_episode_steps is not None:
+        task.max_episode_steps = int(max_episode_steps)
+    return task
+
+
+# Meta-World's own limit, what runs that stored no `metaworld_episode_steps` trained with.
+METAWORLD_SUITE_EPISODE_STEPS = 500
+
+
+def run_episode_steps(task_id: str, config: Mapping[str, Any]) -> int | None:
+    """The episode limit a run's `config` (run.json) trains with: its `metaworld_episode_steps`
+    on Meta-World tasks (500 for runs from before that field), the suite's own elsewhere (None).
+    Trainer, renderer and interventional check all call this, so they replay the same episodes."""
+    if task_id.partition("/")[0] != "metaworld":
+        return None
+    return int(config.get("metaworld_episode_steps") or METAWORLD_SUITE_EPISODE_STEPS)
 
 
 def list_tasks() -> list[TaskSpec]:

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 from cac_explain.runs.layout import RUN_FILE, STREAMS, policy_checkpoints, policy_path, stream_path
-from cac_explain.runs.records import CorruptLine, StreamTail
+from cac_explain.runs.records import TRAIN_ACTION_FIELDS, CorruptLine, StreamTail
 from cac_explain.runs.run_info import read_run_info
 
 if TYPE_CHECKING:
@@ -148,8 +148,10 @@ class Run:
 
     @property
     def train_scalars(self) -> pd.DataFrame:
-        """Training scalars (losses, alpha, entropy, steps/s), one row per record."""
-        return self._cached_frame("train", {})
+        """Training scalars (losses, alpha, entropy, steps/s), one row per record; the
+        per-dimension entropy and log std in ``entropy_per_dim[<action>]`` and
+        ``log_std_per_dim[<action>]``."""
+        return self._cached_frame("train", {key: self.action_names for key in TRAIN_ACTION_FIELDS})
 
     def timeline_long(self) -> pd.DataFrame:
         """The timeline with one row per (step, dimension): step, dimension, kind, weight,

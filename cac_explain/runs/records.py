@@ -28,6 +28,11 @@ class CorruptLine:
         return f"{self.file}:{self.line}: {self.reason}"
 
 
+# Train-record fields with one value per action dimension: the policy's entropy of each dimension
+# (-E[log pi(a_i|s)], tanh correction included) and its mean log std, on the actor's batch.
+TRAIN_ACTION_FIELDS = ("entropy_per_dim", "log_std_per_dim")
+
+
 def to_json_value(value: Any) -> Any:
     """Plain JSON types from what a trainer naturally holds (numpy scalars and arrays, tuples).
 
@@ -89,6 +94,9 @@ def validate_record(
         _check_dimension_list(record, "weights", action_names, required=True)
         _check_dimension_list(record, "action_coefficients", action_names, required=False)
         _check_dimension_list(record, "observation_coefficients", observation_names, required=False)
+    elif stream == "train":
+        for key in TRAIN_ACTION_FIELDS:
+            _check_dimension_list(record, key, action_names, required=False)
 
 
 def encode_line(record: Mapping[str, Any]) -> bytes:

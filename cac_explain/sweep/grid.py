@@ -97,6 +97,7 @@ class TrialSpec:
             "task_id": self.task_id,
             "algo": self.algo,
             "seed": self.seed,
+            "preset": self.preset,
             "overrides": self.overrides,
             "total_steps": self.config().total_steps,
             "run_dir": self.run_dir,
@@ -135,11 +136,12 @@ def expand_grid(
     algos: Sequence[str],
     seeds: Sequence[int],
     *,
-    preset: str = "paper",
+    preset: str | Sequence[str] = "paper",
     overrides: Mapping[str, Any] | None = None,
     study: str | None = None,
 ) -> list[TrialSpec]:
-    """Every trial of the grid, each one's TrainConfig built once to validate it.
+    """Every trial of the grid, each one's TrainConfig built once to validate it. Several
+    presets are one more axis of the grid (an A/B of backbones); trial ids then name the preset.
 
     Raises UnknownTaskError for an unknown task and ValueError for anything else invalid.
     """
@@ -154,8 +156,10 @@ def expand_grid(
     unknown_algos = [algo for algo in algos if algo not in ALGOS]
     if unknown_algos:
         raise ValueError(f"unknown algorithms {unknown_algos}; choose from {ALGOS}")
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
+    presets = [preset] if isinstance(preset, str) else list(preset)
+    unknown_presets = [name for name in presets if name not in PRESETS]
+    if unknown_presets or not presets or len(set(presets)) != len(presets):
+        raise ValueError(f"presets {presets}: each once, from {sorted(PRESETS)}")
     fields = {field.name for field in dataclasses.fields(TrainConfig)}
     unknown_fields = sorted(set(overrides) - fields)
     if unknown_fields:
@@ -168,23 +172,27 @@ def expand_grid(
     variants = study_variants(study)
 
     trials = []
-    for task_id in tasks:
-        for algo in algos:
-            # A study's baselines (SAC, TD3) keep no study point's settings.
-            points = variants if algo in STUDY_ALGOS else [Variant("", {})]
-            for point in points:
-                for seed in seeds:
-                    parts = [_slug(task_id), algo, point.label, f"s{seed}"]
-                    trial = TrialSpec(
-                        trial_id="_".join(part for part in parts if part),
-                        task_id=task_id,
-                        algo=algo,
-                        seed=int(seed),
-                        preset=preset,
-                        overrides=_merge(overrides, point.overrides),
-                    )
-                    trial.config()  # ValueError now rather than in a worker
-                    trials.append(trial)
+    # Seeds outermost: a sweep stopped part-way has every variant at its first seeds rather
+    # than all seeds of the first variants.
+    for seed in seeds:
+        for task_id in tasks:
+            for algo in algos:
+                # A study's baselines (SAC, TD3) keep no study point's settings.
+                points = variants if algo in STUDY_ALGOS else [Variant("", {})]
+                for name in presets:
+                    preset_label = name if len(presets) > 1 else ""
+                    for point in points:
+                        parts = [_slug(task_id), algo, preset_label, point.label, f"s{seed}"]
+                        trial = TrialSpec(
+                            trial_id="_".join(part for part in parts if part),
+                            task_id=task_id,
+                            algo=algo,
+                            seed=int(seed),
+                            preset=name,
+                            overrides=_merge(overrides, point.overrides),
+                        )
+                        trial.config()  # ValueError now rather than in a worker
+                        trials.append(trial)
     return trials
 
 

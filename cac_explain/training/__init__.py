@@ -1,8 +1,40 @@
-"""Training: the loop of Algorithm 1 for CAC, SAC and TD3, writing a run directory."""
+"""Training: the loop of Algorithm 1 for CAC, SAC and TD3, writing a run directory.
 
-from cac_explain.training.config import ALGOS, CAUSAL_PRIORS, PRESETS, TrainConfig, preset_config
-from cac_explain.training.evaluation import evaluate
-from cac_explain.training.trainer import Progress, Trainer, TrainResult, episode_seed
+`training.config` (the dataclass and the presets) imports no torch, so the command line can build
+its options from it; the trainer's names are imported on first use (PEP 562).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from cac_explain.training.config import (
+    ALGOS,
+    CAUSAL_PRIORS,
+    PRESETS,
+    TrainConfig,
+    preset_config,
+)
+
+_EXPORTS = {
+    "evaluate": "evaluation",
+    "Progress": "trainer",
+    "Trainer": "trainer",
+    "TrainResult": "trainer",
+    "episode_seed": "trainer",
+}
+
+if TYPE_CHECKING:
+    from cac_explain.training.evaluation import evaluate
+    from cac_explain.training.trainer import Progress, Trainer, TrainResult, episode_seed
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+
 
 __all__ = [
     "ALGOS",

@@ -1,4 +1,8 @@
-"""Every hyperparameter of a training run, in one dataclass, with the presets."""
+"""Every hyperparameter of a training run, in one dataclass, with the presets.
+
+The command line (`cac-explain train --help`) is generated from these fields, their help texts and
+the presets, so a default is written in one place only.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +10,9 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from cac_explain.agents import SACConfig, TD3Config
-from cac_explain.causal import METHODS
+from cac_explain.agents import ALGOS
+from cac_explain.agents.config import LEGACY_SAC_FIELDS, AgentConfig, SACConfig, TD3Config
 
-ALGOS = ("cac", "sac", "td3")
 # sink: the reward is declared a sink (prior knowledge): its row regresses r_t on every varying
 #   column. r_t is computed after s_t and a_t, so it cannot cause them (the time order that
 #   Theorem B.4 uses to orient a -> r); this is also what the ACE code computes on Meta-World.
@@ -17,89 +20,168 @@ ALGOS = ("cac", "sac", "td3")
 #   place r_t before some of s_t (impossible in time) and so drop parents of the reward.
 # raw: the ACE code's computation itself, lingam on the raw columns (slow).
 CAUSAL_PRIORS = ("sink", "order", "raw")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def _field(default: Any, help: str, choices: tuple[str, ...] | None = None) -> Any:
+    return field(default=default, metadata={"help": help, "choices": choices})
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """A training run (Algorithm 1). Defaults are the `paper` preset (Table 1)."""
+    """A training run (Algorithm 1). Defaults are the `paper` preset (Table 1, then ACE's code).
+
+    `agent` is the algorithm's SACConfig or TD3Config; a dict of some of its fields is accepted
+    and completed from that class's defaults.
+    """
 
     task_id: str
     algo: str = "cac"
-    total_steps: int = 1_000_000
-    seed: int = 0
+    total_steps: int = _field(1_000_000, "env steps of the run (ACE: num_steps 1000001)")
+    seed: int = _field(0, "seeds the networks, the replay sampling and every episode")
     preset: str = "paper"
-    # Uniform random actions before the first update (Table 1 is silent; CleanRL's SAC default).
-    learning_starts: int = 5000
-    updates_per_step: int = 1  # Table 1: policy updates per step
-    replay_capacity: int = 1_000_000
-    causal_interval: int = 5000  # I
-    causal_samples: int = 5000  # N_c: the newest transitions form the local buffer D_c
-    causal_method: str = "directlingam"
-    causal_prior: str = "sink"
-    # SAC and TD3 runs record the weights causal discovery finds on their data too (not applied),
-    # so their behaviour can be explained and compared with CAC's.
-    record_causal_weights: bool = True
-    eval_every: int = 10_000  # E
-    eval_episodes: int = 10  # k deterministic episodes
-    checkpoint_every: int = 25_000  # C: a policy checkpoint and a resume state
-    train_log_every: int = 1000
-    device: str = "auto"
-    # torch intra-op threads on CPU (0: torch's default). With bf16 at width 512 one thread is about
-    # as fast as two, and two runs side by side on 2 cores then do not fight over them.
-    torch_threads: int = 1
-    agent: dict[str, Any] = field(default_factory=dict)  # SACConfig / TD3Config fields
+    learning_starts: int = _field(
+        5000, "uniform random actions before the first update (ACE default_config: start_steps)"
+    )
+    updates_per_step: int = _field(1, "gradient updates per env step (Table 1)")
+    replay_capacity: int = _field(1_000_000, "replay buffer size (ACE: replay_size)")
+    causal_interval: int = _field(5000, "I: env steps between causal steps (Table 1)")
+    causal_samples: int = _field(
+        5000, "N_c: the newest transitions that form the local buffer D_c (Table 1)"
+    )
+    # Choices: cac_explain.causal.METHODS (checked in __post_init__; importing it imports torch).
+    causal_method: str = _field("directlingam", "causal discovery method")
+    causal_prior: str = _field(
+        "sink",
+        "sink: the reward is a sink (r_t comes after s_t, a_t); order: DirectLiNGAM orders the "
+        "varying columns, reward included; raw: the ACE code's lingam on raw columns",
+        CAUSAL_PRIORS,
+    )
+    record_causal_weights: bool = _field(
+        True,
+        "SAC and TD3 runs record the weights causal discovery finds on their data too (not "
+        "applied), so their behaviour can be explained and compared with CAC's",
+    )
+    metaworld_episode_steps: int = _field(
+        200,
+        "episode length on Meta-World tasks (ACE envs/make_env.py: TimeLimit(200)); Meta-World's "
+        "own is 500",
+    )
+    eval_every: int = _field(10_000, "E: env steps between evaluations")
+    eval_episodes: int = _field(10, "k: deterministic episodes per evaluation (ACE: 10)")
+    checkpoint_every: int = _field(
+        25_000, "C: env steps between policy checkpoints and resume states"
+    )
+    train_log_every: int = _field(1000, "env steps between train records")
+    device: str = _field("auto", "auto: cuda when available, else cpu", DEVICES)
+    # With bf16 at width 512 one thread is about as fast as two, and two runs side by side on
+    # 2 cores then do not fight over them.
+    torch_threads: int = _field(1, "CPU intra-op threads, 0 = torch's default")
+    agent: AgentConfig | dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
-        if self.causal_prior not in CAUSAL_PRIORS:
-            raise ValueError(f"causal_prior must be one of {CAUSAL_PRIORS}")
-        if self.causal_method not in METHODS:
-            raise ValueError(f"causal_method must be one of {METHODS}")
+        for f in dataclasses.fields(self):
+            choices = f.metadata.get("choices")
+            if choices and getattr(self, f.name) not in choices:
+                raise ValueError(
+                    f"{f.name} must be one of {choices}, got {getattr(self, f.name)!r}"
+                )
         for name in ("total_steps", "causal_interval", "causal_samples", "eval_every",
-                     "checkpoint_every", "train_log_every", "updates_per_step"):  # fmt: skip
+                     "checkpoint_every", "train_log_every", "updates_per_step",
+                     "metaworld_episode_steps"):  # fmt: skip
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.eval_episodes < 0 or self.learning_starts < 0:
             raise ValueError("eval_episodes and learning_starts must not be negative")
-        self.agent_config()  # validates the agent fields
+        from cac_explain.causal import METHODS
 
-    def agent_config(self) -> SACConfig | TD3Config:
-        config_class = TD3Config if self.algo == "td3" else SACConfig
-        known = {f.name for f in dataclasses.fields(config_class)}
-        unknown = set(self.agent) - known
-        if unknown:
-            raise ValueError(f"unknown {config_class.__name__} fields: {sorted(unknown)}")
-        return config_class.from_dict({**config_class().to_dict(), **self.agent})
+        if self.causal_method not in METHODS:
+            raise ValueError(f"causal_method must be one of {METHODS}, got {self.causal_method!r}")
+        object.__setattr__(self, "agent", _agent_config(self.algo, self.agent))
+
+    def agent_config(self) -> AgentConfig:
+        assert isinstance(self.agent, (SACConfig, TD3Config))
+        return self.agent
 
     def to_dict(self) -> dict[str, Any]:
-        values = dataclasses.asdict(self)
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         values["agent"] = self.agent_config().to_dict()
         return values
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
+        """From `to_dict()` (run.json). Fields a run written before they existed lacks take the
+        values it trained with: Meta-World's 500-step episodes, the pre-ACE agent fields."""
         known = {f.name for f in dataclasses.fields(cls)}
+        values = {"metaworld_episode_steps": 500, **values}
+        algo = values.get("algo", "cac")
+        agent_class = TD3Config if algo == "td3" else SACConfig
+        values["agent"] = agent_class.from_dict(values.get("agent") or {})
         return cls(**{k: v for k, v in values.items() if k in known})
 
 
-# Presets change only the fields listed; everything else keeps the paper's value.
-PRESETS: dict[str, dict[str, Any]] = {
-    # Table 1 exactly: hidden 512, batch 512, lr 3e-4, gamma 0.99, tau 0.005, 1 update per step,
-    # target update interval 2, N_c = I = 5000.
-    "paper": {},
-    # For a 2-core CPU: half-width networks and batches (the update is per-op-overhead bound at
-    # 256 and runs about twice as fast), evaluation and checkpoints as often as for the paper.
-    "fast": {"agent": {"hidden_sizes": [256, 256], "batch_size": 256}},
+def _agent_config(algo: str, agent: AgentConfig | dict[str, Any] | None) -> AgentConfig:
+    config_class = TD3Config if algo == "td3" else SACConfig
+    if isinstance(agent, (SACConfig, TD3Config)):
+        if not isinstance(agent, config_class):
+            raise ValueError(f"{algo} takes a {config_class.__name__}, got {type(agent).__name__}")
+        return agent
+    overrides = dict(agent or {})
+    known = {f.name for f in dataclasses.fields(config_class)}
+    unknown = set(overrides) - known
+    if unknown:
+        raise ValueError(f"unknown {config_class.__name__} fields: {sorted(unknown)}")
+    return config_class(**{**config_class().to_dict(), **overrides})
+
+
+_FAST_SAC = {"hidden_sizes": [256, 256, 256], "batch_size": 256}
+_FAST_TD3 = {"hidden_sizes": [256, 256], "batch_size": 256}
+
+# A preset sets the TrainConfig fields under "train" and the agent fields under "sac" (CAC and
+# SAC) or "td3"; everything else keeps the paper's value (the dataclass defaults).
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    # Table 1 exactly (hidden 512, batch 512, lr 3e-4, gamma 0.99, tau 0.005, 1 update per step,
+    # value target interval 2, N_c = I = 5000); the ACE code where Table 1 is silent.
+    "paper": {"train": {}, "sac": {}, "td3": {}},
+    # For a 2-core CPU: `paper` at half width and batch (the update is per-op-overhead bound at
+    # 256 and runs about twice as fast). Nothing else differs.
+    "fast": {"train": {}, "sac": _FAST_SAC, "td3": _FAST_TD3},
+    # This project's settings before it followed the ACE code (pytorch_sac-style backbone:
+    # 2 ReLU layers, alpha from 0.1, actor every update, tanh-squashed log std in [-5, 2], bf16 Q
+    # heads; Meta-World's own 500-step episodes), kept so those results can be re-run.
+    "pytorch-sac": {
+        "train": {"metaworld_episode_steps": 500},
+        "sac": LEGACY_SAC_FIELDS,
+        "td3": {"critic_head_fp32": False},
+    },
+    "pytorch-sac-fast": {
+        "train": {"metaworld_episode_steps": 500},
+        "sac": {**LEGACY_SAC_FIELDS, "hidden_sizes": [256, 256], "batch_size": 256},
+        "td3": {**_FAST_TD3, "critic_head_fp32": False},
+    },
 }
+
+
+def preset_values(preset: str, algo: str) -> dict[str, Any]:
+    """The TrainConfig fields `preset` sets for `algo`, its agent fields under "agent"."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
+    entry = PRESETS[preset]
+    return {**entry["train"], "agent": dict(entry["td3" if algo == "td3" else "sac"])}
 
 
 def preset_config(preset: str, **overrides: Any) -> TrainConfig:
     """The preset's TrainConfig with `overrides` applied (None values are ignored)."""
-    if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
-    values: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
+    algo = overrides.get("algo") or "cac"
+    values: dict[str, Any] = {"preset": preset, **preset_values(preset, algo)}
     agent_overrides = overrides.pop("agent", None) or {}
+    if isinstance(agent_overrides, (SACConfig, TD3Config)):
+        agent_overrides = agent_overrides.to_dict()
     values.update({k: v for k, v in overrides.items() if v is not None})
-    values["agent"] = {**values.get("agent", {}), **agent_overrides}
+    values["agent"] = {
+        **values["agent"],
+        **{k: v for k, v in agent_overrides.items() if v is not None},
+    }
     return TrainConfig(**values)

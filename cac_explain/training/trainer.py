@@ -26,7 +26,7 @@ import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal import ColumnLayout, causal_weights
-from cac_explain.envs import SUCCESS_KEY, make
+from cac_explain.envs import SUCCESS_KEY, make, run_episode_steps
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
 from cac_explain.training.config import TrainConfig
@@ -72,8 +72,15 @@ class Trainer:
         self.device = resolve_device(config.device)
         if config.torch_threads and self.device.type == "cpu":
             torch.set_num_threads(config.torch_threads)
-        self.task = make(config.task_id, seed=episode_seed(config.seed, 0))
-        self.eval_task = make(config.task_id, seed=episode_seed(config.seed, 0, evaluation=True))
+        episode_steps = run_episode_steps(config.task_id, config.to_dict())
+        self.task = make(
+            config.task_id, seed=episode_seed(config.seed, 0), max_episode_steps=episode_steps
+        )
+        self.eval_task = make(
+            config.task_id,
+            seed=episode_seed(config.seed, 0, evaluation=True),
+            max_episode_steps=episode_steps,
+        )
         obs_dim = self.task.observation_space.shape[0]
         act_dim = self.task.action_space.shape[0]
         self.layout = ColumnLayout(obs_dim, act_dim)
@@ -148,7 +155,7 @@ class Trainer:
         episode_returns: list[float] = []
         episode_successes: list[bool] = []
         observation, episode_return, episode_success = self._start_episode()
-        scalars: dict[str, float] = {}
+        scalars: dict[str, Any] = {}
         try:
             while self.step < config.total_steps:
                 if self.step < config.learning_starts:
@@ -237,7 +244,7 @@ class Trainer:
 
     def _log_train(
         self,
-        scalars: dict[str, float],
+        scalars: dict[str, Any],
         steps_per_s: float,
         episode_returns: list[float],
         episode_successes: list[bool],

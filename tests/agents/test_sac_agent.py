@@ -1,5 +1,6 @@
 """CausalSAC: the weighted log-probability of Eq. 2.1 and the three places it enters (Eq. E.1)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -120,12 +121,17 @@ def test_weights_enter_the_actor_and_temperature_losses():
     lp = reference_log_prob_per_dim(uniform, batch.obs, noise)
     a, b = uniform.policy_losses(batch, noise), weighted.policy_losses(batch, noise)
     shift = uniform.alpha * (lp @ delta_w).mean()
-    # actor: E[alpha sum w_i log pi_i - Q]; temperature: E[alpha (-sum w_i log pi_i - target)].
+    # actor: E[alpha sum w_i log pi_i - Q]; temperature (ACE): E[log alpha (-sum w_i log pi_i -
+    # target)], whose gradient in log alpha is H_c - target.
     torch.testing.assert_close(
         (b["actor_loss"] - a["actor_loss"]).double(), shift, rtol=1e-4, atol=1e-6
     )
+    alpha_grads = [
+        torch.autograd.grad(losses["alpha_loss"], agent.log_alpha)[0]
+        for agent, losses in ((uniform, a), (weighted, b))
+    ]
     torch.testing.assert_close(
-        (b["alpha_loss"] - a["alpha_loss"]).double(), -shift, rtol=1e-4, atol=1e-6
+        (alpha_grads[1] - alpha_grads[0]).double(), -shift / uniform.alpha, rtol=1e-4, atol=1e-6
     )
     assert abs(float(shift)) > 1e-4
     # The actor's gradient changes with the weights too (the entropy term is differentiated).
@@ -148,19 +154,55 @@ def test_sac_keeps_uniform_weights_and_cac_validates_them():
         make_agent("td3", OBS_DIM, ACT_DIM, SMALL)
 
 
-def test_target_critics_follow_every_second_update():
-    agent = make_agent("cac", OBS_DIM, ACT_DIM, SMALL, seed=1)
+def _changed(before: list[torch.Tensor], module_or_tensors) -> bool:
+    now = list(module_or_tensors)
+    return any(not torch.equal(b, n) for b, n in zip(before, now, strict=True))
+
+
+@pytest.mark.parametrize(
+    ("config", "policy_steps", "target_steps"),
+    [
+        # ACE model/algorithm.py: actor, temperature and targets at updates 0, 2, 4.
+        (SMALL, [0, 2, 4], [0, 2, 4]),
+        # pytorch_sac: actor and temperature every update, targets every 2nd.
+        (dataclasses.replace(SMALL, policy_update_interval=1), [0, 1, 2, 3, 4, 5], [0, 2, 4]),
+    ],
+)
+def test_actor_temperature_and_target_update_schedules(config, policy_steps, target_steps):
+    agent = make_agent("cac", OBS_DIM, ACT_DIM, config, seed=1)
     batch = fixed_batch()
-    target_before = [p.clone() for p in agent.critic_target.parameters()]
-    agent.update(batch)
-    for before, now in zip(target_before, agent.critic_target.parameters(), strict=True):
-        assert torch.equal(before, now)
-    assert not torch.equal(target_before[0], agent.critic.weights[0])
-    agent.update(batch)
-    for before, online, now in zip(
-        target_before, agent.critic.parameters(), agent.critic_target.parameters(), strict=True
-    ):
-        torch.testing.assert_close(now, before + 0.005 * (online - before))
+    seen = {"critic": [], "actor": [], "alpha": [], "target": []}
+    for index in range(6):
+        before = {
+            "critic": [p.clone() for p in agent.critic.parameters()],
+            "actor": [p.clone() for p in agent.actor.parameters()],
+            "alpha": [agent.log_alpha.detach().clone()],
+            "target": [p.clone() for p in agent.critic_target.parameters()],
+        }
+        target_before = before["target"]
+        agent.update(batch)
+        now = {
+            "critic": agent.critic.parameters(),
+            "actor": agent.actor.parameters(),
+            "alpha": [agent.log_alpha.detach()],
+            "target": agent.critic_target.parameters(),
+        }
+        for name in seen:
+            if _changed(before[name], now[name]):
+                seen[name].append(index)
+        if index in target_steps:
+            for old, online, new in zip(
+                target_before, agent.critic.parameters(), agent.critic_target.parameters(),
+                strict=True,
+            ):  # fmt: skip
+                torch.testing.assert_close(new, old + 0.005 * (online - old))
+    assert seen == {
+        "critic": list(range(6)),
+        "actor": policy_steps,
+        "alpha": policy_steps,
+        "target": target_steps,
+    }
+    assert agent.num_updates == 6
 
 
 def test_update_reports_scalars_and_is_seeded():
@@ -179,9 +221,17 @@ def test_update_reports_scalars_and_is_seeded():
         "weighted_entropy",
         "q_mean",
         "target_q_mean",
+        "entropy_per_dim",
+        "log_std_per_dim",
     }
     assert set(metrics[0]) == expected_keys
+    per_dim = {key: metrics[0].pop(key) for key in ("entropy_per_dim", "log_std_per_dim")}
     assert all(isinstance(v, float) and np.isfinite(v) for v in metrics[0].values())
+    assert all(len(v) == ACT_DIM and np.all(np.isfinite(v)) for v in per_dim.values())
+    # The per-dimension entropies sum to the entropy; weighted by w, to the weighted entropy.
+    assert sum(per_dim["entropy_per_dim"]) == pytest.approx(metrics[0]["entropy"], rel=1e-5)
+    weighted = np.dot([1.5, 0.5, 1.0, 1.0], per_dim["entropy_per_dim"])
+    assert weighted == pytest.approx(metrics[0]["weighted_entropy"], rel=1e-5)
     assert metrics[0]["entropy"] != metrics[0]["weighted_entropy"]
 
 

@@ -16,7 +16,7 @@ def test_plain_grid_has_one_trial_per_combination():
     assert len(trials) == 18
     assert len({t.trial_id for t in trials}) == 18
     assert trials[0].trial_id == "gym-Pendulum-v1_cac_s0"
-    assert trials[0].config().agent["hidden_sizes"] == [256, 256]  # the fast preset
+    assert trials[0].config().agent.hidden_sizes == (256, 256, 256)  # the fast preset
     assert {t.run_dir for t in trials} == {t.trial_id for t in trials}
 
 
