@@ -1,7 +1,9 @@
 // The dashboard: one slider position (a causal interval) drives every panel.
 
 import { getJSON, runPath } from "./api.js";
-import { drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick } from "./charts.js";
+import {
+  drawExploration, drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick,
+} from "./charts.js";
 import { ComparePanel } from "./compare.js";
 import { ExportMenu } from "./exports.js";
 import { InterventionPanel } from "./intervention.js";
@@ -14,6 +16,7 @@ const $ = (id) => document.getElementById(id);
 const elements = {
   picker: $("run-picker"), meta: $("run-meta"), live: $("live"),
   timeline: $("timeline-plot"), showSignals: $("show-signals"),
+  exploration: $("exploration-plot"), explorationNote: $("exploration-note"),
   slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
   position: $("position"), sentence: $("stage-sentence"),
   weights: $("weights-plot"), observations: $("observations-plot"), facts: $("interval-facts"),
@@ -28,6 +31,7 @@ const state = {
   timeline: { steps: [], action_names: [], weights: {} },
   metrics: { steps: [], mean_return: [], success_rate: [], reward_components: {} },
   stages: [],
+  exploration: null,
   weightRange: [0, 2],
   index: 0,
   playTimer: null,
@@ -113,17 +117,23 @@ async function loadRuns() {
 
 async function loadRunData() {
   const base = runPath(state.runId);
-  const [timeline, metrics, stages] = await Promise.all([
+  const [timeline, metrics, stages, exploration] = await Promise.all([
     getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), getJSON(`${base}/stages`),
+    getJSON(`${base}/exploration`),
   ]);
   state.timeline = timeline;
   state.metrics = metrics;
+  state.exploration = exploration;
   state.stages = stages.stages;
   state.weightRange = weightRange(timeline);
   elements.slider.max = String(Math.max(0, timeline.steps.length - 1));
   elements.prevStage.disabled = elements.nextStage.disabled = state.stages.length < 2;
   const cursor = timeline.steps[state.index] ?? 0;
   await drawTimeline(elements.timeline, timeline, metrics, state.stages, cursor, elements.showSignals.checked);
+  elements.explorationNote.textContent = exploration.weights_applied
+    ? "(CAC: the causal weights scale each dimension's entropy term)"
+    : "(the causal weights above are recorded, not applied: this agent's entropy term is unweighted)";
+  await drawExploration(elements.exploration, exploration, state.stages, cursor);
   if (!state.clickBound) {
     // plotly adds .on() to the element with its first plot.
     onTimelineClick(elements.timeline, (step) => {
@@ -199,6 +209,7 @@ async function showPosition(index) {
   const request = ++state.request;
   history.replaceState(null, "", `#run=${encodeURIComponent(state.runId)}&step=${step}`);
   moveCursor(elements.timeline, state.stages, step);
+  moveCursor(elements.exploration, state.stages, step);
   const view = await intervalView(step);
   if (request !== state.request) return;
   renderPosition(view);

@@ -112,6 +112,7 @@ export function drawTimeline(element, timeline, metrics, stages, cursorStep, sho
 }
 
 export function moveCursor(element, stages, step) {
+  if (!element.data) return Promise.resolve(); // not drawn yet
   return Plotly.relayout(element, { shapes: [...stageShapes(stages), cursorShape(step)] });
 }
 
@@ -180,3 +181,54 @@ export function onTimelineClick(element, handler) {
   });
 }
 
+
+// Per-dimension policy entropy over training, beside the weights: under CAC a dimension with a
+// higher weight should keep more exploration (Eq. 2.1). The temperature on a log axis.
+export function explorationTraces(exploration) {
+  const traces = exploration.action_names.map((name, i) => ({
+    type: "scatter", mode: "lines", name: `${name} entropy`, x: exploration.steps,
+    y: exploration.entropy_per_dim[name], line: { color: dimensionColor(i), width: 1.6 },
+    legendgroup: "entropy",
+    hovertemplate: `${name}: %{y:.3f} nats<extra>step %{x:,}</extra>`,
+  }));
+  traces.push({
+    type: "scatter", mode: "lines", name: "temperature α", x: exploration.steps,
+    y: exploration.alpha, yaxis: "y2", line: { color: "#555", width: 1.4, dash: "dash" },
+    hovertemplate: "α: %{y:.4f}<extra>step %{x:,}</extra>",
+  });
+  return traces;
+}
+
+export function explorationLayout(stages, cursorStep) {
+  return {
+    font: FONT,
+    margin: { l: 56, r: 120, t: 10, b: 30 },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff",
+    hovermode: "x unified",
+    legend: { orientation: "h", x: 0, y: -0.3, font: { size: 11 } },
+    xaxis: { domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
+    yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false },
+    yaxis2: {
+      title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
+      zeroline: false,
+    },
+    shapes: [...stageShapes(stages), cursorShape(cursorStep)],
+    uirevision: "exploration",
+  };
+}
+
+export function drawExploration(element, exploration, stages, cursorStep) {
+  const recorded = exploration.action_names.some((name) =>
+    exploration.entropy_per_dim[name].some((value) => value !== null));
+  const layout = explorationLayout(stages, cursorStep);
+  if (!recorded) {
+    layout.annotations = [{
+      text: exploration.algo === "td3"
+        ? "TD3's policy is deterministic: it explores by added noise, not by entropy"
+        : "this run's train records carry no per-dimension entropy (written before it was recorded)",
+      showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: "#6b7385" },
+    }];
+  }
+  return Plotly.react(element, recorded ? explorationTraces(exploration) : [], layout, PLOT_CONFIG);
+}

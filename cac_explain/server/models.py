@@ -54,6 +54,26 @@ class EvalMetrics(BaseModel):
     )
 
 
+class Exploration(BaseModel):
+    """The paper's mechanism made visible: how much each action dimension still explores."""
+
+    steps: list[int]
+    algo: str
+    action_names: list[str]
+    weights_applied: bool = Field(
+        description="true for CAC; SAC and TD3 runs record causal weights without using them"
+    )
+    alpha: list[float | None] = Field(description="the temperature at each train record")
+    entropy: list[float | None] = Field(description="the policy entropy, summed over dimensions")
+    weighted_entropy: list[float | None] = Field(description="H_c: each dimension's times w")
+    entropy_per_dim: dict[str, list[float | None]] = Field(
+        description="action name -> -E[log pi(a_i|s)] on the actor's batch (null: not recorded)"
+    )
+    log_std_per_dim: dict[str, list[float | None]] = Field(
+        description="action name -> mean log std of the pre-tanh Gaussian"
+    )
+
+
 class Checkpoint(BaseModel):
     step: int
 

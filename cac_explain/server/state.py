@@ -101,6 +101,7 @@ class Snapshot:
     eval_records: tuple[dict[str, Any], ...]
     eval_steps: np.ndarray
     checkpoint_steps: tuple[int, ...]
+    train_records: tuple[dict[str, Any], ...]
     last_train_step: int | None
     stages: tuple[Stage, ...]
     stage_reason: str | None
@@ -123,6 +124,7 @@ class Snapshot:
             eval_records=evaluations,
             eval_steps=np.array([record["step"] for record in evaluations], dtype=np.int64),
             checkpoint_steps=tuple(step for step, _ in run.checkpoints),
+            train_records=tuple(train),
             last_train_step=train[-1]["step"] if train else None,
             stages=tuple(stages),
             stage_reason=stage_reason,

@@ -2,17 +2,23 @@
 
 from __future__ import annotations
 
+import math
+
 from fastapi import APIRouter, Request, Response
 
 from cac_explain.server.deps import Entry, cached_json
-from cac_explain.server.models import ErrorMessage, EvalMetrics
-from cac_explain.server.state import Snapshot
+from cac_explain.server.models import ErrorMessage, EvalMetrics, Exploration
+from cac_explain.server.state import RunEntry, Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["metrics"])
 
 
 def _optional_float(value: object) -> float | None:
-    return None if value is None else float(value)
+    """A number of a record, None where it is missing, not a number or not finite (a foreign or
+    older stream)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    return float(value) if math.isfinite(value) else None
 
 
 def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
@@ -40,3 +46,39 @@ def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
 )
 def get_metrics(request: Request, entry: Entry) -> Response:
     return cached_json(request, entry, ("metrics",), eval_metrics)
+
+
+def exploration(entry: RunEntry, snapshot: Snapshot) -> Exploration:
+    records = snapshot.train_records
+    names = list(entry.run.action_names)
+
+    def per_dim(key: str) -> dict[str, list[float | None]]:
+        columns: dict[str, list[float | None]] = {name: [] for name in names}
+        for record in records:
+            values = record.get(key) or [None] * len(names)
+            for name, value in zip(names, values, strict=True):
+                columns[name].append(_optional_float(value))
+        return columns
+
+    return Exploration(
+        steps=[record["step"] for record in records],
+        algo=entry.run.algo,
+        action_names=names,
+        weights_applied=entry.run.algo == "cac",
+        alpha=[_optional_float(record.get("alpha")) for record in records],
+        entropy=[_optional_float(record.get("entropy")) for record in records],
+        weighted_entropy=[_optional_float(record.get("weighted_entropy")) for record in records],
+        entropy_per_dim=per_dim("entropy_per_dim"),
+        log_std_per_dim=per_dim("log_std_per_dim"),
+    )
+
+
+@router.get(
+    "/exploration",
+    response_model=Exploration,
+    responses={404: {"model": ErrorMessage}},
+    summary="per-dimension policy entropy and log std, the temperature and the (weighted) entropy "
+    "over training, from the train records",
+)
+def get_exploration(request: Request, entry: Entry) -> Response:
+    return cached_json(request, entry, ("exploration",), lambda s: exploration(entry, s))
