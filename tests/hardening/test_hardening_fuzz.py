@@ -19,6 +19,7 @@ from schemathesis import GenerationMode
 from schemathesis.schemas import APIOperation, BaseSchema
 
 from cac_explain.server import create_app
+from cac_explain.server.routers.compare import FILES as COMPARISON_FILES
 
 EXAMPLES_PER_OPERATION = 40
 RUN_ID = "small"  # the id the server gives the fixture's run (its directory's name)
@@ -66,6 +67,8 @@ REAL_PATH_PARAMETERS: dict[str, st.SearchStrategy] = {
     "run_id": st.just(RUN_ID),
     "step": st.sampled_from(sorted({*range(SMALL_INTERVALS), *SMALL_CHECKPOINTS, 10**6})),
     "index": st.integers(0, RENDERED_FRAMES),  # RENDERED_FRAMES itself is one past the last
+    # Every download the compare card links to (a figure and a table may share a stem).
+    "name": st.sampled_from(COMPARISON_FILES),
 }
 
 

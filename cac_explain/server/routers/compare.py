@@ -184,7 +184,8 @@ def get_comparison_file(
     stem, fmt = name.rsplit(".", 1)
     _, comparison = _comparison(cache, registry, runs, metric, at_step, reps)
     try:
-        if stem in COMPARISON_TABLES:
+        # "curves" and "aggregates" are both tables and figures: the format says which.
+        if fmt in TABLE_FORMATS:
             data = comparison_table_bytes(comparison, stem, fmt)
         else:
             data = comparison_figure_bytes(comparison, stem, fmt)
