@@ -3,11 +3,14 @@
     .venv/bin/python benchmarks/training_throughput.py [--quick] [--threads N]
 
 The reference is written here, CleanRL style (two separate critic MLPs, plain Adam, no
-autocast), and does the same algorithmic work per update as ours: critics, actor and temperature
-every update, target critics every 2 updates. Both sample from the same replay buffer of
-Meta-World hammer's sizes (39 observations, 4 actions). Variants run in interleaved rounds so that
-load from other processes on the shared cores hits all of them alike; each figure is the median
-over rounds.
+autocast), with the backbone of the `paper` preset (the ACE code's model/model.py and
+model/algorithm.py: 3 hidden layers, ELU then ReLU, log std clamped into [-20, 2]; critics every
+update, actor, temperature and target critics every 2nd), so it does the same algorithmic work
+per update as ours. Both sample from the same replay buffer of Meta-World hammer's sizes
+(39 observations, 4 actions). Ours runs in fp32, with bf16 autocast (fp32 Q heads, the default),
+and with bf16 Q heads too, which gives the cost of the fp32 heads. Variants run in interleaved
+rounds so that load from other processes on the shared cores hits all of them alike; each figure
+is the median over rounds.
 Last line of output: one JSON object with every figure.
 """
 
@@ -31,19 +34,22 @@ from cac_explain.agents import CausalSAC, ReplayBuffer, SACConfig
 
 OBS_DIM, ACT_DIM = 39, 4  # metaworld/hammer-v3
 SIZES = ((512, 512), (256, 256))  # (hidden width, batch size); 512/512 is paper Table 1
+DEPTH = 3  # hidden layers, as SACConfig's default
+POLICY_EVERY = 2  # actor, temperature and targets every 2nd update, as SACConfig's default
 
 
 # --------------------------------------------------------------------------- plain fp32 reference
+def reference_mlp(inputs: int, hidden: int) -> nn.Sequential:
+    layers: list[nn.Module] = [nn.Linear(inputs, hidden), nn.ELU()]
+    for _ in range(DEPTH - 1):
+        layers += [nn.Linear(hidden, hidden), nn.ReLU()]
+    return nn.Sequential(*layers)
+
+
 class ReferenceSoftQ(nn.Module):
     def __init__(self, hidden: int) -> None:
         super().__init__()
-        self.net = nn.Sequential(
-            nn.Linear(OBS_DIM + ACT_DIM, hidden),
-            nn.ReLU(),
-            nn.Linear(hidden, hidden),
-            nn.ReLU(),
-            nn.Linear(hidden, 1),
-        )
+        self.net = nn.Sequential(reference_mlp(OBS_DIM + ACT_DIM, hidden), nn.Linear(hidden, 1))
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action], 1))
@@ -52,15 +58,13 @@ class ReferenceSoftQ(nn.Module):
 class ReferenceActor(nn.Module):
     def __init__(self, hidden: int) -> None:
         super().__init__()
-        self.trunk = nn.Sequential(
-            nn.Linear(OBS_DIM, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU()
-        )
+        self.trunk = reference_mlp(OBS_DIM, hidden)
         self.mean = nn.Linear(hidden, ACT_DIM)
         self.log_std = nn.Linear(hidden, ACT_DIM)
 
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         h = self.trunk(obs)
-        log_std = -5.0 + 0.5 * 7.0 * (torch.tanh(self.log_std(h)) + 1)
+        log_std = self.log_std(h).clamp(-20.0, 2.0)
         normal = torch.distributions.Normal(self.mean(h), log_std.exp())
         u = normal.rsample()
         action = torch.tanh(u)
@@ -69,7 +73,8 @@ class ReferenceActor(nn.Module):
 
 
 class ReferenceSAC:
-    """SAC as most PyTorch code writes it (CleanRL's sac_continuous_action.py)."""
+    """SAC as most PyTorch code writes it (CleanRL's sac_continuous_action.py), on ACE's
+    schedule (model/algorithm.py: the policy block runs when `updates % 2 == 0`)."""
 
     def __init__(self, hidden: int, gamma: float = 0.99, tau: float = 0.005) -> None:
         self.actor = ReferenceActor(hidden)
@@ -81,7 +86,7 @@ class ReferenceSAC:
             list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=3e-4
         )
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=3e-4)
-        self.log_alpha = torch.tensor(np.log(0.1), requires_grad=True)
+        self.log_alpha = torch.zeros((), requires_grad=True)
         self.alpha_optimizer = torch.optim.Adam([self.log_alpha], lr=3e-4)
         self.target_entropy = -ACT_DIM
         self.gamma, self.tau, self.step = gamma, tau, 0
@@ -105,21 +110,19 @@ class ReferenceSAC:
         (qf1_loss + qf2_loss).backward()
         self.q_optimizer.step()
 
-        pi, log_pi = self.actor.sample(obs)
-        min_q_pi = torch.min(self.qf1(obs, pi), self.qf2(obs, pi))
-        actor_loss = (alpha * log_pi - min_q_pi).mean()
-        self.actor_optimizer.zero_grad()
-        actor_loss.backward()
-        self.actor_optimizer.step()
+        if self.step % POLICY_EVERY == 0:
+            pi, log_pi = self.actor.sample(obs)
+            min_q_pi = torch.min(self.qf1(obs, pi), self.qf2(obs, pi))
+            actor_loss = (alpha * log_pi - min_q_pi).mean()
+            self.actor_optimizer.zero_grad()
+            actor_loss.backward()
+            self.actor_optimizer.step()
 
-        # CleanRL samples the actor again here; reusing log_pi keeps the work equal to ours.
-        alpha_loss = (-self.log_alpha.exp() * (log_pi.detach() + self.target_entropy)).mean()
-        self.alpha_optimizer.zero_grad()
-        alpha_loss.backward()
-        self.alpha_optimizer.step()
+            alpha_loss = -(self.log_alpha * (log_pi.detach() + self.target_entropy)).mean()
+            self.alpha_optimizer.zero_grad()
+            alpha_loss.backward()
+            self.alpha_optimizer.step()
 
-        self.step += 1
-        if self.step % 2 == 0:
             for net, target_net in ((self.qf1, self.qf1_target), (self.qf2, self.qf2_target)):
                 for param, target_param in zip(
                     net.parameters(), target_net.parameters(), strict=True
@@ -127,6 +130,7 @@ class ReferenceSAC:
                     target_param.data.copy_(
                         self.tau * param.data + (1 - self.tau) * target_param.data
                     )
+        self.step += 1
 
 
 # --------------------------------------------------------------------------- measurements
@@ -159,22 +163,35 @@ def update_throughput(args: argparse.Namespace) -> dict:
     results = {}
     for hidden, batch_size in SIZES:
         reference = ReferenceSAC(hidden)
+        hidden_sizes = (hidden,) * DEPTH
         ours = {
-            bf16: CausalSAC(
+            name: CausalSAC(
                 OBS_DIM,
                 ACT_DIM,
-                SACConfig(hidden_sizes=(hidden, hidden), batch_size=batch_size, bf16=bf16),
+                SACConfig(
+                    hidden_sizes=hidden_sizes,
+                    batch_size=batch_size,
+                    bf16=bf16,
+                    critic_head_fp32=head,
+                ),
                 seed=0,
             )
-            for bf16 in (False, True)
+            for name, bf16, head in (
+                ("ours_fp32", False, True),
+                ("ours_bf16", True, True),
+                ("ours_bf16_q_head_bf16", True, False),
+            )
         }
-        ours[True].set_causal_weights(np.array([2.0, 1.0, 0.5, 0.5]))  # CAC's work, not SAC's
+        for agent in ours.values():
+            agent.set_causal_weights(np.array([2.0, 1.0, 0.5, 0.5]))  # CAC's work, not SAC's
         variants = {
             "reference_fp32": lambda ref=reference, b=batch_size: ref.update(
                 *replay.sample(b, generator)
             ),
-            "ours_fp32": lambda a=ours[False], b=batch_size: a.update(replay.sample(b, generator)),
-            "ours_bf16": lambda a=ours[True], b=batch_size: a.update(replay.sample(b, generator)),
+            **{
+                name: lambda a=agent, b=batch_size: a.update(replay.sample(b, generator))
+                for name, agent in ours.items()
+            },
         }
         for update in variants.values():
             updates_per_second(update, args.warmup)
@@ -188,12 +205,15 @@ def update_throughput(args: argparse.Namespace) -> dict:
             **{f"{name}_updates_per_s": round(rate, 2) for name, rate in medians.items()},
             "speedup_bf16_vs_reference": round(medians["ours_bf16"] / medians["reference_fp32"], 2),
             "speedup_fp32_vs_reference": round(medians["ours_fp32"] / medians["reference_fp32"], 2),
+            # >1: the fp32 Q heads cost that factor of bf16 throughput.
+            "fp32_q_head_cost": round(medians["ours_bf16_q_head_bf16"] / medians["ours_bf16"], 3),
         }
         row = results[key]
         print(
             f"{hidden:>6} {batch_size:>6} {row['reference_fp32_updates_per_s']:>10.1f}"
             f" {row['ours_fp32_updates_per_s']:>10.1f} {row['ours_bf16_updates_per_s']:>10.1f}"
-            f" {row['speedup_fp32_vs_reference']:>9.2f}x {row['speedup_bf16_vs_reference']:>9.2f}x",
+            f" {row['speedup_fp32_vs_reference']:>9.2f}x {row['speedup_bf16_vs_reference']:>9.2f}x"
+            f" {row['ours_bf16_q_head_bf16_updates_per_s']:>10.1f} {row['fp32_q_head_cost']:>9.3f}",
             flush=True,
         )
     return {"updates": results}
@@ -261,7 +281,7 @@ def main() -> None:
     )
     print(
         f"{'hidden':>6} {'batch':>6} {'ref fp32':>10} {'ours fp32':>10} {'ours bf16':>10}"
-        f" {'fp32/ref':>10} {'bf16/ref':>10}   (updates/s)"
+        f" {'fp32/ref':>10} {'bf16/ref':>10} {'bf16 head':>10} {'head cost':>9}   (updates/s)"
     )
     summary = {
         "torch": torch.__version__,

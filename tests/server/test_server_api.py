@@ -52,6 +52,24 @@ def test_metrics_are_column_oriented_evaluations(server, trained_run):
     )
 
 
+def test_exploration_is_the_train_records_per_dimension(server, trained_run):
+    exploration = server.get(f"/api/runs/{RUN_ID}/exploration").json()
+    frame = open_run(trained_run).train_scalars
+    assert exploration["steps"] == frame["step"].tolist() == [100, 200, 300, 400]
+    assert exploration["algo"] == "cac" and exploration["weights_applied"] is True
+    assert exploration["alpha"][0] is None  # no update before learning_starts
+    assert exploration["alpha"][1:] == pytest.approx(frame["alpha"].iloc[1:].tolist())
+    names = exploration["action_names"]
+    for name in names:
+        column = frame[f"entropy_per_dim[{name}]"]
+        # Before the first update (learning_starts 100) nothing was recorded: null, not NaN.
+        assert exploration["entropy_per_dim"][name][0] is None and math.isnan(column.iloc[0])
+        assert exploration["entropy_per_dim"][name][1:] == pytest.approx(column.iloc[1:].tolist())
+    # The per-dimension entropies add up to the entropy of the same record.
+    last = [exploration["entropy_per_dim"][name][-1] for name in names]
+    assert sum(last) == pytest.approx(exploration["entropy"][-1], rel=1e-5)
+
+
 def test_checkpoints_and_stages(server):
     assert server.get(f"/api/runs/{RUN_ID}/checkpoints").json() == [{"step": 200}, {"step": 400}]
     stages = server.get(f"/api/runs/{RUN_ID}/stages").json()

@@ -73,6 +73,14 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         ".filter(t => t.legendgroup === 'weights').map(t => t.name)"
     )
     assert names == open_run(trained_run).action_names
+    # Per-dimension exploration under the timeline, one entropy line per action, and the note
+    # that this CAC run applies its weights.
+    entropy_names = page.evaluate(
+        "() => document.getElementById('exploration-plot').data"
+        ".filter(t => t.legendgroup === 'entropy').map(t => t.name)"
+    )
+    assert entropy_names == [f"{name} entropy" for name in names]
+    assert "scale each dimension" in page.locator("#exploration-note").inner_text()
     _position_is(page, 400)
     last_weights = _weights(page)
     # Not rendered yet: a background job renders it while the page stays usable.
@@ -88,6 +96,8 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     _position_is(page, 100)
     assert _weights(page) != last_weights
     cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1)")
+    assert cursor["x0"] == 100
+    cursor = page.evaluate("() => document.getElementById('exploration-plot').layout.shapes.at(-1)")
     assert cursor["x0"] == 100
     assert page.locator("#observations-plot .bars path").count() > 0
     page.wait_for_function(FRAME_LOADED, arg=200, timeout=180_000)
