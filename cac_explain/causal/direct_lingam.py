@@ -21,11 +21,15 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 import torch
 from sklearn.linear_model import lars_path_gram
+
+if TYPE_CHECKING:
+    from lingam.bootstrap import BootstrapResult
 
 # Constants of the maximum-entropy approximation (Hyvärinen 1998), as in lingam.
 _K1 = 79.047
@@ -119,6 +123,56 @@ class DirectLiNGAM:
         self.adjacency_matrix_ = adaptive_lasso_adjacency(X, self.causal_order_, rows, prior)
         self.estimated_rows_ = sorted(set(rows))
         return self
+
+    def bootstrap(
+        self,
+        X: np.ndarray,
+        n_sampling: int,
+        random_state: int | np.random.RandomState | None = None,
+    ) -> BootstrapResult:
+        """lingam's `DirectLiNGAM.bootstrap`: fit each of `n_sampling` resamples of the rows of
+        `X` (drawn with replacement by `sklearn.utils.resample`, as lingam draws them: with
+        `random_state=None` from NumPy's global state, so for the same state the resamples are
+        lingam's own) and collect adjacency matrices and total effects in lingam's
+        `BootstrapResult` (`get_probabilities`, `get_causal_direction_counts`, ...).
+
+        Shared across resamples: the validation of `X`, and total effects from one matrix
+        inverse, ``(I - B)^-1 - I``, instead of lingam's enumeration of every path (exponential
+        in the number of variables). With `rows=`, the total effects are NaN (they need every
+        row). After the call the estimator holds the last resample's fit, as lingam's does.
+        """
+        from lingam.bootstrap import BootstrapResult
+        from sklearn.utils import check_random_state, resample
+
+        X = _validated(X)
+        if isinstance(n_sampling, bool) or not isinstance(n_sampling, (int, np.integer)):
+            raise ValueError("n_sampling must be an integer greater than 0.")
+        if n_sampling <= 0:
+            raise ValueError("n_sampling must be an integer greater than 0.")
+        generator = check_random_state(random_state)
+        n_samples, n_features = X.shape
+        index = np.arange(n_samples)
+        adjacency = np.zeros((n_sampling, n_features, n_features))
+        total_effects = np.zeros((n_sampling, n_features, n_features))
+        resampled_indices = []
+        for i in range(n_sampling):
+            rows = resample(index, random_state=generator)
+            self.fit(X[rows])
+            adjacency[i] = self.adjacency_matrix_
+            total_effects[i] = _total_effects(self.adjacency_matrix_)
+            resampled_indices.append(rows)
+        return BootstrapResult(adjacency, total_effects, resampled_indices=resampled_indices)
+
+
+def _total_effects(adjacency: np.ndarray) -> np.ndarray:
+    """T[to, from]: the sum over every directed path from `from` to `to` of the product of its
+    edges, i.e. (I - B)^-1 - I for a DAG's B; NaN where a row was not estimated."""
+    if np.isnan(adjacency).any():
+        return np.full(adjacency.shape, np.nan)
+    identity = np.eye(len(adjacency))
+    total = np.linalg.solve(identity - adjacency, identity) - identity
+    np.fill_diagonal(total, 0.0)
+    return total
 
 
 def _validated(X: np.ndarray) -> np.ndarray:

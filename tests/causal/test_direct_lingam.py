@@ -143,3 +143,61 @@ def test_duplicated_column_names_the_collinear_column():
 def test_constant_columns_judged_on_range_not_std():
     X = np.column_stack([np.full(1000, 0.6), np.linspace(0, 1, 1000), np.full(1000, -3e-9)])
     np.testing.assert_array_equal(constant_columns(X), [True, False, True])
+
+
+def lingam_bootstrap(X, n_sampling, seed):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        np.random.seed(seed)  # lingam draws its resamples from NumPy's global state
+        return lingam.DirectLiNGAM().bootstrap(X, n_sampling)
+
+
+def assert_same_bootstrap(ours, reference):
+    for a, b in zip(ours.resampled_indices_, reference.resampled_indices_, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(
+        ours.adjacency_matrices_, reference.adjacency_matrices_, rtol=0, atol=1e-8
+    )
+    np.testing.assert_allclose(ours.total_effects_, reference.total_effects_, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(ours.get_probabilities(), reference.get_probabilities())
+    for method in ("get_causal_direction_counts", "get_directed_acyclic_graph_counts"):
+        ours_counts, reference_counts = getattr(ours, method)(), getattr(reference, method)()
+        for key in reference_counts:
+            np.testing.assert_array_equal(
+                np.asarray(ours_counts[key]), np.asarray(reference_counts[key])
+            )
+
+
+@pytest.mark.parametrize(("p", "n", "seed", "noise"), [SEM_CASES[0], SEM_CASES[2], SEM_CASES[4]])
+def test_bootstrap_matches_lingam_on_random_sems(p, n, seed, noise):
+    X = random_linear_sem(p, n, seed, noise).data
+    np.random.seed(seed)
+    ours = DirectLiNGAM().bootstrap(X, 8)
+    assert_same_bootstrap(ours, lingam_bootstrap(X, 8, seed))
+    # An explicit generator gives the same resamples as the global state seeded alike.
+    again = DirectLiNGAM().bootstrap(X, 8, random_state=np.random.RandomState(seed))
+    np.testing.assert_array_equal(again.adjacency_matrices_, ours.adjacency_matrices_)
+
+
+def test_bootstrap_matches_lingam_on_hammer_data(hammer_data):
+    """Eight varying hammer columns (lingam's path enumeration of total effects is exponential
+    in the number of variables), with the actions and the reward among them."""
+    X = hammer_data[:, [0, 1, 2, 5, -5, -4, -3, -1]]
+    np.random.seed(3)
+    ours = DirectLiNGAM().bootstrap(X, 4)
+    assert_same_bootstrap(ours, lingam_bootstrap(X, 4, 3))
+
+
+def test_bootstrap_of_every_hammer_column_matches_lingams_fits(hammer_data):
+    """All varying columns: each resample's adjacency equals lingam's fit of that resample."""
+    result = DirectLiNGAM().bootstrap(hammer_data, 2, random_state=5)
+    for rows, adjacency in zip(result.resampled_indices_, result.adjacency_matrices_, strict=True):
+        reference = lingam_fit(hammer_data[rows])
+        np.testing.assert_allclose(adjacency, reference.adjacency_matrix_, rtol=0, atol=1e-8)
+
+
+def test_bootstrap_rejects_a_bad_count():
+    X = random_linear_sem(3, 200, 0, "uniform").data
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="n_sampling"):
+            DirectLiNGAM().bootstrap(X, bad)
