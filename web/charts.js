@@ -1,14 +1,32 @@
 // The plotly panels: the timeline with its cursor and stage bands, and the two bar charts.
 
-import { dimensionColor } from "./format.js";
+import { bandColor, dimensionColor } from "./format.js";
 
 export const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 export const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
 const STAGE_FILLS = ["rgba(47, 111, 222, 0.07)", "rgba(255, 160, 40, 0.08)"];
 const CURSOR_COLOR = "#2f6fde";
 
+// Each weight's bootstrap interval as a band behind its line (runs that recorded one).
+function weightBands(timeline) {
+  if (!timeline.weights_lo || !timeline.weights_hi) return [];
+  const level = timeline.ci_level ? `${Math.round(timeline.ci_level * 100)}% ` : "";
+  return timeline.action_names.flatMap((name, i) => [
+    {
+      type: "scatter", mode: "lines", x: timeline.steps, y: timeline.weights_hi[name],
+      line: { width: 0 }, showlegend: false, hoverinfo: "skip", legendgroup: "bands",
+    },
+    {
+      type: "scatter", mode: "lines", x: timeline.steps, y: timeline.weights_lo[name],
+      line: { width: 0 }, fill: "tonexty", fillcolor: bandColor(dimensionColor(i), 0.16),
+      name: `${name} ${level}CI`, showlegend: false, hoverinfo: "skip", legendgroup: "bands",
+    },
+  ]);
+}
+
 export function timelineTraces(timeline, metrics, showSignals) {
-  const traces = timeline.action_names.map((name, i) => ({
+  const traces = weightBands(timeline);
+  traces.push(...timeline.action_names.map((name, i) => ({
     type: "scatter",
     mode: timeline.steps.length > 60 ? "lines" : "lines+markers",
     name,
@@ -18,7 +36,7 @@ export function timelineTraces(timeline, metrics, showSignals) {
     marker: { size: 5 },
     legendgroup: "weights",
     hovertemplate: `${name}: %{y:.3f}<extra>step %{x:,}</extra>`,
-  }));
+  })));
   const hasSuccess = metrics.success_rate.some((value) => value !== null);
   if (hasSuccess) {
     traces.push({
@@ -125,6 +143,7 @@ export function drawWeights(element, view, weightRange) {
     marker: { color: names.map((_, i) => dimensionColor(i)) },
     text: view.weights.map((w) => w.weight.toFixed(3)),
     textposition: "outside",
+    error_y: intervalBars(view.weights.map((w) => [w.weight, w.weight_lo, w.weight_hi])),
     cliponaxis: false,
     hovertemplate: "%{x}: %{y:.4f}<extra></extra>",
   };
@@ -148,7 +167,22 @@ export function drawWeights(element, view, weightRange) {
   return Plotly.react(element, [trace], layout, PLOT_CONFIG);
 }
 
+// Asymmetric error bars from [value, lo, hi] triples; none where no interval was recorded.
+function intervalBars(triples) {
+  if (!triples.some(([, lo, hi]) => lo !== null && lo !== undefined && hi !== null && hi !== undefined)) {
+    return { visible: false };
+  }
+  return {
+    type: "data", symmetric: false, visible: true, color: "#444", thickness: 1.2, width: 5,
+    array: triples.map(([value, , hi]) => (hi === null || hi === undefined ? 0 : hi - value)),
+    arrayminus: triples.map(([value, lo]) => (lo === null || lo === undefined ? 0 : value - lo)),
+  };
+}
+
 export function drawObservations(element, view) {
+  // Standardized, de-collinearised effects with their intervals where the run recorded them;
+  // else the raw coefficients (older runs).
+  if (view.top_effects && view.top_effects.length) return drawEffects(element, view);
   // Largest magnitude on top: plotly draws horizontal bars bottom-up.
   const rows = [...view.top_observations].reverse();
   const trace = {
@@ -231,4 +265,32 @@ export function drawExploration(element, exploration, stages, cursorStep) {
     }];
   }
   return Plotly.react(element, recorded ? explorationTraces(exploration) : [], layout, PLOT_CONFIG);
+}
+
+function drawEffects(element, view) {
+  const rows = [...view.top_effects].reverse();
+  const level = view.ci_level ? `${Math.round(view.ci_level * 100)}% CI` : "CI";
+  const trace = {
+    type: "bar",
+    orientation: "h",
+    y: rows.map((row) => row.name),
+    x: rows.map((row) => row.value),
+    marker: { color: rows.map((row) => (row.value >= 0 ? "#2f6fde" : "#d6453d")) },
+    error_x: intervalBars(rows.map((row) => [row.value, row.lo, row.hi])),
+    customdata: rows.map((row) => [row.lo ?? NaN, row.hi ?? NaN]),
+    hovertemplate: `%{y}: %{x:.3f} (${level} %{customdata[0]:.3f} to %{customdata[1]:.3f})<extra></extra>`,
+  };
+  const layout = {
+    font: FONT,
+    margin: { l: 190, r: 16, t: 16, b: 40 },
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "#fff",
+    xaxis: {
+      title: { text: `standardized effect on reward (sd of r per sd), ${level} of ${view.n_resamples ?? "?"} resamples`, standoff: 2 },
+      gridcolor: "#eef0f3", zerolinecolor: "#999",
+    },
+    yaxis: { automargin: true },
+    bargap: 0.3,
+  };
+  return Plotly.react(element, [trace], layout, PLOT_CONFIG);
 }

@@ -4,16 +4,11 @@
 
 import { ApiError, getJSON } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
-import { dimensionColor, formatNumber, formatStep } from "./format.js";
+import { bandColor, dimensionColor, formatNumber, formatStep } from "./format.js";
 
 const AGGREGATES = ["Median", "IQM", "Mean", "Optimality Gap"];
 // A training run reports every 0.5 s; a comparison re-reads every run, so it follows more slowly.
 const REFRESH_DELAY_MS = 5000;
-
-function bandColor(hex, alpha) {
-  const n = parseInt(hex.slice(1), 16);
-  return `rgba(${(n >> 16) & 255}, ${(n >> 8) & 255}, ${n & 255}, ${alpha})`;
-}
 
 export class ComparePanel {
   constructor(card) {

@@ -7,6 +7,12 @@ const PALETTE = [
 
 export const dimensionColor = (index) => PALETTE[index % PALETTE.length];
 
+// A palette colour as a translucent fill (confidence bands).
+export function bandColor(hex, alpha) {
+  const n = parseInt(hex.slice(1), 16);
+  return `rgba(${(n >> 16) & 255}, ${(n >> 8) & 255}, ${n & 255}, ${alpha})`;
+}
+
 export const formatStep = (step) => Number(step).toLocaleString("en-US");
 
 export function formatNumber(value, digits = 3) {

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import itertools
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from statistics import NormalDist
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -29,6 +30,10 @@ MIN_PROGRESS_SHARE = 0.05
 MAX_DIMENSIONS_IN_SENTENCE = 2
 # "Above average" means by more than this: weights of 1.0004 against 0.9996 favour nothing.
 DOMINANCE_MARGIN = 0.01
+# The family-wise error rate of the boundary test: a boundary is kept only where some weight
+# moves by more than sampling noise of the causal steps (their bootstrap intervals) allows at
+# this level, Bonferroni-corrected over dimensions and boundaries (docs/export.md).
+BOUNDARY_ALPHA = 0.05
 SUCCESS_SIGNAL = "success_rate"
 RETURN_SIGNAL = "mean_return"
 REWARD_COMPONENT_PREFIX = "reward_components["
@@ -54,6 +59,9 @@ class Stage:
     dominant: list[str]
     progress: dict[str, tuple[float, float]]
     sentence: str
+    # Half-width of each change's interval (at the run's bootstrap level), where the run
+    # recorded bootstrap intervals; empty otherwise.
+    change_uncertainty: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types (tuples become two-element lists)."""
@@ -74,6 +82,65 @@ def weight_matrix(run: Run) -> tuple[np.ndarray, np.ndarray]:
     timeline = run.timeline
     columns = [f"weights[{name}]" for name in run.action_names]
     return timeline["step"].to_numpy(dtype=np.int64), timeline[columns].to_numpy(dtype=float)
+
+
+def weight_noise(run: Run) -> tuple[np.ndarray, float] | None:
+    """Each interval's sampling standard deviation of each weight (n, actions), from its
+    bootstrap interval as ``(hi - lo) / (2 z)``, and the intervals' level; NaN where an interval
+    has none. None when the run recorded no intervals at all."""
+    timeline = run.timeline
+    lo = [f"weights_lo[{name}]" for name in run.action_names]
+    hi = [f"weights_hi[{name}]" for name in run.action_names]
+    if not set(lo + hi) <= set(timeline.columns) or "ci_level" not in timeline:
+        return None
+    levels = pd.to_numeric(timeline["ci_level"], errors="coerce").dropna().unique()
+    if len(levels) != 1 or not 0 < levels[0] < 1:
+        return None
+    level = float(levels[0])
+    z = NormalDist().inv_cdf(0.5 + level / 2)
+    width = timeline[hi].to_numpy(dtype=float) - timeline[lo].to_numpy(dtype=float)
+    return width / (2 * z), level
+
+
+def _mean_and_se(weights: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A stage's mean weights, and their standard errors under the intervals' sampling noise
+    (independent causal steps: each uses fresh transitions)."""
+    known = np.isfinite(sd)
+    count = known.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.sqrt(np.where(known, sd**2, 0.0).sum(axis=0)) / count
+    return weights.mean(axis=0), np.where(count > 0, se, np.nan)
+
+
+def significant_boundaries(
+    weights: np.ndarray, sd: np.ndarray, change_points: list[int], alpha: float = BOUNDARY_ALPHA
+) -> list[int]:
+    """The change points whose shift sampling noise cannot explain.
+
+    At each boundary between stages A and B, each weight's shift ``mean_B - mean_A`` is compared
+    with its standard error ``sqrt(se_A^2 + se_B^2)`` (``_mean_and_se``); the boundary stands if
+    some dimension's |z| exceeds the two-sided critical value at ``alpha``, Bonferroni-corrected
+    over the dimensions and the boundaries first proposed. The weakest failing boundary is
+    removed and the stages around it merged, until every boundary left stands. A boundary next
+    to a stage without intervals cannot be tested and stays."""
+    points = list(change_points)
+    if not points:
+        return points
+    tests = weights.shape[1] * len(points)
+    critical = NormalDist().inv_cdf(1 - alpha / (2 * tests))
+    while points:
+        bounds = [0, *points, len(weights)]
+        stats = [_mean_and_se(weights[a:b], sd[a:b]) for a, b in itertools.pairwise(bounds)]
+        z_scores = []
+        for (mean_a, se_a), (mean_b, se_b) in itertools.pairwise(stats):
+            with np.errstate(invalid="ignore", divide="ignore"):
+                z = np.abs(mean_b - mean_a) / np.sqrt(se_a**2 + se_b**2)
+            z_scores.append(np.inf if not np.isfinite(z).any() else float(np.nanmax(z)))
+        weakest = int(np.argmin(z_scores))
+        if z_scores[weakest] >= critical:
+            return points
+        del points[weakest]
+    return points
 
 
 def _first_window_start(run: Run, steps: np.ndarray) -> int:
@@ -147,7 +214,9 @@ def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float
     return ranges
 
 
-def _weight_clause(changes: dict[str, tuple[float, float]], dominant: list[str]) -> str:
+def _weight_clause(
+    changes: dict[str, tuple[float, float]], dominant: list[str], uncertainty: dict[str, float]
+) -> str:
     moved = sorted(
         (
             name
@@ -163,7 +232,10 @@ def _weight_clause(changes: dict[str, tuple[float, float]], dominant: list[str])
     for name in moved:
         before, after = changes[name]
         direction = "up" if after > before else "down"
-        parts.append(f"{name} {direction} {format_value(before)} -> {format_value(after)}")
+        text = f"{name} {direction} {format_value(before)} -> {format_value(after)}"
+        if name in uncertainty:
+            text += f" (±{uncertainty[name]:.2f})"
+        parts.append(text)
     return ", ".join(parts)
 
 
@@ -204,9 +276,10 @@ def _sentence(
     dominant: list[str],
     progress: dict[str, tuple[float, float]],
     ranges: dict[str, float],
+    uncertainty: dict[str, float],
 ) -> str:
     span = f"{format_step(start_step)}-{format_step(end_step)} steps"
-    sentence = f"{span}: {_weight_clause(changes, dominant)}"
+    sentence = f"{span}: {_weight_clause(changes, dominant, uncertainty)}"
     progress_clause = _progress_clause(progress, ranges)
     if progress_clause:
         sentence += f" while {progress_clause}"
@@ -240,6 +313,9 @@ def detect_stages(
         penalty=penalty,
         min_shift=MIN_WEIGHT_CHANGE,
     )
+    noise = weight_noise(run)
+    if noise is not None:
+        change_points = significant_boundaries(weights, noise[0], change_points)
     bounds = [0, *change_points, len(steps)]
 
     metrics = run.metrics
@@ -249,11 +325,22 @@ def detect_stages(
     # Before its first causal step the agent weighs every dimension alike, at the average weight
     # (1 for the softmax * dim_A transform).
     previous_means = np.full(len(names), float(np.mean(weights)))
+    previous_se = np.zeros(len(names))
     start_step = _first_window_start(run, steps)
 
     stages = []
     for first, stop in itertools.pairwise(bounds):
         means = weights[first:stop].mean(axis=0)
+        uncertainty: dict[str, float] = {}
+        if noise is not None:
+            _, se = _mean_and_se(weights[first:stop], noise[0][first:stop])
+            half_width = NormalDist().inv_cdf(0.5 + noise[1] / 2) * np.sqrt(se**2 + previous_se**2)
+            uncertainty = {
+                name: float(value)
+                for name, value in zip(names, half_width, strict=True)
+                if np.isfinite(value)
+            }
+            previous_se = se
         end_step = int(steps[stop - 1])
         average = float(means.mean())
         dominant = [
@@ -274,7 +361,10 @@ def detect_stages(
                 changes=changes,
                 dominant=dominant,
                 progress=progress,
-                sentence=_sentence(start_step, end_step, changes, dominant, progress, ranges),
+                sentence=_sentence(
+                    start_step, end_step, changes, dominant, progress, ranges, uncertainty
+                ),
+                change_uncertainty=uncertainty,
             )
         )
         previous_means = means

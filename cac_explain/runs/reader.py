@@ -17,8 +17,9 @@ if TYPE_CHECKING:
     import torch
 
 # Timeline fields that hold one value per named dimension; each becomes ``field[name]`` columns.
-_ACTION_FIELDS = ("weights", "action_coefficients")
-_OBSERVATION_FIELDS = ("observation_coefficients",)
+_BOUNDS = ("", "_lo", "_hi")  # a value and its bootstrap interval, where recorded
+_ACTION_FIELDS = tuple(f"{key}{b}" for key in ("weights", "action_coefficients") for b in _BOUNDS)
+_OBSERVATION_FIELDS = tuple(f"observation_coefficients{b}" for b in _BOUNDS)
 
 
 def _flatten(record: Mapping[str, Any], dimensions: Mapping[str, Sequence[str]]) -> dict[str, Any]:
@@ -155,20 +156,48 @@ class Run:
 
     def timeline_long(self) -> pd.DataFrame:
         """The timeline with one row per (step, dimension): step, dimension, kind, weight,
-        coefficient. Actions have both; observations only a coefficient (weight is NaN)."""
+        coefficient, and where the run recorded them the bootstrap interval of each
+        (``weight_lo``, ``weight_hi``, ``coefficient_lo``, ``coefficient_hi``). Actions have
+        both; observations only a coefficient (weight is NaN)."""
+
+        def entry(record: Mapping[str, Any], key: str, i: int) -> float | None:
+            values = record.get(key)
+            return values[i] if values else None
+
         rows = []
         for record in self._tails["timeline"].records:
             step = record["step"]
-            action_coefficients = record.get("action_coefficients")
             for i, name in enumerate(self.action_names):
-                coefficient = action_coefficients[i] if action_coefficients else None
-                rows.append((step, name, "action", record["weights"][i], coefficient))
-            for i, coefficient in enumerate(record.get("observation_coefficients") or []):
-                rows.append((step, self.observation_names[i], "observation", None, coefficient))
-        frame = pd.DataFrame(rows, columns=["step", "dimension", "kind", "weight", "coefficient"])
-        return frame.astype(
-            {"step": "int64", "weight": "float64", "coefficient": "float64", "kind": "category"}
-        )
+                rows.append(
+                    (
+                        step,
+                        name,
+                        "action",
+                        record["weights"][i],
+                        *(entry(record, f"weights{b}", i) for b in _BOUNDS[1:]),
+                        *(entry(record, f"action_coefficients{b}", i) for b in _BOUNDS),
+                    )
+                )
+            for i in range(len(record.get("observation_coefficients") or [])):
+                rows.append(
+                    (
+                        step,
+                        self.observation_names[i],
+                        "observation",
+                        None,
+                        None,
+                        None,
+                        *(entry(record, f"observation_coefficients{b}", i) for b in _BOUNDS),
+                    )
+                )
+        columns = ["step", "dimension", "kind", "weight", "weight_lo", "weight_hi",
+                   "coefficient", "coefficient_lo", "coefficient_hi"]  # fmt: skip
+        frame = pd.DataFrame(rows, columns=columns)
+        floats = {name: "float64" for name in columns[3:]}
+        frame = frame.astype({"step": "int64", "kind": "category", **floats})
+        # A run that recorded no intervals reads as it always did.
+        bounds = [name for name in columns if name.endswith(("_lo", "_hi"))]
+        return frame.drop(columns=[name for name in bounds if frame[name].isna().all()])
 
     def nearest_checkpoint(self, step: int) -> tuple[int, Path] | None:
         """The policy checkpoint closest to ``step`` (the earlier one on a tie); None if none."""

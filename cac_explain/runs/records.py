@@ -94,6 +94,14 @@ def validate_record(
         _check_dimension_list(record, "weights", action_names, required=True)
         _check_dimension_list(record, "action_coefficients", action_names, required=False)
         _check_dimension_list(record, "observation_coefficients", observation_names, required=False)
+        for bound in ("lo", "hi"):
+            _check_dimension_list(record, f"weights_{bound}", action_names, required=False)
+            _check_dimension_list(
+                record, f"action_coefficients_{bound}", action_names, required=False
+            )
+            _check_dimension_list(
+                record, f"observation_coefficients_{bound}", observation_names, required=False
+            )
     elif stream == "train":
         for key in TRAIN_ACTION_FIELDS:
             _check_dimension_list(record, key, action_names, required=False)

@@ -41,6 +41,13 @@ class Timeline(BaseModel):
     steps: list[int]
     action_names: list[str]
     weights: dict[str, list[float]] = Field(description="action name -> weight per interval")
+    weights_lo: dict[str, list[float | None]] | None = Field(
+        None, description="lower end of each weight's bootstrap interval (null: none recorded)"
+    )
+    weights_hi: dict[str, list[float | None]] | None = Field(
+        None, description="upper end of each weight's bootstrap interval"
+    )
+    ci_level: float | None = Field(None, description="the intervals' level, e.g. 0.9")
     applied: list[bool | None] = Field(description="whether the agent used the interval's weights")
     fallback_reasons: list[str | None] = Field(description="why an interval fell back to uniform")
 
@@ -98,12 +105,25 @@ class StageList(BaseModel):
 class DimensionWeight(BaseModel):
     name: str
     weight: float
+    weight_lo: float | None = Field(None, description="bootstrap interval of the weight")
+    weight_hi: float | None = None
     coefficient: float | None = Field(description="the reward row of the adjacency, this action")
 
 
 class ObservationCoefficient(BaseModel):
     name: str
     coefficient: float
+
+
+class ObservationEffect(BaseModel):
+    """A standardized effect on the reward: reward sds per sd of the column (or level/change)."""
+
+    name: str
+    kind: str = Field(description="single, level, change (a quantity and its previous frame) "
+                      "or group (columns the data shows to be collinear)")  # fmt: skip
+    value: float
+    lo: float | None = Field(description="bootstrap interval (null: none recorded)")
+    hi: float | None
 
 
 class EvalPoint(BaseModel):
@@ -119,8 +139,15 @@ class IntervalView(BaseModel):
     index: int = Field(description="position of the interval on the timeline, from 0")
     weights: list[DimensionWeight]
     top_observations: list[ObservationCoefficient] = Field(
-        description="the observation -> reward coefficients largest in magnitude, largest first"
+        description="the raw observation -> reward coefficients largest in magnitude, largest first"
     )
+    top_effects: list[ObservationEffect] | None = Field(
+        None,
+        description="the standardized, de-collinearised effects largest in magnitude (null: the "
+        "run recorded none; then the raw coefficients are all there is)",
+    )
+    ci_level: float | None = None
+    n_resamples: int | None = None
     n_samples: int | None
     method: str | None
     fallback_reason: str | None

@@ -62,6 +62,8 @@ _TIMELINE_FIELD_CHECKS: dict[str, Callable[[Any], bool]] = {
     "fallback_reason": lambda value: isinstance(value, str),
     "method": lambda value: isinstance(value, str),
     "n_samples": lambda value: type(value) is int,
+    "n_resamples": lambda value: type(value) is int,
+    "ci_level": lambda value: _is_number(value) and 0 < value < 1,
 }
 
 
@@ -96,6 +98,8 @@ class Snapshot:
     timeline_records: tuple[dict[str, Any], ...]
     steps: np.ndarray
     weights: np.ndarray
+    weights_lo: np.ndarray  # NaN where no bootstrap interval was recorded
+    weights_hi: np.ndarray
     action_coefficients: np.ndarray
     observation_coefficients: np.ndarray
     eval_records: tuple[dict[str, Any], ...]
@@ -117,6 +121,8 @@ class Snapshot:
             timeline_records=timeline,
             steps=np.array([record["step"] for record in timeline], dtype=np.int64),
             weights=_matrix(timeline, "weights", len(run.action_names)),
+            weights_lo=_matrix(timeline, "weights_lo", len(run.action_names)),
+            weights_hi=_matrix(timeline, "weights_hi", len(run.action_names)),
             action_coefficients=_matrix(timeline, "action_coefficients", len(run.action_names)),
             observation_coefficients=_matrix(
                 timeline, "observation_coefficients", len(run.observation_names)

@@ -57,6 +57,12 @@ class TrainConfig:
         "varying columns, reward included; raw: the ACE code's lingam on raw columns",
         CAUSAL_PRIORS,
     )
+    causal_bootstrap: int = _field(
+        40,
+        "B: resamples of D_c refitted at each causal step for the intervals of its weights and "
+        "coefficients (0: none); 40 keep the step under 1%% of training at I = 5000",
+    )
+    causal_ci_level: float = _field(0.9, "level of those percentile intervals")
     record_causal_weights: bool = _field(
         True,
         "SAC and TD3 runs record the weights causal discovery finds on their data too (not "
@@ -93,8 +99,12 @@ class TrainConfig:
                      "metaworld_episode_steps"):  # fmt: skip
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.eval_episodes < 0 or self.learning_starts < 0:
-            raise ValueError("eval_episodes and learning_starts must not be negative")
+        if self.eval_episodes < 0 or self.learning_starts < 0 or self.causal_bootstrap < 0:
+            raise ValueError(
+                "eval_episodes, learning_starts and causal_bootstrap must not be negative"
+            )
+        if not 0 < self.causal_ci_level < 1:
+            raise ValueError(f"causal_ci_level must lie in (0, 1), got {self.causal_ci_level}")
         from cac_explain.causal import METHODS
 
         if self.causal_method not in METHODS:
@@ -113,9 +123,10 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
         """From `to_dict()` (run.json). Fields a run written before they existed lacks take the
-        values it trained with: Meta-World's 500-step episodes, the pre-ACE agent fields."""
+        values it trained with: Meta-World's 500-step episodes, no bootstrap, the pre-ACE agent
+        fields."""
         known = {f.name for f in dataclasses.fields(cls)}
-        values = {"metaworld_episode_steps": 500, **values}
+        values = {"metaworld_episode_steps": 500, "causal_bootstrap": 0, **values}
         algo = values.get("algo", "cac")
         agent_class = TD3Config if algo == "td3" else SACConfig
         values["agent"] = agent_class.from_dict(values.get("agent") or {})

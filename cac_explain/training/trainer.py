@@ -8,8 +8,9 @@ Steps are counted in environment steps. With `s` steps done:
 * every `eval_every` steps, `eval_episodes` deterministic episodes;
 * every `checkpoint_every` steps (and at the end), a policy checkpoint and a resume state.
 
-The causal step runs inline: it takes ~0.2 s (5 ms with the reward as a sink) every 5000 steps,
-under 0.5% of the wall time of the updates in between, and inline keeps runs reproducible.
+The causal step runs inline (inline keeps runs reproducible): with the reward as a sink one fit
+takes ~10 ms and the default 40 bootstrap refits ~0.5 s, every 5000 steps; docs/training.md has
+the measured share of training.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal import ColumnLayout, causal_weights
+from cac_explain.causal.uncertainty import bootstrap_causal_weights, grouped_effects
 from cac_explain.envs import SUCCESS_KEY, make, run_episode_steps
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
@@ -228,19 +230,42 @@ class Trainer:
         applies = config.algo == "cac"
         if not (applies or config.record_causal_weights):
             return
+        started = time.perf_counter()
         observations, actions, rewards = self.replay.newest(config.causal_samples)
         data = self.layout.stack(observations, actions, rewards)
-        result = causal_weights(
-            data,
-            self.layout,
-            method="ace" if config.causal_prior == "raw" else config.causal_method,
-            reward_as_sink=config.causal_prior == "sink",
-        )
-        self.causal_seconds += result.seconds
+        method = "ace" if config.causal_prior == "raw" else config.causal_method
+        sink = config.causal_prior == "sink"
+        result = causal_weights(data, self.layout, method=method, reward_as_sink=sink)
+        record: dict[str, Any] = {"step": self.step, "applied": applies, **result.to_record()}
+        resampled = None
+        if config.causal_bootstrap and not result.is_fallback:
+            bootstrap = bootstrap_causal_weights(
+                data,
+                self.layout,
+                config.causal_bootstrap,
+                method=method,
+                reward_as_sink=sink,
+                level=config.causal_ci_level,
+                random_state=[config.seed, self.step],  # reproducible across resumes
+            )
+            record.update(bootstrap.to_record())
+            resampled = bootstrap.observation_coefficients
+        record["effects"] = [
+            effect.to_record()
+            for effect in grouped_effects(
+                observations,
+                rewards,
+                self.task.observation_names,
+                result.observation_coefficients,
+                resampled,
+                config.causal_ci_level,
+            )
+        ]
+        self.causal_seconds += time.perf_counter() - started
         if applies:
             self.agent.set_causal_weights(result.weights)
             self.current_weights = result.weights
-        self.writer.append_timeline({"step": self.step, "applied": applies, **result.to_record()})
+        self.writer.append_timeline(record)
 
     def _log_train(
         self,

@@ -31,9 +31,11 @@ def write_staged_run(
     seed: int = 0,
     action_names: Sequence[str] = HAMMER_ACTIONS,
     with_eval: bool = True,
+    interval_sd: float | None = None,
 ) -> Path:
     """A run whose weights are piecewise constant plus noise; eval every other interval, with a
-    success rate and a grasp signal that climb through the stages."""
+    success rate and a grasp signal that climb through the stages. `interval_sd`: each interval
+    records a 90% bootstrap interval of that standard deviation around its weights."""
     rng = np.random.default_rng(seed)
     rows = np.vstack(
         [np.tile(w, (n, 1)) for w, n in zip(stage_weights, stage_lengths, strict=True)]
@@ -52,14 +54,21 @@ def write_staged_run(
         total = len(rows)
         for i, weights in enumerate(rows):
             step = (i + 1) * INTERVAL
-            writer.append_timeline(
-                {
-                    "step": step,
-                    "weights": weights.tolist(),
-                    "action_coefficients": (np.log(np.clip(weights, 1e-3, None))).tolist(),
-                    "observation_coefficients": [0.1 * i, -0.2],
-                }
-            )
+            record = {
+                "step": step,
+                "weights": weights.tolist(),
+                "action_coefficients": (np.log(np.clip(weights, 1e-3, None))).tolist(),
+                "observation_coefficients": [0.1 * i, -0.2],
+            }
+            if interval_sd is not None:
+                half = 1.6448536269514722 * interval_sd  # z of a 90% interval
+                record.update(
+                    ci_level=0.9,
+                    n_resamples=40,
+                    weights_lo=(weights - half).tolist(),
+                    weights_hi=(weights + half).tolist(),
+                )
+            writer.append_timeline(record)
             if with_eval and i % 2 == 1:
                 progress = i / (total - 1)
                 writer.append_eval(

@@ -9,7 +9,8 @@ from planted_timelines import HAMMER_ACTIONS, INTERVAL, write_staged_run
 
 from cac_explain import open_run
 from cac_explain.explain import Stage, describe_stages, detect_stages, find_change_points
-from cac_explain.explain.changepoints import EXACT_ROWS
+from cac_explain.explain.changepoints import EXACT_ROWS, noise_scale
+from cac_explain.explain.stages import significant_boundaries
 from cac_explain.runs import RunWriter
 
 
@@ -135,6 +136,7 @@ def test_to_dict_is_plain_json(tmp_path):
     assert decoded["changes"]["gripper effort"] == list(stage.changes["gripper effort"])
     assert set(decoded) == {
         "start_step", "end_step", "mean_weights", "changes", "dominant", "progress", "sentence",
+        "change_uncertainty",
     }  # fmt: skip
     with pytest.raises(AttributeError):
         stage.start_step = 1
@@ -156,3 +158,52 @@ def test_uniform_weights_are_one_steady_stage(tmp_path):
     (stage,) = detect_stages(path)
     assert stage.dominant == []
     assert stage.sentence == "0-60k steps: weights steady"
+
+
+SMALL_JUMP = np.array([[1.0, 1.0, 1.0, 1.0], [1.08, 0.98, 0.96, 0.98]])
+
+
+def test_a_boundary_sampling_noise_explains_is_no_stage(tmp_path):
+    """A 0.08 move over 12 quiet intervals is a stage to the first-difference noise estimate; the
+    causal steps' own intervals (sd 0.3 each) say chance allows it, so it is merged away."""
+    kwargs = {"stage_lengths": (12, 12), "noise": 0.004, "with_eval": False}
+    plain = write_staged_run(tmp_path / "plain", SMALL_JUMP, **kwargs)
+    assert len(detect_stages(plain)) == 2
+    noisy = write_staged_run(tmp_path / "noisy", SMALL_JUMP, interval_sd=0.3, **kwargs)
+    assert len(detect_stages(noisy)) == 1
+    precise = write_staged_run(tmp_path / "precise", SMALL_JUMP, interval_sd=0.01, **kwargs)
+    stages = detect_stages(precise)
+    assert len(stages) == 2
+    # The sentence gives the change with its uncertainty: 1.645 sqrt(0.01^2/12 * 2) = 0.0067.
+    assert "end-effector dx up 1.0 -> 1.08 (±0.01)" in stages[1].sentence
+    assert stages[1].change_uncertainty["end-effector dx"] == pytest.approx(
+        1.6448536 * np.sqrt(2 * 0.01**2 / 12), rel=1e-6
+    )
+
+
+def test_significant_boundaries_merges_the_weakest_first():
+    rng = np.random.default_rng(0)
+    weights = np.vstack([np.full((10, 2), 1.0), np.full((10, 2), 1.02), np.full((10, 2), 1.5)])
+    weights += rng.normal(0, 0.001, weights.shape)
+    sd = np.full(weights.shape, 0.05)
+    assert significant_boundaries(weights, sd, [10, 20]) == [20]
+    assert significant_boundaries(weights, np.full(weights.shape, 0.001), [10, 20]) == [10, 20]
+    # Intervals without a recorded interval cannot be tested: their boundary stays.
+    assert significant_boundaries(weights, np.full(weights.shape, np.nan), [10, 20]) == [10, 20]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_exact_segmentation_equals_ruptures_dynamic_programming(seed):
+    """ruptures' Dynp (least squares, every row a candidate) finds the same change points as
+    our exact search for the number of segments ours chooses."""
+    ruptures = pytest.importorskip("ruptures")
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(6, 30, size=rng.integers(2, 5))
+    levels = rng.normal(1.0, 0.3, size=(len(lengths), 3))
+    values = np.vstack([np.tile(level, (n, 1)) for level, n in zip(levels, lengths, strict=True)])
+    values += rng.normal(0, 0.05, values.shape)
+    ours = find_change_points(values, min_size=3, exact=True)
+    assert ours, "the planted series should have change points"
+    scaled = (values - values.mean(axis=0)) / noise_scale(values)
+    theirs = ruptures.Dynp(model="l2", min_size=3, jump=1).fit(scaled).predict(n_bkps=len(ours))
+    assert ours == theirs[:-1]

@@ -15,6 +15,7 @@ from cac_explain.server.models import (
     EvalPoint,
     IntervalView,
     ObservationCoefficient,
+    ObservationEffect,
     StageList,
     Timeline,
 )
@@ -29,12 +30,22 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+def _columns(matrix: np.ndarray, names: list[str]) -> dict[str, list[float | None]] | None:
+    if not np.isfinite(matrix).any():
+        return None
+    return {name: [_finite_or_none(v) for v in matrix[:, i]] for i, name in enumerate(names)}
+
+
 def timeline(entry: RunEntry, snapshot: Snapshot) -> Timeline:
     names = entry.run.action_names
+    levels = {record.get("ci_level") for record in snapshot.timeline_records} - {None}
     return Timeline(
         steps=snapshot.steps.tolist(),
         action_names=names,
         weights={name: snapshot.weights[:, i].tolist() for i, name in enumerate(names)},
+        weights_lo=_columns(snapshot.weights_lo, names),
+        weights_hi=_columns(snapshot.weights_hi, names),
+        ci_level=levels.pop() if len(levels) == 1 else None,
         applied=[record.get("applied") for record in snapshot.timeline_records],
         fallback_reasons=[record.get("fallback_reason") for record in snapshot.timeline_records],
     )
@@ -82,6 +93,8 @@ def interval_view(entry: RunEntry, snapshot: Snapshot, index: int, top: int) -> 
             DimensionWeight(
                 name=name,
                 weight=float(snapshot.weights[index, i]),
+                weight_lo=_finite_or_none(snapshot.weights_lo[index, i]),
+                weight_hi=_finite_or_none(snapshot.weights_hi[index, i]),
                 coefficient=_finite_or_none(snapshot.action_coefficients[index, i]),
             )
             for i, name in enumerate(run.action_names)
@@ -91,6 +104,9 @@ def interval_view(entry: RunEntry, snapshot: Snapshot, index: int, top: int) -> 
             for i in order
             if math.isfinite(coefficients[i])
         ],
+        top_effects=_top_effects(record, top),
+        ci_level=record.get("ci_level"),
+        n_resamples=record.get("n_resamples"),
         n_samples=record.get("n_samples"),
         method=record.get("method"),
         fallback_reason=record.get("fallback_reason"),
@@ -104,6 +120,20 @@ def interval_view(entry: RunEntry, snapshot: Snapshot, index: int, top: int) -> 
         checkpoint_step=snapshot.nearest_checkpoint(step),
         stage=snapshot.stage_at(step),
     )
+
+
+def _top_effects(record: dict, top: int) -> list[ObservationEffect] | None:
+    effects = record.get("effects")
+    if not isinstance(effects, list):
+        return None
+    valid = []
+    for effect in effects:
+        try:
+            valid.append(ObservationEffect.model_validate(effect))
+        except ValueError:
+            continue  # a foreign or damaged entry: leave it out rather than fail the view
+    valid = [effect for effect in valid if math.isfinite(effect.value)]
+    return sorted(valid, key=lambda effect: -abs(effect.value))[:top]
 
 
 @router.get(
