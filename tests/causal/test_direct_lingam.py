@@ -148,7 +148,7 @@ def test_constant_columns_judged_on_range_not_std():
 def lingam_bootstrap(X, n_sampling, seed):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        np.random.seed(seed)  # lingam draws its resamples from NumPy's global state
+        np.random.seed(seed)  # noqa: NPY002 (lingam resamples from the global state)
         return lingam.DirectLiNGAM().bootstrap(X, n_sampling)
 
 
@@ -171,7 +171,7 @@ def assert_same_bootstrap(ours, reference):
 @pytest.mark.parametrize(("p", "n", "seed", "noise"), [SEM_CASES[0], SEM_CASES[2], SEM_CASES[4]])
 def test_bootstrap_matches_lingam_on_random_sems(p, n, seed, noise):
     X = random_linear_sem(p, n, seed, noise).data
-    np.random.seed(seed)
+    np.random.seed(seed)  # noqa: NPY002 (the same global state as lingam_bootstrap)
     ours = DirectLiNGAM().bootstrap(X, 8)
     assert_same_bootstrap(ours, lingam_bootstrap(X, 8, seed))
     # An explicit generator gives the same resamples as the global state seeded alike.
@@ -183,7 +183,7 @@ def test_bootstrap_matches_lingam_on_hammer_data(hammer_data):
     """Eight varying hammer columns (lingam's path enumeration of total effects is exponential
     in the number of variables), with the actions and the reward among them."""
     X = hammer_data[:, [0, 1, 2, 5, -5, -4, -3, -1]]
-    np.random.seed(3)
+    np.random.seed(3)  # noqa: NPY002 (the same global state as lingam_bootstrap)
     ours = DirectLiNGAM().bootstrap(X, 4)
     assert_same_bootstrap(ours, lingam_bootstrap(X, 4, 3))
 
