@@ -240,7 +240,7 @@ export function explorationLayout(stages, cursorStep) {
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "#fff",
     hovermode: "x unified",
-    legend: { orientation: "h", x: 0, y: -0.3, font: { size: 11 } },
+    legend: { orientation: "h", x: 0, y: -0.18, font: { size: 11 }, entrywidth: 170 },
     xaxis: { domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
     yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false },
     yaxis2: {

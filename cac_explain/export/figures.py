@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
+import numpy as np
 import pandas as pd
 
 from cac_explain.explain.stages import (
@@ -181,6 +182,18 @@ def timeline_figure(
         markers = "o" if len(timeline) <= MAX_INTERVAL_MARKERS else None
         for name in names:
             style = styles[name]
+            low, high = f"weights_lo[{name}]", f"weights_hi[{name}]"
+            if low in timeline and high in timeline and timeline[low].notna().any():
+                # The causal step's bootstrap interval (docs/export.md), where recorded.
+                weights_axes.fill_between(
+                    timeline["step"],
+                    timeline[low],
+                    timeline[high],
+                    color=style.color,
+                    alpha=0.18,
+                    linewidth=0,
+                    zorder=2,
+                )
             weights_axes.plot(
                 timeline["step"],
                 timeline[f"weights[{name}]"],
@@ -192,7 +205,8 @@ def timeline_figure(
                 zorder=3,
             )
         weights_axes.set_ylabel("causal weight")
-        top = float(timeline[[f"weights[{n}]" for n in names]].to_numpy().max(initial=1.0))
+        shown = [f"weights{b}[{n}]" for n in names for b in ("", "_hi")]
+        top = float(np.nanmax(timeline[[c for c in shown if c in timeline]].to_numpy(), initial=1.0))
         weights_axes.set_ylim(0, top * HEADROOM)
         columns = min(len(names), 2 if size == "single" else 4)
         weights_axes.legend(

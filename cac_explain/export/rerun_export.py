@@ -3,6 +3,8 @@
 Everything from the run store lies on one ``train_step`` sequence timeline (environment steps):
 
 - ``weights/<action>``: the causal weight of each action dimension, coloured as in the figures;
+  where the run recorded bootstrap intervals, ``weights_lo/<action>`` and ``weights_hi/<action>``
+  (and the same for the coefficients) are their ends, drawn fainter;
 - ``action_coefficients/<action>``, ``observation_coefficients/<observation>``: the raw reward
   row of the adjacency;
 - ``eval/success_rate``, ``eval/mean_return``, ``eval/reward_components/<name>``;
@@ -70,6 +72,12 @@ def send_series(
     )
 
 
+def _faded(color: str) -> str:
+    """The colour halfway to white: an interval's ends beside its line."""
+    red, green, blue = hex_to_rgb(color)
+    return "#" + "".join(f"{(c + 255) // 2:02x}" for c in (red, green, blue))
+
+
 def _numeric_columns(frame: pd.DataFrame, skip: Sequence[str] = ()) -> list[str]:
     return [
         c
@@ -99,19 +107,23 @@ def log_run(recording: rr.RecordingStream, run: Run) -> None:
     timeline = run.timeline
     steps = timeline["step"].to_numpy()
     styles = dimension_styles(run.action_names)
-    for field, names in (
+    for base, names in (
         ("weights", run.action_names),
         ("action_coefficients", run.action_names),
         ("observation_coefficients", run.observation_names),
     ):
-        for i, name in enumerate(names):
-            column = f"{field}[{name}]"
-            if column not in timeline:
-                continue
-            color = styles[name].color if name in styles else COMPONENT_COLORS[i % 7]
-            values = timeline[column].to_numpy(dtype=float)
-            send_series(recording, entity(field, name), TRAIN_TIMELINE, steps, values,
-                        name=name, color=color)  # fmt: skip
+        for field in (base, f"{base}_lo", f"{base}_hi"):
+            for i, name in enumerate(names):
+                column = f"{field}[{name}]"
+                if column not in timeline:
+                    continue
+                color = styles[name].color if name in styles else COMPONENT_COLORS[i % 7]
+                if field != base:
+                    color = _faded(color)
+                values = timeline[column].to_numpy(dtype=float)
+                label = name if field == base else f"{name} ({field.rsplit('_', 1)[1]})"
+                send_series(recording, entity(field, name), TRAIN_TIMELINE, steps, values,
+                            name=label, color=color)  # fmt: skip
 
     for stream, frame in (("eval", run.metrics), ("train", run.train_scalars)):
         for i, column in enumerate(_numeric_columns(frame)):

@@ -16,7 +16,9 @@ STAGE_LENGTHS = (6, 10, 8)
 N_INTERVALS = sum(STAGE_LENGTHS)
 
 
-def write_sample_run(path: Path, *, seed: int = 0) -> Path:
+def write_sample_run(path: Path, *, seed: int = 0, with_intervals: bool = False) -> Path:
+    """`with_intervals`: each causal step also records 90% bootstrap intervals (half-width 0.05
+    for the weights, 0.1 for the coefficients), as the trainer does."""
     rng = np.random.default_rng(seed)
     rows = np.vstack(
         [np.tile(w, (n, 1)) for w, n in zip(STAGE_WEIGHTS, STAGE_LENGTHS, strict=True)]
@@ -35,16 +37,27 @@ def write_sample_run(path: Path, *, seed: int = 0) -> Path:
     with writer:
         for i, weights in enumerate(rows):
             step = (i + 1) * INTERVAL
-            writer.append_timeline(
-                {
-                    "step": step,
-                    "weights": weights,
-                    "action_coefficients": np.log(weights),
-                    "observation_coefficients": [0.01 * i, -0.2, 0.0],
-                    "method": "directlingam",
-                    "causal_order": [3, 0, 1, 2],
-                }
-            )
+            record = {
+                "step": step,
+                "weights": weights,
+                "action_coefficients": np.log(weights),
+                "observation_coefficients": [0.01 * i, -0.2, 0.0],
+                "method": "directlingam",
+                "causal_order": [3, 0, 1, 2],
+            }
+            if with_intervals:
+                observations = np.array(record["observation_coefficients"])
+                record.update(
+                    ci_level=0.9,
+                    n_resamples=40,
+                    weights_lo=weights - 0.05,
+                    weights_hi=weights + 0.05,
+                    action_coefficients_lo=np.log(weights) - 0.1,
+                    action_coefficients_hi=np.log(weights) + 0.1,
+                    observation_coefficients_lo=observations - 0.1,
+                    observation_coefficients_hi=observations + 0.1,
+                )
+            writer.append_timeline(record)
             writer.append_train(
                 {"step": step, "losses": {"critic": 1.0 / (i + 1)}, "alpha": 0.1, "entropy": -2.0}
             )

@@ -52,6 +52,25 @@ def test_metrics_are_column_oriented_evaluations(server, trained_run):
     )
 
 
+def test_timeline_and_intervals_carry_the_bootstrap_intervals(server, trained_run):
+    timeline = server.get(f"/api/runs/{RUN_ID}/timeline").json()
+    assert timeline["ci_level"] == 0.9
+    frame = open_run(trained_run).timeline
+    for name in timeline["action_names"]:
+        lo, hi = timeline["weights_lo"][name], timeline["weights_hi"][name]
+        assert lo == pytest.approx(frame[f"weights_lo[{name}]"].tolist())
+        assert all(a <= b for a, b in zip(lo, hi, strict=True))
+    view = server.get(f"/api/runs/{RUN_ID}/intervals/400?top=5").json()
+    assert view["n_resamples"] == 40 and view["ci_level"] == 0.9
+    assert all(w["weight_lo"] <= w["weight_hi"] for w in view["weights"])
+    effects = view["top_effects"]
+    assert 0 < len(effects) <= 5
+    assert [abs(e["value"]) for e in effects] == sorted((abs(e["value"]) for e in effects),
+                                                        reverse=True)  # fmt: skip
+    assert all(e["lo"] <= e["hi"] for e in effects)
+    assert {e["kind"] for e in effects} <= {"single", "level", "change", "group"}
+
+
 def test_exploration_is_the_train_records_per_dimension(server, trained_run):
     exploration = server.get(f"/api/runs/{RUN_ID}/exploration").json()
     frame = open_run(trained_run).train_scalars

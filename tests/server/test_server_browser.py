@@ -81,6 +81,12 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     )
     assert entropy_names == [f"{name} entropy" for name in names]
     assert "scale each dimension" in page.locator("#exploration-note").inner_text()
+    # Each weight's bootstrap interval is a band behind its line (two traces per dimension).
+    bands = page.evaluate(
+        "() => document.getElementById('timeline-plot').data"
+        ".filter(t => t.legendgroup === 'bands').length"
+    )
+    assert bands == 2 * len(names)
     _position_is(page, 400)
     last_weights = _weights(page)
     # Not rendered yet: a background job renders it while the page stays usable.
@@ -95,6 +101,10 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     page.keyboard.press("Home")
     _position_is(page, 100)
     assert _weights(page) != last_weights
+    # Error bars on the interval's weights; standardized effects with theirs beside them.
+    assert page.evaluate("() => document.getElementById('weights-plot').data[0].error_y.visible")
+    effects = page.evaluate("() => document.getElementById('observations-plot').data[0]")
+    assert effects["error_x"]["visible"] and effects["y"]
     cursor = page.evaluate("() => document.getElementById('timeline-plot').layout.shapes.at(-1)")
     assert cursor["x0"] == 100
     cursor = page.evaluate("() => document.getElementById('exploration-plot').layout.shapes.at(-1)")
