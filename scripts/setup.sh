@@ -35,6 +35,6 @@ stamp="$VENV/.cac-explain-installed"
 want=$(sha256sum pyproject.toml | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "setup: installing cac-explain and its dependencies"
-    "${PIP[@]}" install --quiet -e ".[dev]"
+    "${PIP[@]}" install --quiet -e ".[dev,all]"
     echo "$want" > "$stamp"
 fi

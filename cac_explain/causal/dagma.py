@@ -100,6 +100,9 @@ class Dagma:
         self.standardize = standardize
 
     def fit(self, X: np.ndarray) -> Dagma:
+        from cac_explain.extras import require
+
+        require("dagma", "the dagma causal method")
         from dagma.linear import DagmaLinear
 
         X = _validated(X)

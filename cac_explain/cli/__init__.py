@@ -41,8 +41,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
+    from cac_explain.extras import MissingExtraError
+
     try:
         return int(args.handler(args) or 0)
+    except MissingExtraError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     except BrokenPipeError:
         # The reader went away (`cac-explain tasks | head`): stop quietly, as Python's docs
         # advise, pointing stdout at devnull so the interpreter's final flush cannot fail too.

@@ -10,8 +10,9 @@ from pathlib import Path
 
 from cac_explain.cli._help import DefaultsHelpFormatter
 
-# The shipped demo runs live in the repository's checkpoints/ folder (see README).
-DEFAULT_RUNS = Path(__file__).resolve().parents[2] / "checkpoints"
+# With no argument: the shipped demo runs, in checkpoints/ of the clone it runs in (the README's
+# `make serve` runs from there); an installed tool elsewhere is told what to pass.
+DEFAULT_RUNS = Path("checkpoints")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -27,7 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="*",
         type=Path,
         metavar="RUN_OR_FOLDER",
-        help=f"run directories or folders holding runs (default: {DEFAULT_RUNS})",
+        help=f"run directories, or folders to watch for runs (an empty one is fine: runs that "
+        f"start training there appear live); default: ./{DEFAULT_RUNS}, the shipped runs of a "
+        "clone",
     )
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
     parser.add_argument("--port", type=int, default=8000, help="port (0: any free one)")
@@ -69,14 +72,14 @@ def run(args: argparse.Namespace) -> int:
     if not args.runs:
         if not DEFAULT_RUNS.is_dir() or not find_runs(DEFAULT_RUNS):
             return _error(
-                f"no shipped runs in {DEFAULT_RUNS}; pass a run directory or a folder of runs: "
-                "cac-explain serve RUN_OR_FOLDER"
+                f"no runs given and no shipped runs in ./{DEFAULT_RUNS}; pass a run directory "
+                "or a folder to watch: cac-explain serve RUN_OR_FOLDER"
             )
     for source in args.runs:
         if not source.is_dir():
             return _error(f"{source} is not a directory")
         if not find_runs(source):
-            return _error(f"no runs (directories with a run.json) in {source}")
+            print(f"watching {source}: no runs yet; they appear as they start", file=sys.stderr)
     sources = args.runs or [DEFAULT_RUNS]
 
     try:

@@ -74,6 +74,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from cac_explain.extras import require
+
+    require("sweep", "cac-explain sweep")  # before Ray is imported: one line, exit 2
     from cac_explain.envs import UnknownTaskError
     from cac_explain.runs import RunStoreError
     from cac_explain.sweep import expand_grid, parse_set, study_variants

@@ -143,6 +143,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cac_explain.envs import UnknownTaskError
+    from cac_explain.extras import MissingExtraError
     from cac_explain.runs import RunStoreError
     from cac_explain.training import Trainer, preset_config
 
@@ -162,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signum, lambda *_: trainer.request_stop())
         with _progress_bar(trainer, enabled=not args.no_progress):
             result = trainer.run()
-    except (UnknownTaskError, RunStoreError, ValueError) as error:
+    except (UnknownTaskError, RunStoreError, ValueError, MissingExtraError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

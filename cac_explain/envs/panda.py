@@ -164,6 +164,9 @@ class PandaTask(Task):
     def __init__(self, env_id: str, *, seed: int | None, render: bool) -> None:
         import gymnasium as gym
 
+        from cac_explain.extras import require
+
+        require("panda", "the panda-gym tasks")
         with _stdout_to_stderr():
             import panda_gym  # noqa: F401  (registers the Panda*-v3 ids)
             import pybullet

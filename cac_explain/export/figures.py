@@ -206,7 +206,9 @@ def timeline_figure(
             )
         weights_axes.set_ylabel("causal weight")
         shown = [f"weights{b}[{n}]" for n in names for b in ("", "_hi")]
-        top = float(np.nanmax(timeline[[c for c in shown if c in timeline]].to_numpy(), initial=1.0))
+        top = float(
+            np.nanmax(timeline[[c for c in shown if c in timeline]].to_numpy(), initial=1.0)
+        )
         weights_axes.set_ylim(0, top * HEADROOM)
         columns = min(len(names), 2 if size == "single" else 4)
         weights_axes.legend(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import importlib.resources
 import secrets
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
@@ -28,8 +29,14 @@ from cac_explain.server.routers import (
 from cac_explain.server.scenes import SceneService
 from cac_explain.server.state import RunRegistry
 
-# web/ sits beside the package in the repository (the project runs from an editable install).
-WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+
+def web_dir() -> Path:
+    """The page's files: package data of `cac_explain` (in a clone, the symlink cac_explain/web
+    to the repository's web/; in a wheel, the files themselves)."""
+    path = Path(str(importlib.resources.files("cac_explain") / "web"))
+    if not (path / "index.html").is_file():
+        raise RuntimeError(f"the dashboard's page is missing from this install ({path})")
+    return path
 
 
 def plotly_js_path() -> Path:
@@ -80,14 +87,15 @@ def create_app(
     app.include_router(events.router)
 
     plotly_js = plotly_js_path()
+    web = web_dir()
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
-        return FileResponse(WEB_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+        return FileResponse(web / "index.html", headers={"Cache-Control": "no-cache"})
 
     @app.get("/vendor/plotly.min.js", include_in_schema=False)
     def plotly_bundle() -> FileResponse:
         return FileResponse(plotly_js, media_type="text/javascript")
 
-    app.mount("/static", StaticFiles(directory=WEB_DIR), name="static")
+    app.mount("/static", StaticFiles(directory=web.resolve()), name="static")
     return app

@@ -109,6 +109,10 @@ class TrainConfig:
 
         if self.causal_method not in METHODS:
             raise ValueError(f"causal_method must be one of {METHODS}, got {self.causal_method!r}")
+        if self.causal_method == "dagma":
+            from cac_explain.extras import require
+
+            require("dagma", "the dagma causal method")  # now, not at the first causal step
         object.__setattr__(self, "agent", _agent_config(self.algo, self.agent))
 
     def agent_config(self) -> AgentConfig:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import time
 
 import pytest
 
@@ -16,15 +17,31 @@ def test_no_argument_without_shipped_runs_asks_for_a_run(tmp_path, monkeypatch, 
     assert "no shipped runs" in message and "cac-explain serve RUN_OR_FOLDER" in message
 
 
-@pytest.mark.parametrize("kind", ["missing", "empty folder", "file"])
-def test_paths_that_hold_no_run_are_refused(tmp_path, capsys, kind):
+@pytest.mark.parametrize("kind", ["missing", "file"])
+def test_paths_that_are_no_folder_are_refused(tmp_path, capsys, kind):
     path = tmp_path / "x"
-    if kind == "empty folder":
-        path.mkdir()
-    elif kind == "file":
+    if kind == "file":
         path.write_text("not a run")
     assert main(["serve", str(path)]) == 2
     assert str(path) in capsys.readouterr().err
+
+
+def test_an_empty_folder_is_watched_and_a_run_started_there_appears(tmp_path, start_server):
+    """Open the dashboard first, train after: a normal start."""
+    from conftest import short_config
+
+    from cac_explain.training import Trainer
+
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    server = start_server(folder)
+    assert server.get("/api/runs").json() == []
+    Trainer(short_config(total_steps=200), folder / "new-run").run()
+    for _ in range(100):
+        if [run["id"] for run in server.get("/api/runs").json()] == ["new-run"]:
+            break
+        time.sleep(0.1)
+    assert [run["id"] for run in server.get("/api/runs").json()] == ["new-run"]
 
 
 def test_a_port_in_use_is_a_clear_error(trained_run, capsys):
