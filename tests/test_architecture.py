@@ -28,8 +28,8 @@ def _under(modules: set[str], *packages: str) -> list[str]:
         # Everything the server loads, the lazily imported rendering and explainers included.
         ("cac_explain.server.app", "cac_explain.rendering", "cac_explain.rendering.rollout",
          "cac_explain.rendering.scene", "cac_explain.explain.intervention"),
-        ("cac_explain.export", "cac_explain.export.comparison", "cac_explain.compare"),
-        ("cac_explain.runs", "cac_explain.runs.sweeps"),
+        ("cac_explain.export", "cac_explain.export.comparison_figures", "cac_explain.compare"),
+        ("cac_explain.runs", "cac_explain.runs.sweep_manifest"),
     ],
 )  # fmt: skip
 def test_readers_never_import_the_trainer_or_the_sweep_runner(reader):

@@ -2,7 +2,7 @@
 // perturb one action dimension at a time with noise at the policy's own scale and set the change
 // in return beside that stage's causal weights, with their Spearman rank correlation.
 
-import { ApiError, getJSON, runPath } from "./api.js";
+import { getJSON, runPath } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 
@@ -60,23 +60,27 @@ export class InterventionPanel {
 
   async refresh() {
     const asked = this.url();
+    clearTimeout(this.poll); // one poll at a time, whoever asked
     let job;
     try {
       job = await getJSON(asked);
     } catch (error) {
-      if (error instanceof ApiError && error.status === 404) {
-        this.status.textContent = "not checked yet: each dimension is perturbed in paired episodes (tens of seconds)";
-        this.button.disabled = false;
-        return;
-      }
       this.status.textContent = error.message;
       return;
     }
     if (asked !== this.url()) return; // the slider moved on meanwhile
+    if (job.state === "not_started" || job.state === "cancelled") {
+      this.status.textContent = "not checked yet: each dimension is perturbed in paired episodes (tens of seconds)";
+      this.button.disabled = false;
+      return;
+    }
     if (job.state === "queued" || job.state === "running") {
-      this.status.textContent = `${job.state}: ${job.episodes} episodes per dimension…`;
+      const where = job.state === "queued"
+        ? `queued${job.ahead ? ` behind ${job.ahead} check${job.ahead > 1 ? "s" : ""}` : ""}`
+        : `running: ${job.detail ?? "starting"} (${Math.round(100 * job.progress)} %)`;
+      this.status.textContent = `${where} · ${job.episodes} episodes per dimension`;
       this.button.disabled = true;
-      this.poll = setTimeout(() => this.refresh(), POLL_MS);
+      this.poll = setTimeout(() => this.refresh().catch((e) => { this.status.textContent = e.message; }), POLL_MS);
       return;
     }
     this.button.disabled = false;
@@ -97,20 +101,27 @@ export class InterventionPanel {
     this.plot.hidden = false;
     const colors = names.map((_, i) => dimensionColor(i));
     const traces = [{
-      type: "bar", name: "causal weight", x: names, y: result.weights ?? names.map(() => null),
+      type: "bar", name: "causal weight (solid)", x: names, y: result.weights ?? names.map(() => null),
       marker: { color: colors }, offsetgroup: "w", hovertemplate: "%{x}: weight %{y:.3f}<extra></extra>",
     }, {
-      type: "bar", name: "Δ return (95% CI)", x: names, y: result.return_effects, yaxis: "y2", offsetgroup: "e",
-      marker: { color: colors, opacity: 0.45, line: { color: colors, width: 1.5 } },
+      type: "bar", name: "Δ return, 95% CI (hatched)", x: names, y: result.return_effects, yaxis: "y2", offsetgroup: "e",
+      marker: { color: colors, opacity: 0.45, line: { color: colors, width: 1.5 }, pattern: { shape: "/" } },
       error_y: { type: "data", symmetric: false,
         array: result.return_ci.map(([, high], i) => high - result.return_effects[i]),
         arrayminus: result.return_ci.map(([low], i) => result.return_effects[i] - low) },
       hovertemplate: "%{x}: Δ return %{y:.1f}<extra></extra>",
     }];
+    // Both axes put zero at the same height: the weights' top over the effects' range.
+    const effects = result.return_ci.flat().concat(result.return_effects).filter(Number.isFinite);
+    const low = Math.min(0, ...effects), high = Math.max(0, ...effects);
+    const weightTop = Math.max(1.2, ...(result.weights ?? []).filter(Number.isFinite)) * 1.1;
+    const span = high - low || 1;
+    const share = high > 0 ? high / span : 1; // the share of the axis above zero
     const layout = {
       font: FONT, margin: { l: 50, r: 60, t: 10, b: 40 }, barmode: "group", showlegend: true,
-      legend: { orientation: "h", y: 1.15 }, yaxis: { title: { text: "causal weight" }, rangemode: "tozero" },
-      yaxis2: { title: { text: "Δ return when perturbed" }, overlaying: "y", side: "right", zeroline: true },
+      legend: { orientation: "h", y: 1.15 },
+      yaxis: { title: { text: "causal weight" }, range: [-weightTop * (1 - share) / share, weightTop], zeroline: true },
+      yaxis2: { title: { text: "Δ return when perturbed" }, overlaying: "y", side: "right", zeroline: true, range: [low * 1.1, high * 1.1 || 1] },
     };
     Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
   }

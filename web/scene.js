@@ -71,8 +71,11 @@ export class Scene {
       return;
     }
     const job = status.job;
-    if (!job || job.state === "failed") {
-      if (job && !submitIfMissing) {
+    // Asking again for a queued job puts it first: the checkpoint under the slider goes next.
+    const ask = !job || job.state === "failed" || job.state === "cancelled" ||
+      (submitIfMissing && job.state === "queued");
+    if (ask) {
+      if (job && job.state === "failed" && !submitIfMissing) {
         this.message(`Rendering failed: ${job.error}`);
         return;
       }
@@ -95,8 +98,10 @@ export class Scene {
     this.body.className = "scene-body empty";
     this.body.innerHTML = "";
     const label = document.createElement("span");
-    const state = job ? job.state : "queued";
-    label.textContent = `Recording and rendering this checkpoint's rollout (${state}) `;
+    let where = "queued";
+    if (job && job.state === "queued" && job.ahead) where = `queued behind ${job.ahead} other checkpoint${job.ahead > 1 ? "s" : ""}`;
+    else if (job && job.state === "running") where = job.phase === "recording" ? "recording the episode" : "rendering its frames";
+    label.textContent = `This checkpoint's rollout: ${where} `;
     const bar = document.createElement("progress");
     bar.max = 1;
     bar.value = job ? job.progress : 0;

@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(summary(comparison))
     if args.out:
-        from cac_explain.export.comparison import export_comparison
+        from cac_explain.export.comparison_figures import export_comparison
 
         written = export_comparison(
             comparison, args.out, table_formats=tables, figure_formats=figures, size=args.size

@@ -30,7 +30,7 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -105,8 +105,10 @@ def intervention_check(
     max_episode_steps: int | None = None,
     bootstrap_resamples: int = 2000,
     confidence: float = 0.95,
+    progress: Callable[[int, int], None] | None = None,
 ) -> InterventionResult:
     """Perturb one action dimension at a time in rollouts of the policy saved at `step`.
+    `progress(done, total)` is told after every rollout (total: episodes x (1 + dims)).
 
     `step` must be a checkpoint step of the run (NoCheckpointError, listing the available ones,
     otherwise). Each of the `episodes` episodes is run once unperturbed and once per action
@@ -164,6 +166,8 @@ def intervention_check(
                     mean_rewards[row, episode] = rewards.mean()
                     if dimension is not None:
                         shifts[dimension, episode] = shift
+                    if progress is not None:
+                        progress(episode * (n_actions + 1) + row + 1, episodes * (n_actions + 1))
         action_names = list(task.action_names)
     finally:
         task.close()

@@ -105,11 +105,19 @@ class RolloutCache:
         except FileNotFoundError:
             return None
 
-    def record(self, step: int, *, max_steps: int | None = None) -> Rollout:
+    def record(
+        self,
+        step: int,
+        *,
+        max_steps: int | None = None,
+        progress: ProgressCallback | None = None,
+    ) -> Rollout:
         """Record (or re-record) the rollout of `step` and store it; frames rendered from an
         earlier recording go with it. `max_steps` cuts the episode short (previews, tests)."""
         directory = self.rollout_dir(step)
-        rollout = record_rollout(self.run_path, step, episode=self.episode, max_steps=max_steps)
+        rollout = record_rollout(
+            self.run_path, step, episode=self.episode, max_steps=max_steps, progress=progress
+        )
         directory.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=directory.parent))
         try:
@@ -119,12 +127,14 @@ class RolloutCache:
             shutil.rmtree(staging, ignore_errors=True)
         return rollout
 
-    def get_or_record(self, step: int) -> Rollout:
+    def get_or_record(self, step: int, progress: ProgressCallback | None = None) -> Rollout:
+        """The cached rollout of `step`, recorded first if it is not (`progress` gets the share
+        of the episode recorded, 0..1)."""
         try:
             rollout = self.get(step)
         except CorruptRolloutError:
             rollout = None
-        return rollout if rollout is not None else self.record(step)
+        return rollout if rollout is not None else self.record(step, progress=progress)
 
     # ------------------------------------------------------------------------------ frames
 

@@ -12,7 +12,7 @@ import hashlib
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -247,9 +247,11 @@ def record_rollout(
     *,
     episode: int = 0,
     max_steps: int | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Rollout:
     """The deterministic rollout of the policy saved at `checkpoint_step`, from the seed of the
     run's evaluation episode `episode` (episode 0 is the first episode of every evaluation).
+    `progress` is told the share of the episode limit recorded so far, every 20 steps.
 
     `checkpoint_step` must be a step with a checkpoint (NoCheckpointError otherwise; see
     `RolloutCache.nearest_step`). The episode runs until the task ends it or `max_steps`.
@@ -288,6 +290,8 @@ def record_rollout(
             successes.append(bool(info.get(SUCCESS_KEY, False)))
             for name, value in info.get(REWARD_COMPONENTS_KEY, {}).items():
                 components.setdefault(name, []).append(float(value))
+            if progress is not None and limit and len(actions) % 20 == 0:
+                progress(len(actions) / limit)
         return Rollout(
             task_id=run.task_id,
             checkpoint_step=step,

@@ -20,7 +20,7 @@ from cac_explain.runs.layout import FORMAT_VERSION, STREAMS
 from cac_explain.runs.reader import Run, find_runs, open_run
 from cac_explain.runs.records import CorruptLine
 from cac_explain.runs.run_info import package_versions
-from cac_explain.runs.sweeps import (
+from cac_explain.runs.sweep_manifest import (
     TRIAL_STATES,
     Sweep,
     SweepFormatError,

@@ -14,7 +14,8 @@ from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
-from cac_explain.server.interventions import InterventionService
+from cac_explain.server.comparison_service import ComparisonService
+from cac_explain.server.intervention_service import InterventionService
 from cac_explain.server.routers import (
     checkpoints,
     compare,
@@ -26,7 +27,7 @@ from cac_explain.server.routers import (
     scene,
     timeline,
 )
-from cac_explain.server.scenes import SceneService
+from cac_explain.server.scene_service import SceneService
 from cac_explain.server.state import RunRegistry
 
 
@@ -61,6 +62,7 @@ def create_app(
         app.state.registry = registry
         app.state.scenes = SceneService(viser_host=host)
         app.state.interventions = InterventionService()
+        app.state.comparisons = ComparisonService()
         registry.start()
         try:
             yield
@@ -78,7 +80,6 @@ def create_app(
     # ETags of cached responses include this, so a restarted server never answers 304 for a
     # version number that meant other data before.
     app.state.boot_id = secrets.token_hex(4)
-    app.state.comparisons = compare.ComparisonCache()
     for router in (runs.router, timeline.router, metrics.router, checkpoints.router, scene.router):
         app.include_router(router)
     app.include_router(exports.router)

@@ -1,4 +1,5 @@
-"""Dependencies shared by the routers: the registry, the run named in the URL, cached JSON."""
+"""Dependencies shared by the routers: every service the app holds (created in `create_app`'s
+lifespan, reached only through these), the run named in the URL, cached JSON."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Path, Request, Response
 from pydantic import BaseModel
 
-from cac_explain.server.state import RunEntry, RunRegistry, Snapshot
+from cac_explain.server.comparison_service import ComparisonService
+from cac_explain.server.intervention_service import InterventionService
+from cac_explain.server.scene_service import SceneService
+from cac_explain.server.state import RunRegistry, ServedRun, Snapshot
 
 # Run ids are names the server made up (see RunRegistry._new_id), never paths: the pattern keeps
 # anything with a slash or a leading dot out before a lookup is even tried.
@@ -24,10 +28,27 @@ def get_registry(request: Request) -> RunRegistry:
 Registry = Annotated[RunRegistry, Depends(get_registry)]
 
 
+def get_scenes(request: Request) -> SceneService:
+    return request.app.state.scenes
+
+
+def get_interventions(request: Request) -> InterventionService:
+    return request.app.state.interventions
+
+
+def get_comparisons(request: Request) -> ComparisonService:
+    return request.app.state.comparisons
+
+
+Scenes = Annotated[SceneService, Depends(get_scenes)]
+Interventions = Annotated[InterventionService, Depends(get_interventions)]
+Comparisons = Annotated[ComparisonService, Depends(get_comparisons)]
+
+
 def get_entry(
     registry: Registry,
     run_id: Annotated[str, Path(pattern=RUN_ID_PATTERN, description="a run id from /api/runs")],
-) -> RunEntry:
+) -> ServedRun:
     entry = registry.get(run_id)
     if entry is None:
         known = ", ".join(registry.entries) or "none"
@@ -35,12 +56,12 @@ def get_entry(
     return entry
 
 
-Entry = Annotated[RunEntry, Depends(get_entry)]
+Entry = Annotated[ServedRun, Depends(get_entry)]
 
 
 def cached_json(
     request: Request,
-    entry: RunEntry,
+    entry: ServedRun,
     key: tuple[object, ...],
     build: Callable[[Snapshot], BaseModel],
     snapshot: Snapshot | None = None,

@@ -167,8 +167,10 @@ class RunEvent(BaseModel):
 
 class RenderJob(BaseModel):
     id: str
-    state: Literal["queued", "running", "done", "failed"]
+    state: Literal["queued", "running", "done", "failed", "cancelled"]
     progress: float = Field(description="0..1")
+    phase: str | None = Field(None, description="recording (the rollout) or rendering (frames)")
+    ahead: int | None = Field(None, description="render jobs queued before this one")
     error: str | None
 
 
@@ -303,7 +305,12 @@ class InterventionJob(BaseModel):
     noise_scale: float
     max_episode_steps: int | None
     seed: int
-    state: Literal["queued", "running", "done", "failed"]
+    state: Literal["not_started", "queued", "running", "done", "failed", "cancelled"] = Field(
+        description="not_started: nobody asked for this check yet (POST starts it)"
+    )
+    progress: float = Field(0.0, description="0..1, the share of rollouts done")
+    detail: str | None = Field(None, description="e.g. '12 of 25 rollouts'")
+    ahead: int | None = Field(None, description="checks queued before this one")
     error: str | None
     result: dict | None = Field(
         description="InterventionResult.to_record(): per dimension the effects on return and "

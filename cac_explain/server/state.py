@@ -202,7 +202,7 @@ def detect_stages(run: Run, intervals: int) -> tuple[list[Stage], str | None]:
     return stages, None if stages else "the detector found no stages"
 
 
-class RunEntry:
+class ServedRun:
     """One served run: its reader, the current snapshot and the responses built from it."""
 
     def __init__(self, run_id: str, path: Path) -> None:
@@ -296,7 +296,7 @@ class RunRegistry:
     def __init__(self, sources: Iterable[str | Path], *, poll_interval: float = 0.5) -> None:
         self.sources = [Path(source).resolve() for source in sources]
         self.poll_interval = poll_interval
-        self.entries: dict[str, RunEntry] = {}
+        self.entries: dict[str, ServedRun] = {}
         self._subscribers: set[asyncio.Queue[RunEvent]] = set()
         self._poll_task: asyncio.Task[None] | None = None
         self.closed = asyncio.Event()
@@ -310,7 +310,7 @@ class RunRegistry:
             if path in known:
                 continue
             try:
-                entry = RunEntry(self._new_id(path), path)
+                entry = ServedRun(self._new_id(path), path)
             except (OSError, RunStoreError, ValueError) as error:
                 log.warning("skipping %s: %s", path, error)
                 continue
@@ -338,7 +338,7 @@ class RunRegistry:
             number += 1
         return f"{candidates[0]}-{number}"
 
-    def get(self, run_id: str) -> RunEntry | None:
+    def get(self, run_id: str) -> ServedRun | None:
         return self.entries.get(run_id)
 
     # Live updates: a polling task refreshes every run and tells the subscribers.

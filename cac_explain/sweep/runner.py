@@ -23,7 +23,7 @@ from typing import Any
 import ray
 
 from cac_explain.runs import clear_trial_status, mark_trial_failed, read_sweep, write_sweep
-from cac_explain.runs.sweeps import SWEEP_FILE
+from cac_explain.runs.sweep_manifest import SWEEP_FILE
 from cac_explain.sweep.grid import TrialSpec
 
 # Trials pass paths and small dicts only; Ray's minimum object store is plenty.

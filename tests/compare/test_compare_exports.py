@@ -11,7 +11,7 @@ from compare_sample_runs import write_run
 from pypdf import PdfReader
 
 from cac_explain.compare import compare_runs
-from cac_explain.export.comparison import (
+from cac_explain.export.comparison_figures import (
     comparison_figure_bytes,
     comparison_table_bytes,
     export_comparison,

@@ -19,16 +19,19 @@ def worker():
 def test_job_goes_queued_running_done_without_blocking(tmp_path, worker):
     run = write_run(tmp_path / "run")
     RolloutCache(run).record(STEP, max_steps=12)  # keep the job short; the worker renders it
-    started = time.perf_counter()
     job_id = worker.submit(run, STEP, width=48, height=32)
-    assert time.perf_counter() - started < 0.05
-    states, progress = set(), []
+    # submit returns before the job has run: its first status is never "done".
+    states, progress, phases = set(), [], set()
+    deadline = time.monotonic() + 120
     while (status := worker.job_status(job_id))["state"] not in ("done", "failed"):
         states.add(status["state"])
         progress.append(status["progress"])
+        phases.add(status["phase"])
+        assert time.monotonic() < deadline, status
         time.sleep(0.005)
     assert status["state"] == "done", status["error"]
     assert states <= {"queued", "running"} and "running" in states
+    assert phases <= {None, "recording", "rendering"} and "rendering" in phases
     assert progress == sorted(progress) and status["progress"] == 1.0
     assert status["frames_dir"] == str(RolloutCache(run).frames_dir(STEP, 48, 32))
     assert RolloutCache(run).status(STEP, 48, 32)["rendered"]
@@ -58,3 +61,18 @@ def test_unknown_job_id_is_a_key_error(worker):
     with pytest.raises(UnknownJobError) as caught:
         worker.job_status("feedfacefeedface")
     assert isinstance(caught.value, KeyError) and "feedfacefeedface" in str(caught.value)
+
+
+def test_the_newest_request_is_rendered_next(tmp_path, worker):
+    """A slider dragged across checkpoints: after the job in progress, the last one asked for."""
+    run = write_run(tmp_path / "run")
+    RolloutCache(run).record(STEP, max_steps=12)
+    # Five jobs of one recorded rollout (frame sizes differ), asked for one after another.
+    ids = [worker.submit(run, STEP, width=40 + 8 * k, height=32) for k in range(5)]
+    statuses = [worker.wait(job_id, timeout=120) for job_id in ids]
+    assert all(status["state"] == "done" for status in statuses)
+    first_started = min(range(len(ids)), key=lambda i: statuses[i]["started"])
+    order = sorted(range(len(ids)), key=lambda i: statuses[i]["started"])
+    # Whatever was running when the rest were queued, the others ran newest first.
+    queued_after = [i for i in order if i != first_started]
+    assert len(queued_after) == 4 and queued_after == sorted(queued_after, reverse=True)

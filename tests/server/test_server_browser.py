@@ -126,7 +126,7 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
                                                                    trained_run):  # fmt: skip
     import shutil
 
-    from cac_explain.runs.sweeps import write_sweep
+    from cac_explain.runs.sweep_manifest import write_sweep
 
     for name in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
         shutil.copytree(Path("checkpoints") / name, tmp_path / "served" / name)

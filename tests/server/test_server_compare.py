@@ -6,7 +6,7 @@ import shutil
 import pandas as pd
 import pytest
 
-from cac_explain.runs.sweeps import mark_trial_failed, write_sweep
+from cac_explain.runs.sweep_manifest import mark_trial_failed, write_sweep
 
 
 @pytest.fixture(scope="module")

@@ -28,12 +28,14 @@ def wait_done(server, path, timeout=180):
 
 def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(server):
     path = "/api/runs/reach-cac/interventions?step=400&episodes=2&max_steps=25"
-    assert server.get(path).status == 404  # not started yet
+    before = server.get(path)  # not started yet: a state, not a missing resource
+    assert before.status == 200 and before.json()["state"] == "not_started"
     status, job = post(server, path)
     assert status == 202 and job["state"] in ("queued", "running", "done")
     assert post(server, path)[1]["step"] == 400  # asking again joins the same job
     job = wait_done(server, path)
     assert job["state"] == "done", job["error"]
+    assert job["progress"] == 1.0 and job["detail"] == "10 of 10 rollouts"  # 2 x (1 + 4)
     result = job["result"]
     assert result["action_names"][-1] == "gripper effort"
     assert len(result["return_effects"]) == len(result["weights"]) == 4

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import math
-import threading
 from pathlib import Path as FilePath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response
+from fastapi import APIRouter, HTTPException, Path, Query, Response
 
 from cac_explain.compare import Comparison, ComparisonError, compare_runs
 from cac_explain.compare.comparison import CURVE_METRICS
-from cac_explain.export.comparison import (
+from cac_explain.export.comparison_figures import (
     COMPARISON_TABLES,
     FIGURE_BUILDERS,
     NothingToDraw,
@@ -21,36 +20,18 @@ from cac_explain.export.comparison import (
 from cac_explain.export.figures import FIGURE_FORMATS
 from cac_explain.export.tables import TABLE_FORMATS
 from cac_explain.runs import RunStoreError
-from cac_explain.runs.sweeps import find_sweeps, read_sweep
-from cac_explain.server.deps import MAX_STEP, Registry
-from cac_explain.server.models import ComparisonView, ErrorMessage, SweepView
-from cac_explain.server.routers.exports import MEDIA_TYPES, _attachment
+from cac_explain.runs.sweep_manifest import find_sweeps, read_sweep
+from cac_explain.server.comparison_service import ComparisonService
+from cac_explain.server.deps import MAX_STEP, Comparisons, Registry
+from cac_explain.server.http import MEDIA_TYPES, NOT_FOUND_OR_CONFLICT, attachment
+from cac_explain.server.models import ComparisonView, SweepView
 from cac_explain.server.state import RunRegistry
 
 router = APIRouter(tags=["compare"])
 
-ERRORS = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}
 FILES = [f"{table}.{fmt}" for table in COMPARISON_TABLES for fmt in TABLE_FORMATS] + [
     f"{what}.{fmt}" for what in FIGURE_BUILDERS for fmt in FIGURE_FORMATS
 ]
-# A comparison is rebuilt only when one of its runs grew; a handful of recent ones are kept.
-_MAX_CACHED = 16
-
-
-class ComparisonCache:
-    """Per app: comparisons by (runs and their versions, options)."""
-
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.comparisons: dict[tuple[Any, ...], Comparison] = {}
-
-
-def get_cache(request: Request) -> ComparisonCache:
-    return request.app.state.comparisons
-
-
-Cache = Annotated[ComparisonCache, Depends(get_cache)]
-
 RunIds = Annotated[
     str | None,
     Query(description="comma-separated run ids (default: every run served)", max_length=20_000),
@@ -81,7 +62,7 @@ def _selected(registry: RunRegistry, run_ids: str | None) -> list[tuple[str, Fil
 
 
 def _comparison(
-    cache: ComparisonCache,
+    comparisons: ComparisonService,
     registry: RunRegistry,
     run_ids: str | None,
     metric: str,
@@ -90,23 +71,18 @@ def _comparison(
 ) -> tuple[list[tuple[str, FilePath, int]], Comparison]:
     selected = _selected(registry, run_ids)
     key = (tuple(selected), metric, at_step, reps)
-    with cache.lock:
-        hit = cache.comparisons.get(key)
-    if hit is not None:
-        return selected, hit
-    try:
-        # Fresh readers of the run directories: the registry's own Run objects are refreshed
-        # by its polling thread and must not be read from a request thread.
-        comparison = compare_runs(
-            [path for _, path, _ in selected], metric=metric, at_step=at_step, reps=reps
-        )
-    except (ComparisonError, RunStoreError) as error:
-        raise HTTPException(409, str(error)) from None
-    with cache.lock:
-        if len(cache.comparisons) >= _MAX_CACHED:
-            cache.comparisons.clear()
-        cache.comparisons[key] = comparison
-    return selected, comparison
+
+    def build() -> Comparison:
+        try:
+            # Fresh readers of the run directories: the registry's own Run objects are
+            # refreshed by its polling thread and must not be read from a request thread.
+            return compare_runs(
+                [path for _, path, _ in selected], metric=metric, at_step=at_step, reps=reps
+            )
+        except (ComparisonError, RunStoreError) as error:
+            raise HTTPException(409, str(error)) from None
+
+    return selected, comparisons.get_or_build(key, build)
 
 
 def _finite(value: Any) -> Any:
@@ -148,30 +124,33 @@ def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> 
 @router.get(
     "/api/comparison",
     response_model=ComparisonView,
-    responses=ERRORS,
+    responses=NOT_FOUND_OR_CONFLICT,
     summary="the runs grouped by task and variant: curves with CIs, aggregates, compute time",
 )
 def get_comparison(
-    cache: Cache,
+    comparisons: Comparisons,
     registry: Registry,
     runs: RunIds = None,
     metric: Metric = "auto",
     at_step: AtStep = None,
     reps: Reps = 1000,
 ) -> Response:
-    selected, comparison = _comparison(cache, registry, runs, metric, at_step, reps)
+    selected, comparison = _comparison(comparisons, registry, runs, metric, at_step, reps)
     body = _view(selected, comparison).model_dump_json().encode()
     return Response(body, media_type="application/json", headers={"Cache-Control": "no-cache"})
 
 
 @router.get(
     "/api/comparison/files/{name}",
-    responses={**ERRORS, 200: {"content": {m: {} for m in set(MEDIA_TYPES.values())}}},
+    responses={
+        **NOT_FOUND_OR_CONFLICT,
+        200: {"content": {m: {} for m in set(MEDIA_TYPES.values())}},
+    },
     response_class=Response,
     summary="a comparison table (csv, json, parquet) or figure (pdf, svg, png) as a download",
 )
 def get_comparison_file(
-    cache: Cache,
+    comparisons: Comparisons,
     registry: Registry,
     name: Annotated[str, Path(description="one of the comparison's `files`", max_length=40)],
     runs: RunIds = None,
@@ -182,7 +161,7 @@ def get_comparison_file(
     if name not in FILES:
         raise HTTPException(404, f"no comparison file {name!r}; choose from {', '.join(FILES)}")
     stem, fmt = name.rsplit(".", 1)
-    _, comparison = _comparison(cache, registry, runs, metric, at_step, reps)
+    _, comparison = _comparison(comparisons, registry, runs, metric, at_step, reps)
     try:
         # "curves" and "aggregates" are both tables and figures: the format says which.
         if fmt in TABLE_FORMATS:
@@ -194,7 +173,7 @@ def get_comparison_file(
     return Response(
         data,
         media_type=MEDIA_TYPES[fmt],
-        headers={"Content-Disposition": _attachment(f"comparison-{name}")},
+        headers={"Content-Disposition": attachment(f"comparison-{name}")},
     )
 
 

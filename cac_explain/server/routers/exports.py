@@ -12,33 +12,26 @@ from contextlib import contextmanager, nullcontext
 from typing import Annotated, Literal
 from urllib.parse import quote
 
-from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
+from fastapi import APIRouter, HTTPException, Path, Query, Response
 from pydantic import BaseModel, Field
 
 from cac_explain.export import FORMATS, default_out, export
 from cac_explain.export.video import FILMSTRIP_FORMATS, FRAME_SIZES
-from cac_explain.server.deps import MAX_STEP, Entry
+from cac_explain.server.deps import MAX_STEP, Entry, Scenes
+from cac_explain.server.http import (
+    MEDIA_TYPES,
+    NOT_FOUND_OR_CONFLICT,
+    attachment,
+    checkpoint_step,
+    rendering_errors,
+)
 from cac_explain.server.models import ErrorMessage
-from cac_explain.server.routers.scene import _checkpoint, _rendering_errors
-from cac_explain.server.scenes import RenderingUnavailable, SceneService
-from cac_explain.server.state import RunEntry
+from cac_explain.server.scene_service import RenderingUnavailable, SceneService
+from cac_explain.server.state import ServedRun
 
 router = APIRouter(prefix="/api/runs/{run_id}/exports", tags=["exports"])
 
-ERRORS = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}
-MEDIA_TYPES = {
-    "csv": "text/csv",
-    "ace-csv": "text/csv",
-    "json": "application/json",
-    "parquet": "application/vnd.apache.parquet",
-    "txt": "text/plain; charset=utf-8",
-    "pdf": "application/pdf",
-    "svg": "image/svg+xml",
-    "png": "image/png",
-    "rrd": "application/octet-stream",
-    "mp4": "video/mp4",
-    "gif": "image/gif",
-}
+ERRORS = NOT_FOUND_OR_CONFLICT
 FrameSize = Literal["single", "double"]
 
 
@@ -55,12 +48,6 @@ class ExportOption(BaseModel):
 
 def _needs_rendering(what: str, fmt: str) -> bool:
     return what == "rollout" or (what == "stages" and fmt in FILMSTRIP_FORMATS)
-
-
-def _attachment(filename: str) -> str:
-    """Content-Disposition for any run name: an ASCII fallback plus the exact UTF-8 name."""
-    fallback = filename.encode("ascii", "replace").decode().replace('"', "_")
-    return f"attachment; filename=\"{fallback}\"; filename*=UTF-8''{quote(filename)}"
 
 
 @router.get(
@@ -84,13 +71,13 @@ def list_exports(entry: Entry) -> list[ExportOption]:
     ]
 
 
-def _rollout_checkpoints(entry: RunEntry, what: str, step: int | None) -> list[int]:
+def _rollout_checkpoints(entry: ServedRun, what: str, step: int | None) -> list[int]:
     """The checkpoints whose frames the export encodes, as the exporter will pick them."""
     snapshot = entry.snapshot
     if not snapshot.checkpoint_steps:
         raise HTTPException(404, f"run {entry.id!r} has no policy checkpoint yet to roll out")
     if what == "rollout":
-        return [snapshot.checkpoint_steps[-1] if step is None else _checkpoint(entry, step)]
+        return [snapshot.checkpoint_steps[-1] if step is None else checkpoint_step(entry, step)]
     if not snapshot.stages:
         raise HTTPException(404, f"run {entry.id!r} has no stages to show: {snapshot.stage_reason}")
     # The exporter detects the stages again; only a run that grew since this snapshot can give it
@@ -100,7 +87,7 @@ def _rollout_checkpoints(entry: RunEntry, what: str, step: int | None) -> list[i
 
 def _require_rendered(
     service: SceneService,
-    entry: RunEntry,
+    entry: ServedRun,
     checkpoints: list[int],
     what: str,
     fmt: str,
@@ -108,7 +95,7 @@ def _require_rendered(
 ) -> None:
     width, height = FRAME_SIZES[size]
     try:
-        with service.cache(entry.path) as cache, _rendering_errors():
+        with service.cache(entry.path) as cache, rendering_errors():
             missing = [s for s in checkpoints if not cache.status(s, width, height)["rendered"]]
     except RenderingUnavailable as error:
         raise HTTPException(409, str(error)) from error
@@ -149,7 +136,7 @@ def _export_errors() -> Iterator[None]:
     summary="the export as a file download (what the CLI's `cac-explain export` writes)",
 )
 def download_export(
-    request: Request,
+    scenes: Scenes,
     entry: Entry,
     what: Annotated[str, Path(description="timeline, curves, stages or rollout")],
     fmt: Annotated[str, Path(description="one of the formats /exports lists for `what`")],
@@ -167,19 +154,19 @@ def download_export(
         raise HTTPException(422, f"step picks a rollout's checkpoint; {what} exports take none")
     if _needs_rendering(what, fmt):
         checkpoints = _rollout_checkpoints(entry, what, step)
-        _require_rendered(request.app.state.scenes, entry, checkpoints, what, fmt, size)
+        _require_rendered(scenes, entry, checkpoints, what, fmt, size)
         step = checkpoints[0] if what == "rollout" else None
-        rendering_errors = _rendering_errors()
+        errors = rendering_errors()
     else:
-        rendering_errors = nullcontext()
+        errors = nullcontext()
     # The exporter opens its own reader of the run: the registry's is refreshed by its poller.
-    with _export_errors(), rendering_errors:
+    with _export_errors(), errors:
         data = export(entry.path, what, fmt, size=size, step=step)
     return Response(
         data,
         media_type=MEDIA_TYPES[fmt],
         headers={
-            "Content-Disposition": _attachment(default_out(entry.run, what, fmt).name),
+            "Content-Disposition": attachment(default_out(entry.run, what, fmt).name),
             "Cache-Control": "no-cache",
         },
     )

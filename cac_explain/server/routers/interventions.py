@@ -3,18 +3,17 @@ effects beside that stage's causal weights (docs/intervention.md)."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi import APIRouter, Query
 
-from cac_explain.server.deps import MAX_STEP, Entry
-from cac_explain.server.interventions import CheckJob, CheckKey, InterventionService
-from cac_explain.server.models import ErrorMessage, InterventionJob
-from cac_explain.server.routers.scene import _checkpoint
+from cac_explain.server.deps import MAX_STEP, Entry, Interventions
+from cac_explain.server.http import NOT_FOUND, checkpoint_step
+from cac_explain.server.intervention_service import CheckKey
+from cac_explain.server.models import InterventionJob
 
 router = APIRouter(prefix="/api/runs/{run_id}/interventions", tags=["interventions"])
 
-ERRORS = {404: {"model": ErrorMessage}}
 Step = Annotated[int, Query(ge=0, le=MAX_STEP, description="a policy checkpoint's step")]
 Episodes = Annotated[int, Query(ge=1, le=20, description="paired episodes per dimension")]
 NoiseScale = Annotated[
@@ -26,12 +25,8 @@ MaxSteps = Annotated[
 Seed = Annotated[int, Query(ge=0, le=2**31 - 1, description="seed of the perturbation noise")]
 
 
-def _service(request: Request) -> InterventionService:
-    return request.app.state.interventions
-
-
-def _view(entry: Entry, job: CheckJob) -> InterventionJob:
-    key = job.key
+def _view(entry: Entry, key: CheckKey, job: dict[str, Any] | None) -> InterventionJob:
+    fields = job or {"state": "not_started", "progress": 0.0}
     return InterventionJob(
         run_id=entry.id,
         step=key.step,
@@ -39,9 +34,12 @@ def _view(entry: Entry, job: CheckJob) -> InterventionJob:
         noise_scale=key.noise_scale,
         max_episode_steps=key.max_episode_steps,
         seed=key.seed,
-        state=job.state,
-        error=job.error,
-        result=job.result,
+        state=fields["state"],
+        progress=fields["progress"],
+        detail=fields.get("detail"),
+        ahead=fields.get("ahead"),
+        error=fields.get("error"),
+        result=fields.get("result"),
     )
 
 
@@ -49,11 +47,11 @@ def _view(entry: Entry, job: CheckJob) -> InterventionJob:
     "",
     status_code=202,
     response_model=InterventionJob,
-    responses=ERRORS,
+    responses=NOT_FOUND,
     summary="start the interventional check of a checkpoint (or get the one already started)",
 )
 def start_check(
-    request: Request,
+    interventions: Interventions,
     entry: Entry,
     step: Step,
     episodes: Episodes = 5,
@@ -61,18 +59,19 @@ def start_check(
     max_steps: MaxSteps = None,
     seed: Seed = 0,
 ) -> InterventionJob:
-    key = CheckKey(entry.path, _checkpoint(entry, step), episodes, noise_scale, max_steps, seed)
-    return _view(entry, _service(request).submit(key))
+    key = CheckKey(entry.path, checkpoint_step(entry, step), episodes, noise_scale, max_steps, seed)
+    return _view(entry, key, interventions.submit(key))
 
 
 @router.get(
     "",
     response_model=InterventionJob,
-    responses=ERRORS,
-    summary="the state of a check and, once done, its effects beside the stage's weights",
+    responses=NOT_FOUND,
+    summary="the state of a check (not_started until POSTed) and, once done, its effects "
+    "beside the stage's weights",
 )
 def get_check(
-    request: Request,
+    interventions: Interventions,
     entry: Entry,
     step: Step,
     episodes: Episodes = 5,
@@ -80,9 +79,6 @@ def get_check(
     max_steps: MaxSteps = None,
     seed: Seed = 0,
 ) -> InterventionJob:
-    key = CheckKey(entry.path, _checkpoint(entry, step), episodes, noise_scale, max_steps, seed)
-    job = _service(request).get(key)
-    if job is None:
-        raise HTTPException(404, f"no check of step {step} with these settings was started; "
-                            "POST to this URL to start one")  # fmt: skip
-    return _view(entry, job)
+    key = CheckKey(entry.path, checkpoint_step(entry, step), episodes, noise_scale, max_steps, seed)
+    # A check nobody started is a state ("not_started"), not a missing resource.
+    return _view(entry, key, interventions.get(key))

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Request, Response
 
 from cac_explain.server.deps import Entry, cached_json
 from cac_explain.server.models import ErrorMessage, EvalMetrics, Exploration
-from cac_explain.server.state import RunEntry, Snapshot
+from cac_explain.server.state import ServedRun, Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["metrics"])
 
@@ -48,7 +48,7 @@ def get_metrics(request: Request, entry: Entry) -> Response:
     return cached_json(request, entry, ("metrics",), eval_metrics)
 
 
-def exploration(entry: RunEntry, snapshot: Snapshot) -> Exploration:
+def exploration(entry: ServedRun, snapshot: Snapshot) -> Exploration:
     records = snapshot.train_records
     names = list(entry.run.action_names)
 

@@ -19,7 +19,7 @@ from cac_explain.server.models import (
     StageList,
     Timeline,
 )
-from cac_explain.server.state import RunEntry, Snapshot
+from cac_explain.server.state import ServedRun, Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["timeline"])
 
@@ -36,7 +36,7 @@ def _columns(matrix: np.ndarray, names: list[str]) -> dict[str, list[float | Non
     return {name: [_finite_or_none(v) for v in matrix[:, i]] for i, name in enumerate(names)}
 
 
-def timeline(entry: RunEntry, snapshot: Snapshot) -> Timeline:
+def timeline(entry: ServedRun, snapshot: Snapshot) -> Timeline:
     names = entry.run.action_names
     levels = {record.get("ci_level") for record in snapshot.timeline_records} - {None}
     return Timeline(
@@ -78,7 +78,7 @@ def get_stages(request: Request, entry: Entry) -> Response:
     return cached_json(request, entry, ("stages",), build)
 
 
-def interval_view(entry: RunEntry, snapshot: Snapshot, index: int, top: int) -> IntervalView:
+def interval_view(entry: ServedRun, snapshot: Snapshot, index: int, top: int) -> IntervalView:
     run = entry.run
     record = snapshot.timeline_records[index]
     step = int(snapshot.steps[index])

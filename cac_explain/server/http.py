@@ -1,0 +1,81 @@
+"""What every router shares about HTTP: the error tables of its routes, download names and media
+types, the checkpoint a URL names, and the rendering package's errors as statuses."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from urllib.parse import quote
+
+from fastapi import HTTPException
+
+from cac_explain.server.models import ErrorMessage
+from cac_explain.server.state import ServedRun
+
+NOT_FOUND = {404: {"model": ErrorMessage}}
+NOT_FOUND_OR_CONFLICT = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}
+
+MEDIA_TYPES = {
+    "csv": "text/csv",
+    "ace-csv": "text/csv",
+    "json": "application/json",
+    "parquet": "application/vnd.apache.parquet",
+    "txt": "text/plain; charset=utf-8",
+    "pdf": "application/pdf",
+    "svg": "image/svg+xml",
+    "png": "image/png",
+    "rrd": "application/octet-stream",
+    "mp4": "video/mp4",
+    "gif": "image/gif",
+}
+
+
+def attachment(filename: str) -> str:
+    """Content-Disposition for any run name: an ASCII fallback plus the exact UTF-8 name."""
+    fallback = filename.encode("ascii", "replace").decode().replace('"', "_")
+    return f"attachment; filename=\"{fallback}\"; filename*=UTF-8''{quote(filename)}"
+
+
+def checkpoint_step(entry: ServedRun, step: int) -> int:
+    """`step` if the run has a policy checkpoint there; a 404 listing some that exist if not."""
+    steps = entry.snapshot.checkpoint_steps
+    if step not in steps:
+        hint = f"checkpoints: {', '.join(map(str, steps[:12]))}" if steps else "none yet"
+        raise HTTPException(404, f"run {entry.id!r} has no checkpoint at step {step}; {hint}")
+    return step
+
+
+def unknown_task(task_id: str) -> HTTPException:
+    return HTTPException(
+        409,
+        f"this run was trained on task {task_id!r}, which this install does not have, so its "
+        "scenes cannot be recorded or drawn (`cac-explain tasks` lists the tasks it has)",
+    )
+
+
+def require_known_task(entry: ServedRun) -> None:
+    """Recording and rendering build the run's task: refuse at once, rather than queue a job
+    that fails, when this install does not have it."""
+    from cac_explain.envs import UnknownTaskError, task_spec
+
+    try:
+        task_spec(entry.run.task_id)
+    except UnknownTaskError as error:
+        raise unknown_task(error.task_id) from error
+
+
+@contextmanager
+def rendering_errors() -> Iterator[None]:
+    """The rendering package's errors as the statuses its docs name (and 409, never 500, for a
+    damaged rollout: rendering it again replaces it, or for a task this install lacks)."""
+    from cac_explain.envs import UnknownTaskError
+    from cac_explain.rendering import CorruptRolloutError, RenderingError
+
+    try:
+        yield
+    except CorruptRolloutError as error:
+        raise HTTPException(409, f"{error}; render it again to replace it") from error
+    except RenderingError as error:
+        raise HTTPException(404, str(error)) from error
+    except UnknownTaskError as error:
+        raise unknown_task(error.task_id) from error

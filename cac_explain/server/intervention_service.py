@@ -1,0 +1,67 @@
+"""Interventional checks for the dashboard (``cac_explain.explain.intervention``), one at a time
+on a `cac_explain.jobs.JobQueue`; results are kept in memory for the server's lifetime.
+
+A check rolls out the checkpoint's policy ``episodes x (1 + action dims)`` times (tens of seconds
+for a Meta-World checkpoint), far longer than a request should wait, so a request starts a job
+and the page polls it. The check asked for last runs first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cac_explain.jobs import Job, JobQueue
+
+
+@dataclass(frozen=True)
+class CheckKey:
+    run_path: Path
+    step: int
+    episodes: int
+    noise_scale: float
+    max_episode_steps: int | None
+    seed: int
+
+
+class InterventionService:
+    def __init__(self) -> None:
+        self._queue: JobQueue[CheckKey] = JobQueue("intervention", self._run)
+
+    def get(self, key: CheckKey) -> dict[str, Any] | None:
+        """The job's fields (state, progress, detail, error, result, ahead), None if never asked."""
+        return self._queue.snapshot(key)
+
+    def submit(self, key: CheckKey) -> dict[str, Any]:
+        """The job for ``key``, started if it is new or failed before (asking again retries)."""
+        self._queue.submit(key)
+        found = self._queue.snapshot(key)
+        assert found is not None
+        return found
+
+    def _run(self, job: Job[CheckKey]) -> dict[str, Any]:
+        from cac_explain.explain.intervention import intervention_check
+
+        key = job.key
+
+        def progress(done: int, total: int) -> None:
+            self._queue.report(job, progress=done / total, detail=f"{done} of {total} rollouts")
+
+        result = intervention_check(
+            key.run_path,
+            key.step,
+            episodes=key.episodes,
+            noise_scale=key.noise_scale,
+            seed=key.seed,
+            max_episode_steps=key.max_episode_steps,
+            progress=progress,
+        )
+        record = result.to_record()
+        record.pop("run_path", None)  # the page knows the run by id, not by path
+        return record
+
+    def close(self) -> None:
+        """Stop after the current check; queued ones are cancelled (a running check cannot be
+        stopped part-way, and its daemon thread does not hold a stopping server)."""
+        self._queue.close(timeout=0.5)

@@ -1,0 +1,83 @@
+"""cac_explain.jobs.JobQueue: newest request first, priorities, retries, cancelling, progress."""
+
+import threading
+
+import pytest
+
+from cac_explain.jobs import JobQueue
+
+
+@pytest.fixture
+def blocked_queue():
+    """A queue whose first job ("gate") holds the worker until the test opens the gate, so the
+    order of the jobs queued behind it is the test's to check."""
+    gate, started = threading.Event(), threading.Event()
+    ran: list[str] = []
+
+    def run(job):
+        if job.key == "gate":
+            started.set()
+            gate.wait(10)
+        if job.key.startswith("bad"):
+            raise RuntimeError(f"{job.key} failed")
+        queue.report(job, progress=0.5, phase="working", detail=f"half of {job.key}")
+        ran.append(job.key)
+        return job.key.upper()
+
+    queue = JobQueue("test-jobs", run)
+    queue.submit("gate")
+    assert started.wait(10)
+    yield queue, gate, ran
+    gate.set()
+    queue.close()
+
+
+def test_the_newest_request_runs_first_within_a_priority(blocked_queue):
+    queue, gate, ran = blocked_queue
+    for key in ("a", "b", "c", "warm", "d"):
+        queue.submit(key, priority=-1 if key == "warm" else 0)
+    queue.submit("b")  # asked again: now the newest
+    assert queue.snapshot("c")["ahead"] == 2  # b, then d
+    assert queue.snapshot("warm")["ahead"] == 4  # background work waits for every request
+    gate.set()
+    queue.wait("warm", timeout=10)
+    assert ran == ["gate", "b", "d", "c", "a", "warm"]
+    done = queue.snapshot("a")
+    assert done["state"] == "done" and done["result"] == "A" and done["progress"] == 1.0
+    assert done["phase"] == "working" and done["detail"] == "half of a" and done["ahead"] is None
+
+
+def test_a_failure_is_a_state_and_asking_again_retries(blocked_queue):
+    queue, gate, ran = blocked_queue
+    queue.submit("bad-1")
+    gate.set()
+    failed = queue.wait("bad-1", timeout=10)
+    assert failed.state == "failed" and "RuntimeError: bad-1 failed" in failed.error
+    assert "Traceback" in failed.traceback
+    assert queue.submit("bad-1").state == "queued"  # a new attempt
+    assert queue.wait("bad-1", timeout=10).state == "failed"
+    assert queue.submit("gate").state == "done"  # a done job is not run again
+
+
+def test_a_queued_job_can_be_cancelled_and_closing_cancels_the_rest(blocked_queue):
+    queue, gate, ran = blocked_queue
+    queue.submit("a")
+    queue.submit("b")
+    assert queue.cancel("a") and not queue.cancel("a") and not queue.cancel("nope")
+    assert queue.snapshot("a")["state"] == "cancelled"
+    assert queue.snapshot("b")["ahead"] == 0
+    gate.set()
+    queue.wait("b", timeout=10)
+    assert ran == ["gate", "b"]
+    queue.submit("late")
+    queue.close()
+    assert queue.snapshot("late")["state"] in ("cancelled", "done")
+
+
+def test_waiting_has_a_timeout_and_an_unknown_key_is_a_key_error(blocked_queue):
+    queue, gate, ran = blocked_queue
+    with pytest.raises(TimeoutError):
+        queue.wait("gate", timeout=0.05)
+    with pytest.raises(KeyError):
+        queue.wait("never-submitted", timeout=1)
+    assert queue.snapshot("never-submitted") is None
