@@ -48,7 +48,7 @@ def test_the_newest_request_runs_first_within_a_priority(blocked_queue):
 
 
 def test_a_failure_is_a_state_and_asking_again_retries(blocked_queue):
-    queue, gate, ran = blocked_queue
+    queue, gate, _ = blocked_queue
     queue.submit("bad-1")
     gate.set()
     failed = queue.wait("bad-1", timeout=10)
@@ -75,7 +75,7 @@ def test_a_queued_job_can_be_cancelled_and_closing_cancels_the_rest(blocked_queu
 
 
 def test_waiting_has_a_timeout_and_an_unknown_key_is_a_key_error(blocked_queue):
-    queue, gate, ran = blocked_queue
+    queue, _, _ = blocked_queue
     with pytest.raises(TimeoutError):
         queue.wait("gate", timeout=0.05)
     with pytest.raises(KeyError):

@@ -30,8 +30,8 @@ RUN_ID = "small"  # the id the server gives the fixture's run (its directory's n
 # sends them hostile input.
 EXCLUDED_METHODS = ("POST",)
 EXCLUDED_PATHS = ("/api/events",)
-# A check's results exist only once a POST started it (and POSTs are left out above), so this GET
-# answers "not_started" here; tests/server/test_server_interventions.py starts checks and reads them.
+# A check's results exist only once a POST started it (and POSTs are left out above), so this
+# GET answers "not_started" here; tests/server/test_server_interventions.py starts and reads checks.
 WITHOUT_DATA_UNTIL_POSTED = ("GET /api/runs/{run_id}/interventions",)
 
 
