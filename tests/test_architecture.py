@@ -75,3 +75,33 @@ def test_no_reader_module_imports_the_trainer_even_lazily(package):
         for path, names in _imports_in(package).items()
     }
     assert not {path: bad for path, bad in offenders.items() if bad}
+
+
+def test_no_module_imports_a_private_name_of_another():
+    """A leading underscore means "this module's own": another module that needs it needs a
+    public name. Read from the source, lazy imports inside functions included."""
+    import ast
+    from pathlib import Path
+
+    package = Path(__file__).resolve().parents[1] / "cac_explain"
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("cac_explain"):
+                found += [
+                    f"{path.relative_to(package.parent)}: {node.module}.{alias.name}"
+                    for alias in node.names
+                    if alias.name.startswith("_") and not alias.name.startswith("__")
+                ]
+    assert not found, found
+
+
+def test_the_cli_imports_no_torch():
+    """`cac-explain tasks`, `--help` and the rest start without paying for torch: every
+    sub-command's options come from torch-free modules (training.config, agents.config)."""
+    code = ("import json, sys; from cac_explain.cli import build_parser; build_parser(); "
+            "print(json.dumps(sorted(sys.modules)))")  # fmt: skip
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=300, check=True)  # fmt: skip
+    modules = set(json.loads(result.stdout))
+    assert "torch" not in modules, _under(modules, "cac_explain")

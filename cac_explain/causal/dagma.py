@@ -23,7 +23,7 @@ from collections.abc import Iterator, Sequence
 
 import numpy as np
 
-from cac_explain.causal.direct_lingam import _validated
+from cac_explain.causal.direct_lingam import validated_data
 
 # Dagma's published defaults are T = 5 outer steps of 30,000 Adam iterations (60,000 for the last).
 # Each iteration costs one d x d inverse whatever n is, so a fit takes seconds at d = 44; these
@@ -105,7 +105,7 @@ class Dagma:
         require("dagma", "the dagma causal method")
         from dagma.linear import DagmaLinear
 
-        X = _validated(X)
+        X = validated_data(X)
         n_features = X.shape[1]
         sinks = sorted({int(k) for k in self.sinks})
         if any(not 0 <= k < n_features for k in sinks):

@@ -109,7 +109,7 @@ class DirectLiNGAM:
         self.n_threads = n_threads
 
     def fit(self, X: np.ndarray) -> DirectLiNGAM:
-        X = _validated(X)
+        X = validated_data(X)
         n_features = X.shape[1]
         prior = _prior_knowledge_matrix(self.prior_knowledge, n_features)
         rows = list(range(n_features)) if self.rows is None else [int(r) for r in self.rows]
@@ -144,7 +144,7 @@ class DirectLiNGAM:
         from lingam.bootstrap import BootstrapResult
         from sklearn.utils import check_random_state, resample
 
-        X = _validated(X)
+        X = validated_data(X)
         if isinstance(n_sampling, bool) or not isinstance(n_sampling, (int, np.integer)):
             raise ValueError("n_sampling must be an integer greater than 0.")
         if n_sampling <= 0:
@@ -175,7 +175,7 @@ def _total_effects(adjacency: np.ndarray) -> np.ndarray:
     return total
 
 
-def _validated(X: np.ndarray) -> np.ndarray:
+def validated_data(X: np.ndarray) -> np.ndarray:
     X = np.asarray(X, dtype=np.float64)
     if X.ndim != 2:
         raise ValueError(f"X must be 2-D (n_samples, n_features), got shape {X.shape}")
