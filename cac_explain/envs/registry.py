@@ -78,10 +78,10 @@ def run_episode_steps(task_id: str, config: Mapping[str, Any]) -> int | None:
 
 
 def list_tasks() -> list[TaskSpec]:
-    """Every listed task, from the static catalog (no env is built)."""
-    from cac_explain.envs._catalog import CATALOG
+    """Every listed task, from the static catalog file (no env is built)."""
+    from cac_explain.envs.catalog import load_catalog
 
-    return [TaskSpec(*row[:2], *row[2:4], tuple(row[4]), *row[5:]) for row in CATALOG]
+    return load_catalog()
 
 
 def task_spec(task_id: str) -> TaskSpec:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from cac_explain.envs import UnknownTaskError, list_tasks, make, task_spec
-from cac_explain.envs.catalog import build_catalog
+from cac_explain.envs.catalog import CATALOG_PATH, build_catalog, render_catalog
 from cac_explain.envs.registry import listed_task_ids
 
 
@@ -47,6 +47,19 @@ def test_unknown_id_suggests_the_closest(task_id: str, expected: str) -> None:
 def test_unlisted_registered_gym_id_is_described_by_building_it() -> None:
     spec = task_spec("gym/MountainCarContinuous-v0")
     assert (spec.observation_dim, spec.action_dim) == (2, 1)
+
+
+def test_the_catalog_file_is_what_regenerating_writes() -> None:
+    assert render_catalog(list_tasks()) == CATALOG_PATH.read_text()
+
+
+def test_one_task_of_every_suite_matches_its_env() -> None:
+    """The cheap drift check: a change of a suite's spaces or names shows here, not only in the
+    slow test of every task."""
+    first = {}
+    for spec in list_tasks():
+        first.setdefault(spec.suite, spec)
+    assert build_catalog([spec.task_id for spec in first.values()]) == list(first.values())
 
 
 @pytest.mark.slow
