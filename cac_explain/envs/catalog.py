@@ -53,7 +53,7 @@ def render_catalog(specs: list[TaskSpec]) -> str:
                     spec.has_success,
                     spec.reward_type,
                     spec.max_episode_steps,
-                ]  # fmt: skip
+                ]
             )
             for spec in specs
         ),
