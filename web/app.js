@@ -18,7 +18,8 @@ const elements = {
   timeline: $("timeline-plot"), showSignals: $("show-signals"),
   exploration: $("exploration-plot"), explorationNote: $("exploration-note"),
   slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
-  position: $("position"), sentence: $("stage-sentence"),
+  position: $("position"), sentence: $("stage-sentence"), notice: $("notice"),
+  exportMenu: $("export-menu"),
   weights: $("weights-plot"), observations: $("observations-plot"), facts: $("interval-facts"),
 };
 
@@ -144,6 +145,30 @@ async function loadRunData() {
   }
 }
 
+async function openFromHash(wanted) {
+  notify("");
+  const known = state.runs.some((r) => r.id === wanted.run);
+  if (wanted.run && !known) {
+    notify(`No run "${wanted.run}" on this server; showing ${state.runs[0].id}.`);
+  }
+  const runId = known ? wanted.run : (state.runId ?? state.runs[0].id);
+  if (runId !== state.runId) {
+    await selectRun(runId, wanted.step);
+    return;
+  }
+  const index = intervalFor(wanted.step);
+  if (index !== null && index !== state.index) await showPosition(index);
+}
+
+// An async handler's failure is shown, not swallowed: without this an API error stops updates
+// silently (an unhandled rejection).
+function guard(promise, what) {
+  return promise.catch((error) => {
+    notify(`Could not update the ${what}: ${error.message}`);
+    console.error(what, error);
+  });
+}
+
 async function selectRun(runId, step = null) {
   stopPlaying();
   state.runId = runId;
@@ -153,7 +178,7 @@ async function selectRun(runId, step = null) {
   // The menu is an extra: if its list fails to load, the rest of the page still works.
   exportMenu.selectRun(runId).catch((error) => console.error("export menu:", error));
   await loadRunData();
-  const index = step === null ? -1 : steps().indexOf(step);
+  const index = intervalFor(step) ?? -1;
   renderPicker();
   renderMeta();
   scene.selectRun(runId);
@@ -254,10 +279,23 @@ function jumpStage(direction) {
   if (index >= 0) showPosition(index);
 }
 
+// Something the page did on the user's behalf that they did not ask for: say it, once.
+function notify(text) {
+  elements.notice.textContent = text;
+  elements.notice.hidden = !text;
+}
+
 function onKey(event) {
   const target = event.target;
-  const typing = target instanceof HTMLSelectElement || (target instanceof HTMLInputElement && target !== elements.slider && target.type !== "checkbox");
-  if (typing) return;
+  if (event.key === "Escape" && elements.exportMenu.open) {
+    elements.exportMenu.open = false;
+    return;
+  }
+  const typing = target instanceof HTMLSelectElement || (target instanceof HTMLInputElement && target !== elements.slider);
+  // Space and the arrows belong to a focused button, checkbox, link or menu, not to the slider.
+  const control = target instanceof HTMLButtonElement || target instanceof HTMLAnchorElement ||
+    (target instanceof HTMLElement && target.closest("summary, details, nav"));
+  if (typing || control) return;
   const moves = { ArrowLeft: -1, ArrowRight: 1, ArrowDown: -1, ArrowUp: 1 };
   if (event.key in moves) {
     event.preventDefault();
@@ -294,54 +332,74 @@ function listen() {
   const events = new EventSource("/api/events");
   events.addEventListener("run", (message) => {
     comparePanel.scheduleRefresh();
-    onRunGrew(JSON.parse(message.data).run);
+    guard(onRunGrew(JSON.parse(message.data).run), "live run");
   });
-  events.addEventListener("runs", async () => {
-    // Runs joined, or the stream (re)connected and may have missed growth: catch up.
-    await loadRuns();
-    comparePanel.scheduleRefresh();
-    const current = state.runs.find((r) => r.id === state.runId);
-    if (current && current.version !== state.version) await onRunGrew(current);
-  });
+  events.addEventListener("runs", () => guard(onRunsChanged(), "run list"));
+}
+
+async function onRunsChanged() {
+  // Runs joined, or the stream (re)connected and may have missed growth: catch up.
+  await loadRuns();
+  comparePanel.scheduleRefresh();
+  const current = state.runs.find((r) => r.id === state.runId);
+  if (!state.runId && state.runs.length) {
+    await openFromHash(hashParams()); // the first run in a folder watched from empty
+    return;
+  }
+  if (current && current.version !== state.version) await onRunGrew(current);
 }
 
 function hashParams() {
   const params = new URLSearchParams(location.hash.slice(1));
-  const step = params.get("step");
-  return { run: params.get("run"), step: step === null ? null : Number(step) };
+  return { run: params.get("run"), step: params.get("step") };
+}
+
+// The interval a URL's step asks for: the nearest one, saying so when it is not exact; the
+// last one, saying why, for a step that is no step. null: the URL names no step.
+function intervalFor(text) {
+  if (text === null || text === "") return null;
+  const all = steps();
+  if (!all.length) return null;
+  const step = Number(text);
+  if (!/^\d+$/.test(text) || !Number.isSafeInteger(step)) {
+    notify(`"${text}" in the address is not a step; showing the last interval.`);
+    return all.length - 1;
+  }
+  let best = 0;
+  all.forEach((s, i) => { if (Math.abs(s - step) < Math.abs(all[best] - step)) best = i; });
+  if (all[best] !== step) {
+    notify(`No causal interval at step ${formatStep(step)}; showing the nearest, step ${formatStep(all[best])}.`);
+  }
+  return best;
 }
 
 async function main() {
   elements.slider.addEventListener("input", () => {
     stopPlaying();
-    showPosition(Number(elements.slider.value));
+    guard(showPosition(Number(elements.slider.value)), "slider position");
   });
   document.addEventListener("keydown", onKey);
   elements.play.addEventListener("click", togglePlay);
   elements.prevStage.addEventListener("click", () => jumpStage(-1));
   elements.nextStage.addEventListener("click", () => jumpStage(1));
-  elements.picker.addEventListener("change", () => selectRun(elements.picker.value));
+  elements.picker.addEventListener("change", () => guard(selectRun(elements.picker.value), "run"));
   window.addEventListener("hashchange", () => {
-    // Links such as a sweep's trials point at #run=ID.
+    // Links such as a sweep's trials point at #run=ID; a user may edit only the step.
     const wanted = hashParams();
-    if (wanted.run && wanted.run !== state.runId && state.runs.some((r) => r.id === wanted.run)) {
-      selectRun(wanted.run, wanted.step);
-    }
+    guard(openFromHash(wanted), "address");
   });
-  elements.showSignals.addEventListener("change", () =>
+  elements.showSignals.addEventListener("change", () => guard(
     drawTimeline(elements.timeline, state.timeline, state.metrics, state.stages,
-      steps()[state.index] ?? 0, elements.showSignals.checked),
-  );
+      steps()[state.index] ?? 0, elements.showSignals.checked), "timeline"));
   await loadRuns();
-  if (!state.runs.length) {
-    elements.meta.textContent = "no runs on this server";
-    return;
-  }
-  const wanted = hashParams();
-  const runId = state.runs.some((r) => r.id === wanted.run) ? wanted.run : state.runs[0].id;
-  await selectRun(runId, wanted.step);
-  comparePanel.refresh();
   listen();
+  if (!state.runs.length) {
+    // A watched folder may be empty at first: the first run that starts there opens itself.
+    elements.meta.textContent = "no runs yet: runs that start training in the served folders appear here";
+  } else {
+    await openFromHash(hashParams());
+  }
+  comparePanel.refresh();
   document.body.dataset.ready = "true";
 }
 

@@ -53,12 +53,19 @@ export function timelineTraces(timeline, metrics, showSignals) {
     hovertemplate: "return: %{y:.1f}<extra>step %{x:,}</extra>",
   });
   if (showSignals) {
+    // Each signal scaled by its largest magnitude onto the 0-1 axis (values above 1, such as
+    // Meta-World's in-place reward, would be cut off), the scale named in the legend.
+    const dashes = ["dot", "dashdot", "longdash", "dash", "longdashdot"];
     Object.entries(metrics.reward_components).forEach(([name, values], i) => {
+      const finite = values.filter(Number.isFinite);
+      const scale = Math.max(...finite.map(Math.abs), 0) || 1;
+      const label = name.replaceAll("_", " ");
       traces.push({
-        type: "scatter", mode: "lines", name: name.replaceAll("_", " "), x: metrics.steps,
-        y: values, yaxis: "y2", legendgroup: "signals",
-        line: { width: 1.2, dash: "dashdot", color: dimensionColor(i + 5) }, opacity: 0.8,
-        hovertemplate: `${name}: %{y:.3f}<extra>step %{x:,}</extra>`,
+        type: "scatter", mode: "lines", name: scale === 1 ? label : `${label} (÷ ${scale.toPrecision(3)})`,
+        x: metrics.steps, y: values.map((v) => (v === null ? null : v / scale)), yaxis: "y2",
+        legendgroup: "signals", customdata: values,
+        line: { width: 1.3, dash: dashes[i % dashes.length], color: dimensionColor(i + 4) }, opacity: 0.85,
+        hovertemplate: `${label}: %{customdata:.3f}<extra>step %{x:,}</extra>`,
       });
     });
   }

@@ -65,7 +65,7 @@ def run_export(args: argparse.Namespace) -> int:
     try:
         run = open_run(args.run)
         fmt = args.fmt or DEFAULT_FORMATS[args.what]
-        out = None if to_stdout else args.out or default_out(run, args.what, fmt)
+        out = None if to_stdout else args.out or default_out(run, args.what, fmt, size=args.size)
         result = export(
             run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
         )

@@ -38,11 +38,21 @@ DEFAULT_FORMATS = {what: formats[0] for what, formats in FORMATS.items()}
 _SUFFIXES = {"ace-csv": "causal_weight.csv"}
 
 
-def default_out(run: Run, what: str, fmt: str) -> Path:
-    """``<run name>-<what>.<fmt>`` in the working directory (a shipped run may be read-only)."""
+def default_out(
+    run: Run, what: str, fmt: str, *, size: str = "single", step: int | None = None
+) -> Path:
+    """``<run name>-<what>[-<step>][-double].<fmt>`` in the working directory (a shipped run may
+    be read-only): a rollout names its checkpoint, a double-column figure or video says so."""
+    name = Path(run.path).name
     if fmt in _SUFFIXES:
-        return Path(f"{Path(run.path).name}-{_SUFFIXES[fmt]}")
-    return Path(f"{Path(run.path).name}-{what}.{fmt}")
+        return Path(f"{name}-{_SUFFIXES[fmt]}")
+    parts = [name, what]
+    if step is not None:
+        parts.append(str(step))
+    if size != "single" and (fmt in FIGURE_FORMATS or fmt in ROLLOUT_FORMATS or
+                             fmt in FILMSTRIP_FORMATS):  # fmt: skip
+        parts.append(size)
+    return Path(f"{'-'.join(parts)}.{fmt}")
 
 
 def export(

@@ -362,7 +362,8 @@ def export_rollout_rrd(
 
 
 def _stage_rollouts(run: Run, size: str) -> list[tuple[Stage, int, Rollout, Path]]:
-    """Per stage, the checkpoint nearest its end and that checkpoint's rendered rollout."""
+    """Per stage, the latest checkpoint at or before its end (`Run.checkpoint_for`) and that
+    checkpoint's rendered rollout."""
     from cac_explain.explain import detect_stages
     from cac_explain.rendering import RolloutCache
 
@@ -371,7 +372,7 @@ def _stage_rollouts(run: Run, size: str) -> list[tuple[Stage, int, Rollout, Path
     cache = RolloutCache(run.path)
     found = []
     for stage in detect_stages(run):
-        checkpoint = cache.nearest_step(stage.end_step)
+        checkpoint = run.checkpoint_for(stage.end_step)
         rollout, frames_dir = _rendered_frames(cache, checkpoint, FRAME_SIZES[size])
         found.append((stage, checkpoint, rollout, frames_dir))
     return found
@@ -385,7 +386,7 @@ def _stage_title(index: int, stage: Stage) -> str:
 
 
 def filmstrip_figure(run: Run | str | os.PathLike[str], size: str = "double") -> Figure:
-    """One column per stage: the last frame of the rollout of the checkpoint nearest the stage's
+    """One column per stage: the last frame of the rollout of the checkpoint for the stage's
     end, and the stage's mean weights beneath it."""
     run = as_run(run)
     stages = _stage_rollouts(run, size)

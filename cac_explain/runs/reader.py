@@ -205,6 +205,16 @@ class Run:
             return None
         return min(self.checkpoints, key=lambda item: (abs(item[0] - step), item[0]))
 
+    def checkpoint_for(self, step: int) -> int | None:
+        """The policy that stands for `step` in explanations (a stage's filmstrip, the
+        dashboard's scene): the latest checkpoint at or before it, a policy that existed then,
+        else the first one; None without checkpoints."""
+        steps = [s for s, _ in self.checkpoints]
+        if not steps:
+            return None
+        earlier = [s for s in steps if s <= step]
+        return max(earlier) if earlier else min(steps)
+
     def load_policy_tensors(self, step: int) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
         """The policy tensors saved at ``step`` and their header metadata."""
         path = policy_path(self.path, step)

@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.responses import FileResponse
 from fastapi.staticfiles import StaticFiles
 
@@ -86,6 +87,9 @@ def create_app(
     app.include_router(compare.router)
     app.include_router(interventions.router)
     app.include_router(events.router)
+    # plotly.min.js is 4.8 MB and the JSON of a long run several hundred kB: compressed, they
+    # load in a fraction of the time (event streams are left uncompressed by the middleware).
+    app.add_middleware(GZipMiddleware, minimum_size=2048, compresslevel=6)
 
     plotly_js = plotly_js_path()
     web = web_dir()

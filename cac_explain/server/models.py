@@ -152,7 +152,10 @@ class IntervalView(BaseModel):
     method: str | None
     fallback_reason: str | None
     evaluation: EvalPoint | None = Field(description="the latest evaluation at or before step")
-    checkpoint_step: int | None = Field(description="the policy checkpoint nearest to step")
+    checkpoint_step: int | None = Field(
+        description="the policy shown for this step: the latest checkpoint at or before it "
+        "(the first checkpoint when none is that early)"
+    )
     stage: Stage | None = Field(description="the detected stage holding step, if any")
 
 

@@ -160,11 +160,13 @@ class Snapshot:
         index = int(np.searchsorted(self.eval_steps, step, side="right")) - 1
         return self.eval_records[index] if index >= 0 else None
 
-    def nearest_checkpoint(self, step: int) -> int | None:
-        """Same rule as ``Run.nearest_checkpoint``: the earlier one on a tie."""
+    def checkpoint_for(self, step: int) -> int | None:
+        """`Run.checkpoint_for` on this snapshot's checkpoints: the latest at or before `step`
+        (a policy that existed then, never one from later in training), else the first one."""
         if not self.checkpoint_steps:
             return None
-        return min(self.checkpoint_steps, key=lambda s: (abs(s - step), s))
+        earlier = [s for s in self.checkpoint_steps if s <= step]
+        return max(earlier) if earlier else min(self.checkpoint_steps)
 
     def stage_at(self, step: int) -> Stage | None:
         return next((s for s in self.stages if s.start_step <= step <= s.end_step), None)

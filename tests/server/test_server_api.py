@@ -115,7 +115,22 @@ def test_interval_view_is_everything_a_slider_position_shows(server, trained_run
     )
     assert view["top_observations"][0]["name"] == largest[1]
     assert view["evaluation"]["step"] == 200  # the latest at or before 300
-    assert view["checkpoint_step"] == 200  # 300 is as near 200 as 400: the earlier wins
+    assert view["checkpoint_step"] == 200  # the latest at or before 300, never a later policy
+    early = server.get(f"/api/runs/{RUN_ID}/intervals/100").json()
+    assert early["checkpoint_step"] == 200  # no checkpoint that early: the first one
+    assert server.get(f"/api/runs/{RUN_ID}/intervals/400").json()["checkpoint_step"] == 400
+
+
+def test_large_responses_are_compressed_and_scripts_do_not_block(server):
+    import gzip
+
+    plain = server.get("/vendor/plotly.min.js")
+    packed = server.get("/vendor/plotly.min.js", headers={"Accept-Encoding": "gzip"})
+    assert packed.headers.get("content-encoding") == "gzip"
+    assert len(packed.body) < len(plain.body) / 3
+    assert gzip.decompress(packed.body) == plain.body
+    page = server.get("/").body.decode()
+    assert '<script defer src="/vendor/plotly.min.js">' in page
 
 
 def test_cached_responses_carry_an_etag_and_answer_304(server):

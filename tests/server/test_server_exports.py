@@ -86,13 +86,16 @@ def test_each_export_downloads_as_a_file_its_reader_opens(server, what, fmt):
     opens_in_its_reader(fmt, reply.body)
 
 
-def test_double_column_figures_are_twice_as_wide(server):
-    widths = []
+def test_double_column_figures_are_twice_as_wide_and_named_so(server):
+    widths, names = [], []
     for size in ("single", "double"):
         reply = server.get(f"{EXPORTS}/timeline.png?size={size}")
         with Image.open(io.BytesIO(reply.body)) as image:
             widths.append(image.width)
+        names.append(reply.headers["content-disposition"])
     assert widths[1] == pytest.approx(2 * widths[0], rel=0.01)
+    assert 'filename="reach-cac-timeline.png"' in names[0]
+    assert 'filename="reach-cac-timeline-double.png"' in names[1]
 
 
 @pytest.mark.parametrize(
@@ -140,13 +143,14 @@ def test_rollouts_answer_409_until_rendered_then_download(start_server, trained_
         reply = server.get(f"{EXPORTS}/rollout.{fmt}?step=400")
         assert reply.status == 200, reply.body[:300]
         assert reply.headers["content-type"] == CONTENT_TYPES[fmt]
-        assert 'filename="reach-cac-rollout.' in reply.headers["content-disposition"]
+        # The download names the checkpoint it shows.
+        assert f'filename="reach-cac-rollout-400.{fmt}"' in reply.headers["content-disposition"]
         opens_in_its_reader(fmt, reply.body)
-    # The filmstrip shows, per stage, the checkpoint nearest the stage's end.
+    # The filmstrip shows, per stage, the latest checkpoint at or before the stage's end.
     for stage in server.get(f"/api/runs/{RUN_ID}/stages").json()["stages"]:
-        nearest = min((200, 400), key=lambda step: (abs(step - stage["end_step"]), step))
-        if nearest != 400:
-            render(nearest)
+        shown = max([s for s in (200, 400) if s <= stage["end_step"]], default=200)
+        if shown != 400:
+            render(shown)
     reply = server.get(f"{EXPORTS}/stages.png")
     assert reply.status == 200, reply.body[:300]
     opens_in_its_reader("png", reply.body)

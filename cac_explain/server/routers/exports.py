@@ -82,7 +82,7 @@ def _rollout_checkpoints(entry: ServedRun, what: str, step: int | None) -> list[
         raise HTTPException(404, f"run {entry.id!r} has no stages to show: {snapshot.stage_reason}")
     # The exporter detects the stages again; only a run that grew since this snapshot can give it
     # a stage whose checkpoint is not checked here (it would then render that one itself).
-    return sorted({snapshot.nearest_checkpoint(stage.end_step) for stage in snapshot.stages})
+    return sorted({snapshot.checkpoint_for(stage.end_step) for stage in snapshot.stages})
 
 
 def _require_rendered(
@@ -166,7 +166,9 @@ def download_export(
         data,
         media_type=MEDIA_TYPES[fmt],
         headers={
-            "Content-Disposition": attachment(default_out(entry.run, what, fmt).name),
+            "Content-Disposition": attachment(
+                default_out(entry.run, what, fmt, size=size, step=step).name
+            ),
             "Cache-Control": "no-cache",
         },
     )

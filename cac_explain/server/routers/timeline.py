@@ -117,7 +117,7 @@ def interval_view(entry: ServedRun, snapshot: Snapshot, index: int, top: int) ->
             mean_return=evaluation.get("mean_return"),
             success_rate=evaluation.get("success_rate"),
         ),
-        checkpoint_step=snapshot.nearest_checkpoint(step),
+        checkpoint_step=snapshot.checkpoint_for(step),
         stage=snapshot.stage_at(step),
     )
 
