@@ -186,3 +186,42 @@ def test_the_interventional_check_runs_from_the_page(page, server):
     assert traces == [["causal weight", 4], ["Δ return (95% CI)", 4]]
     assert "3 episodes" in page.locator("#intervention-status").inner_text()
     assert not errors, errors
+
+
+def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
+    """A newcomer edits the URL: a step between intervals goes to the nearest and says so; a
+    step that is no step or an unknown run says what it showed instead; no console errors, no
+    failed requests."""
+    problems: list[str] = []
+    page.on("pageerror", lambda error: problems.append(str(error)))
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
+    page.on(
+        "response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None
+    )
+    page.goto(server.url + "/#run=reach-cac&step=200")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    _position_is(page, 200)
+    notice = page.locator("#notice")
+    assert notice.is_hidden()
+
+    page.evaluate("() => { location.hash = 'run=reach-cac&step=340'; }")
+    _position_is(page, 300)
+    assert "No causal interval at step 340; showing the nearest, step 300" in notice.inner_text()
+    page.evaluate("() => { location.hash = 'run=reach-cac&step=abc'; }")
+    _position_is(page, 400)
+    assert '"abc" in the address is not a step' in notice.inner_text()
+    page.evaluate("() => { location.hash = 'run=nope&step=100'; }")
+    page.wait_for_function("() => document.getElementById('notice').innerText.includes('nope')")
+    assert 'No run "nope" on this server' in notice.inner_text()
+
+    # Space on a focused checkbox toggles it and does not start playback; Escape closes the menu.
+    page.locator("#show-signals").focus()
+    page.keyboard.press("Space")
+    assert page.locator("#show-signals").is_checked()
+    assert page.locator("#play").inner_text() == "▶"
+    page.locator("#export-menu summary").click()
+    assert page.evaluate("() => document.getElementById('export-menu').open")
+    page.keyboard.press("Escape")
+    assert not page.evaluate("() => document.getElementById('export-menu').open")
+    assert not problems, problems
