@@ -11,6 +11,7 @@ import { formatNumber, formatStep } from "./format.js";
 import { Scene } from "./scene.js";
 
 const PLAY_INTERVAL_MS = 600;
+const LIVE_RECHECK_MS = 15000;
 
 const $ = (id) => document.getElementById(id);
 const elements = {
@@ -36,6 +37,7 @@ const state = {
   weightRange: [0, 2],
   index: 0,
   playTimer: null,
+  liveTimer: null,
   views: new Map(), // `${runId}/${version}/${step}` -> interval view
   request: 0, // newer slider moves win over slower earlier responses
   clickBound: false,
@@ -80,6 +82,11 @@ function renderMeta() {
     elements.meta.append(span);
   }
   if (run.error) elements.meta.append(` · ${run.error}`);
+  // "live" while a trainer writes the run (its writer lock), from the first view on; a run that
+  // stops growing is re-asked now and then, so the badge goes when training ends.
+  elements.live.hidden = !run.training;
+  clearTimeout(state.liveTimer);
+  if (run.training) state.liveTimer = setTimeout(() => guard(loadRuns(), "run list"), LIVE_RECHECK_MS);
 }
 
 function renderPicker() {
@@ -324,7 +331,6 @@ async function onRunGrew(summary) {
   state.version = summary.version;
   await loadRunData();
   const index = follow ? steps().length - 1 : Math.max(steps().indexOf(step), 0);
-  elements.live.hidden = false;
   await showPosition(index);
 }
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 from collections.abc import Callable
@@ -95,3 +96,52 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     atomic_write(path, lambda temp: temp.write_bytes(data))
+
+
+def held_flock_inodes() -> set[tuple[int, int, int]] | None:
+    """(major, minor, inode) of every file with a flock held, from /proc/locks; None off Linux.
+
+    Reading /proc/locks observes the locks without taking one: a probe by flock would, for an
+    instant, make a trainer starting at that moment fail with RunLockedError.
+    """
+    try:
+        text = Path("/proc/locks").read_text()
+    except OSError:
+        return None
+    held = set()
+    for line in text.splitlines():
+        fields = line.split()
+        # "1: FLOCK  ADVISORY  WRITE 12841 fe:00:2146369 0 EOF"; blocked waiters are marked "->".
+        if len(fields) < 6 or fields[1] != "FLOCK":
+            continue
+        try:
+            major, minor, inode = fields[5].split(":")
+            held.add((int(major, 16), int(minor, 16), int(inode)))
+        except ValueError:
+            continue
+    return held
+
+
+def writer_lock_held(run_dir: Path, held: set[tuple[int, int, int]] | None = None) -> bool:
+    """Whether a trainer is writing the run now (it holds the run's writer lock). `held`:
+    `held_flock_inodes()` read once for many runs."""
+    if held is None:
+        held = held_flock_inodes()
+    lock = run_dir / LOCK_FILE
+    try:
+        stat = lock.stat()
+    except OSError:
+        return False
+    if held is not None:
+        return (os.major(stat.st_dev), os.minor(stat.st_dev), stat.st_ino) in held
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # also releases the probe's lock
+    return False

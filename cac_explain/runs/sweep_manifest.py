@@ -13,7 +13,6 @@ Nothing here imports Ray or the trainer: the server imports this module.
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import re
@@ -24,7 +23,13 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from cac_explain.runs.errors import RunStoreError
-from cac_explain.runs.layout import LOCK_FILE, RUN_FILE, atomic_write_bytes, policy_checkpoints
+from cac_explain.runs.layout import (
+    RUN_FILE,
+    atomic_write_bytes,
+    held_flock_inodes,
+    policy_checkpoints,
+    writer_lock_held,
+)
 from cac_explain.runs.records import to_json_value
 
 SWEEP_FILE = "sweep.json"
@@ -178,57 +183,12 @@ def _recorded_failure(folder: Path, trial_id: str) -> str | None:
     return str(record.get("error") or "")
 
 
-def _held_flock_inodes() -> set[tuple[int, int, int]] | None:
-    """(major, minor, inode) of every file with a flock held, from /proc/locks; None off Linux.
-
-    Reading /proc/locks observes the locks without taking one: a probe by flock would, for an
-    instant, make a trainer starting at that moment fail with RunLockedError.
-    """
-    try:
-        text = Path("/proc/locks").read_text()
-    except OSError:
-        return None
-    held = set()
-    for line in text.splitlines():
-        fields = line.split()
-        # "1: FLOCK  ADVISORY  WRITE 12841 fe:00:2146369 0 EOF"; blocked waiters are marked "->".
-        if len(fields) < 6 or fields[1] != "FLOCK":
-            continue
-        try:
-            major, minor, inode = fields[5].split(":")
-            held.add((int(major, 16), int(minor, 16), int(inode)))
-        except ValueError:
-            continue
-    return held
-
-
-def _writer_lock_held(run_dir: Path, held: set[tuple[int, int, int]] | None) -> bool:
-    lock = run_dir / LOCK_FILE
-    try:
-        stat = lock.stat()
-    except OSError:
-        return False
-    if held is not None:
-        return (os.major(stat.st_dev), os.minor(stat.st_dev), stat.st_ino) in held
-    try:
-        fd = os.open(lock, os.O_RDONLY)
-    except OSError:
-        return False
-    try:
-        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)  # also releases the probe's lock
-    return False
-
-
 def _trial(folder: Path, entry: Mapping[str, Any], held: set | None) -> SweepTrial:
     run_dir = folder / entry["run_dir"]
     checkpoints = policy_checkpoints(run_dir) if (run_dir / RUN_FILE).is_file() else []
     checkpoint_step = checkpoints[-1][0] if checkpoints else 0
     error = None
-    if _writer_lock_held(run_dir, held):
+    if writer_lock_held(run_dir, held):
         status = "running"
     elif checkpoints and checkpoint_step >= entry["total_steps"]:
         status = "finished"
@@ -277,7 +237,7 @@ def read_sweep(path: str | os.PathLike[str]) -> Sweep:
     for index, trial in enumerate(trials):
         _check_trial(trial, f"{file} trial {index}")
     grid = manifest.get("grid")
-    held = _held_flock_inodes()
+    held = held_flock_inodes()
     return Sweep(
         path=folder,
         name=str(manifest.get("name") or folder.name),

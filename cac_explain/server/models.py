@@ -24,6 +24,7 @@ class RunSummary(BaseModel):
     evaluations: int
     checkpoints: int
     version: int = Field(description="bumped each time the run grows; see /api/events")
+    training: bool = Field(False, description="a trainer is writing the run right now")
     error: str | None = Field(description="why the run could not be read lately, if it could not")
 
 

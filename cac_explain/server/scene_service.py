@@ -34,6 +34,7 @@ class SceneService:
         self._viser: SceneServer | None = None
         self._viser_lock = threading.Lock()
         self._unavailable: str | None = None
+        self._scene_reasons: dict[str, str | None] = {}
 
     def _load(self) -> None:
         if self._unavailable is not None:
@@ -66,6 +67,15 @@ class SceneService:
         with lock:
             yield cache
 
+    def why_no_scene(self, task_id: str) -> str | None:
+        """Why runs of `task_id` have no scene here (None: they have one), said up front so the
+        panel does not queue a render per checkpoint that can only fail. Decided once per task
+        by building it: the same check the recorder would make, first."""
+        with self._lock:
+            if task_id not in self._scene_reasons:
+                self._scene_reasons[task_id] = _scene_reason(task_id)
+            return self._scene_reasons[task_id]
+
     def show_in_viser(self, run_path: Path, step: int, frame: int) -> tuple[int, int]:
         """Pose the shared Viser scene as frame ``frame`` of checkpoint ``step``'s rollout;
         returns (viser port, frame shown). One scene for every page: the newest call wins."""
@@ -88,3 +98,23 @@ class SceneService:
             self._worker.close(timeout=2.0)
         if self._viser is not None:
             self._viser.close()
+
+
+def _scene_reason(task_id: str) -> str | None:
+    from cac_explain.envs import UnknownTaskError, make
+
+    try:
+        task = make(task_id)
+    except UnknownTaskError:
+        return None  # said by the scene routes as a 409 naming the task
+    except ImportError as error:  # a suite's extra that this install lacks
+        return f"{task_id} cannot be built here: {error}"
+    try:
+        if task.simulator is None:
+            return (
+                f"{task_id} runs on no physics simulator (no MuJoCo or PyBullet state), so its "
+                "policy has no scene to replay; its weights and curves are all there is"
+            )
+        return None
+    finally:
+        task.close()

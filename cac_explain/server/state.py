@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
-from cac_explain.runs.layout import RUN_FILE
+from cac_explain.runs.layout import RUN_FILE, writer_lock_held
 from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
 
 log = logging.getLogger(__name__)
@@ -273,6 +273,7 @@ class ServedRun:
             evaluations=len(snapshot.eval_steps),
             checkpoints=len(snapshot.checkpoint_steps),
             version=snapshot.version,
+            training=writer_lock_held(self.path),
             error=self.error,
         )
 

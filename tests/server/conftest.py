@@ -82,7 +82,13 @@ class Server:
         return lines[0].strip() if lines else ""
 
     def get(self, path: str, headers: dict[str, str] | None = None) -> Response:
-        request = urllib.request.Request(self.url + path, headers=headers or {})
+        return self.request("GET", path, headers)
+
+    def post(self, path: str, headers: dict[str, str] | None = None) -> Response:
+        return self.request("POST", path, headers)
+
+    def request(self, method: str, path: str, headers: dict[str, str] | None = None) -> Response:
+        request = urllib.request.Request(self.url + path, headers=headers or {}, method=method)
         try:
             with urllib.request.urlopen(request, timeout=10) as reply:
                 return Response(reply.status, dict(reply.headers), reply.read())

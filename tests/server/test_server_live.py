@@ -106,3 +106,16 @@ def test_appended_intervals_evaluations_checkpoints_and_runs_arrive_live(
             writer.close()
         server.stop()
         stream.close()
+
+
+def test_a_run_is_training_while_its_writer_holds_the_lock(tmp_path, start_server):
+    writer = RunWriter.create(
+        tmp_path / "runs" / "growing", task_id="metaworld/reach-v3", algo="cac", config={},
+        seed=0, action_names=["a", "b"], observation_names=["x"],
+    )  # fmt: skip
+    server = start_server(tmp_path / "runs")
+    (summary,) = server.get("/api/runs").json()
+    assert summary["training"] is True
+    writer.close()
+    (summary,) = server.get("/api/runs").json()
+    assert summary["training"] is False  # the badge goes when training ends

@@ -30,6 +30,9 @@ FrameIndex = Annotated[int, Path(ge=0, le=10**7, description="frame number, from
 
 
 def _status(service: SceneService, entry: ServedRun, step: int) -> SceneStatus:
+    reason = service.why_no_scene(entry.run.task_id)
+    if reason is not None:
+        return SceneStatus(available=False, reason=reason, checkpoint_step=step)
     try:
         with service.cache(entry.path) as cache, rendering_errors():
             status = cache.status(step)
@@ -73,6 +76,9 @@ def render_scene(scenes: Scenes, entry: Entry, step: CheckpointStep) -> SceneSta
     service = scenes
     step = checkpoint_step(entry, step)
     require_known_task(entry)
+    reason = service.why_no_scene(entry.run.task_id)
+    if reason is not None:
+        raise HTTPException(409, reason)
     try:
         service.worker().submit(entry.path, step)
     except RenderingUnavailable as error:

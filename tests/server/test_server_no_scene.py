@@ -1,0 +1,27 @@
+"""A run whose task has no physics to replay (gym/Pendulum-v1) says so up front: no render job
+per checkpoint that can only fail."""
+
+from __future__ import annotations
+
+from cac_explain.training import Trainer, preset_config
+
+
+def test_a_task_without_a_simulator_has_no_scene_and_says_why(tmp_path, start_server):
+    config = preset_config(
+        "fast", task_id="gym/Pendulum-v1", algo="sac", total_steps=300, learning_starts=100,
+        causal_interval=100, causal_samples=100, eval_every=300, eval_episodes=1,
+        checkpoint_every=300, train_log_every=100, causal_bootstrap=5,
+        agent={"hidden_sizes": [16, 16], "batch_size": 16},
+    )  # fmt: skip
+    Trainer(config, tmp_path / "pendulum").run()
+    server = start_server(tmp_path / "pendulum")
+    scene = server.get("/api/runs/pendulum/scenes/300").json()
+    assert scene["available"] is False
+    assert "gym/Pendulum-v1 runs on no physics simulator" in scene["reason"]
+    render = server.post("/api/runs/pendulum/scenes/300/render")
+    assert render.status == 409 and "no physics simulator" in render.json()["detail"]
+    # Nothing was queued: the scene still has no job.
+    assert server.get("/api/runs/pendulum/scenes/300").json().get("job") is None
+    # The rest of the run serves as usual; the exploration says SAC does not apply its weights.
+    exploration = server.get("/api/runs/pendulum/exploration").json()
+    assert exploration["algo"] == "sac" and exploration["weights_applied"] is False
