@@ -15,7 +15,7 @@ from cac_explain.runs import (
     read_sweep,
     write_sweep,
 )
-from cac_explain.runs import sweeps as sweeps_module
+from cac_explain.runs import sweep_manifest as sweeps_module
 
 GRID = {"tasks": ["gym/Pendulum-v1"], "algos": ["cac", "sac"], "seeds": [0], "overrides": {}}
 
@@ -120,7 +120,7 @@ def test_a_finished_run_being_reopened_is_running(tmp_path):
 
 def test_running_without_proc_locks_probes_the_lock(tmp_path, monkeypatch):
     # Off Linux there is no /proc/locks: the reader tries the lock itself.
-    monkeypatch.setattr(sweeps_module, "_held_flock_inodes", lambda: None)
+    monkeypatch.setattr(sweeps_module, "held_flock_inodes", lambda: None)
     write_sweep(tmp_path, name="demo", grid=GRID, trials=[trial("cac")])
     with new_run(tmp_path / trial("cac")["run_dir"], "cac"):
         assert read_sweep(tmp_path).trials[0].status == "running"
