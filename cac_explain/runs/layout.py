@@ -7,7 +7,6 @@ import os
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 FORMAT_VERSION = 1
 RUN_FILE = "run.json"
