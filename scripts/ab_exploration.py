@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cac_explain.runs import find_runs, open_run  # noqa: E402
+from cac_explain.runs import find_runs, open_run
 
 
 def _spearman(a: np.ndarray, b: np.ndarray) -> float:
