@@ -12,8 +12,11 @@ setup:
 serve: setup
 	$(BIN)/cac-explain serve $(ARGS)
 
+ESLINT := node_modules/.bin/eslint
+
 test: setup
 	$(BIN)/ruff check cac_explain tests benchmarks scripts
+	@if [ -x $(ESLINT) ]; then $(ESLINT) web; else echo "eslint skipped: npm is not installed"; fi
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 test-slow: setup
@@ -22,6 +25,7 @@ test-slow: setup
 lint: setup
 	$(BIN)/ruff check cac_explain tests benchmarks scripts
 	$(BIN)/ruff format --check cac_explain tests benchmarks scripts
+	$(ESLINT) web
 
 bench: setup
 	$(BIN)/python benchmarks/causal_discovery.py

@@ -38,3 +38,16 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     "${PIP[@]}" install --quiet -e ".[dev,all]"
     echo "$want" > "$stamp"
 fi
+
+# The dashboard's JavaScript linter (eslint, pinned in package-lock.json), when npm is there.
+if command -v npm >/dev/null 2>&1; then
+    node_stamp="node_modules/.cac-explain-installed"
+    want_node=$(sha256sum package-lock.json | cut -d' ' -f1)
+    if [ ! -f "$node_stamp" ] || [ "$(cat "$node_stamp")" != "$want_node" ]; then
+        echo "setup: installing the JavaScript linter (npm ci)"
+        npm ci --no-audit --no-fund --silent
+        echo "$want_node" > "$node_stamp"
+    fi
+else
+    echo "setup: npm not found; the JavaScript lint is skipped"
+fi
