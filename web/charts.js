@@ -87,9 +87,12 @@ function stageShapes(stages) {
 }
 
 function stageLabels(stages) {
+  // Narrow stages get their number only, so neighbouring labels do not run into each other.
+  const span = stages.length ? stages.at(-1).end_step - stages[0].start_step : 1;
   return stages.map((stage, i) => ({
     x: (stage.start_step + stage.end_step) / 2, xref: "x", y: 1.0, yref: "paper",
-    yanchor: "bottom", text: `stage ${i + 1}`, showarrow: false,
+    yanchor: "bottom", showarrow: false,
+    text: (stage.end_step - stage.start_step) / span < 0.08 ? `${i + 1}` : `stage ${i + 1}`,
     font: { size: 11, color: "#6b7385" },
   }));
 }
@@ -111,9 +114,9 @@ export function timelineLayout(stages, cursorStep, hasSuccess) {
     showlegend: true,
     legend: { orientation: "h", x: 0, y: -0.2, font: { size: 11 }, traceorder: "normal" },
     xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
-    yaxis: { title: { text: "causal weight" }, gridcolor: "#eef0f3", zeroline: false },
+    yaxis: { title: { text: "causal weight" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
-      title: { text: hasSuccess ? "success rate" : "progress" }, overlaying: "y", side: "right",
+      title: { text: hasSuccess ? "success rate" : "progress" }, automargin: true, overlaying: "y", side: "right",
       anchor: "x", range: [-0.03, 1.05], dtick: 0.25, showgrid: false, zeroline: false,
     },
     yaxis3: {
@@ -249,7 +252,7 @@ export function explorationLayout(stages, cursorStep) {
     hovermode: "x unified",
     legend: { orientation: "h", x: 0, y: -0.18, font: { size: 11 }, entrywidth: 170 },
     xaxis: { domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
-    yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false },
+    yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
       title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
       zeroline: false,
