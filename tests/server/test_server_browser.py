@@ -183,7 +183,14 @@ def test_the_interventional_check_runs_from_the_page(page, server):
     traces = page.evaluate(
         "() => document.getElementById('intervention-plot').data.map(t => [t.name, t.x.length])"
     )
-    assert traces == [["causal weight", 4], ["Δ return (95% CI)", 4]]
+    assert traces == [["causal weight (solid)", 4], ["Δ return, 95% CI (hatched)", 4]]
+    # The two axes put zero at the same height.
+    ranges = page.evaluate(
+        "() => { const l = document.getElementById('intervention-plot').layout;"
+        " return [l.yaxis.range, l.yaxis2.range]; }"
+    )
+    (low, high), (low2, high2) = ranges
+    assert low / (high - low) == pytest.approx(low2 / (high2 - low2), abs=1e-6)
     assert "3 episodes" in page.locator("#intervention-status").inner_text()
     assert not errors, errors
 
