@@ -73,6 +73,12 @@ class SceneService:
         by building it: the same check the recorder would make, first."""
         with self._lock:
             if task_id not in self._scene_reasons:
+                # The rendering package first: it picks the off-screen GL backend, which must
+                # happen before MuJoCo is imported (building the task imports it).
+                try:
+                    self._load()
+                except RenderingUnavailable as error:
+                    return str(error)
                 self._scene_reasons[task_id] = _scene_reason(task_id)
             return self._scene_reasons[task_id]
 
