@@ -6,6 +6,7 @@ import socket
 import time
 
 import pytest
+from support.runs import short_config
 
 from cac_explain.cli import main, serve
 
@@ -28,8 +29,6 @@ def test_paths_that_are_no_folder_are_refused(tmp_path, capsys, kind):
 
 def test_an_empty_folder_is_watched_and_a_run_started_there_appears(tmp_path, start_server):
     """Open the dashboard first, train after: a normal start."""
-    from conftest import short_config
-
     from cac_explain.training import Trainer
 
     folder = tmp_path / "runs"

@@ -5,6 +5,7 @@ import shutil
 
 import pandas as pd
 import pytest
+from support.server import Server
 
 from cac_explain.runs.sweep_manifest import mark_trial_failed, write_sweep
 
@@ -32,8 +33,6 @@ def sweep_folder(tmp_path_factory, trained_run):
 
 @pytest.fixture(scope="module")
 def compare_server(sweep_folder):
-    from conftest import Server  # the server fixtures' own helper class
-
     started = Server(sweep_folder)
     yield started
     started.stop()

@@ -1,0 +1,1 @@
+"""What several test packages share: importable as `support` (pytest's pythonpath is tests/)."""
