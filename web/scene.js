@@ -9,6 +9,21 @@ const POLL_MS = 500;
 const FRAME_MS = 50;
 
 const PLOT_CONFIG = { displaylogo: false, responsive: true, displayModeBar: false };
+const SHOW_3D_KEY = "cac-explain.show-3d";
+
+// WebGL drawn by the CPU (SwiftShader, llvmpipe: a machine without a GPU, CI) holds the whole
+// page back; the 3D view then starts off until the user turns it on.
+function softwareWebGL() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl");
+    if (!gl) return true;
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    const renderer = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : "";
+    return /swiftshader|llvmpipe|software/i.test(String(renderer));
+  } catch {
+    return true;
+  }
+}
 
 export class Scene {
   constructor(card) {
@@ -23,6 +38,22 @@ export class Scene {
     this.playTimer = null;
     this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
     this.viserPending = null;
+    // One Viser client for the page's lifetime: its iframe is never moved or re-created, so a
+    // new checkpoint updates the scene instead of reloading the Viser app.
+    this.viser = card.querySelector("#viser-frame");
+    this.show3d = card.querySelector("#show-3d");
+    this.note3d = card.querySelector("#scene-3d-note");
+    const remembered = localStorage.getItem(SHOW_3D_KEY);
+    const software = softwareWebGL();
+    this.show3d.checked = remembered === null ? !software : remembered === "on";
+    this.note3d.textContent = remembered === null && software
+      ? "(off: this browser draws WebGL in software, which slows the page)" : "";
+    this.show3d.addEventListener("change", () => {
+      localStorage.setItem(SHOW_3D_KEY, this.show3d.checked ? "on" : "off");
+      this.note3d.textContent = "";
+      this.viser.hidden = !this.show3d.checked || !this.rollout;
+      if (this.show3d.checked && this.rollout) this.syncViser(this.frame);
+    });
   }
 
   selectRun(runId) {
@@ -32,6 +63,8 @@ export class Scene {
 
   message(text) {
     this.stopFrames();
+    this.rollout = null;
+    this.viser.hidden = true;
     this.body.className = "scene-body empty";
     this.body.textContent = text;
   }
@@ -166,10 +199,8 @@ export class Scene {
     box.append(this.image, controls);
     this.plot = document.createElement("div");
     this.plot.className = "plot small rollout-plot";
-    this.viser = document.createElement("iframe");
-    this.viser.className = "viser";
-    this.viser.title = "3D scene (Viser)";
-    this.body.append(box, this.plot, this.viser);
+    this.body.append(box, this.plot);
+    this.viser.hidden = !this.show3d.checked;
     this.drawPlot();
   }
 
@@ -184,19 +215,17 @@ export class Scene {
     try {
       const shown = await getJSON(this.url(`/viser/${frame}`), { method: "POST" });
       const src = `${location.protocol}//${location.hostname}:${shown.port}/`;
-      if (token === this.token && this.viser && this.viser.dataset.src !== src) {
-        this.viser.dataset.src = src;
+      if (token === this.token && this.viser.dataset.src !== src) {
+        this.viser.dataset.src = src; // set once: later checkpoints pose the same client
         this.viser.src = src;
       }
     } catch (error) {
-      if (this.viser) this.viser.replaceWith(Object.assign(document.createElement("p"), {
-        className: "muted", textContent: `3D scene unavailable: ${error.message}`,
-      }));
-      this.viser = null;
+      this.viser.hidden = true;
+      this.note3d.textContent = `(unavailable: ${error.message})`;
     } finally {
       this.viserBusy = false;
     }
-    if (this.viserPending !== null && this.viser) {
+    if (this.viserPending !== null && this.show3d.checked) {
       const next = this.viserPending;
       this.viserPending = null;
       this.syncViser(next);
@@ -246,7 +275,7 @@ export class Scene {
     const reward = this.rollout.rewards[this.frame];
     this.frameLabel.textContent = `frame ${this.frame} · reward ${formatNumber(reward, 3)}`;
     Plotly.relayout(this.plot, { shapes: [this.cursor(this.frame)] });
-    if (this.viser) this.syncViser(this.frame);
+    if (this.show3d.checked) this.syncViser(this.frame);
   }
 
   toggleFrames() {

@@ -203,7 +203,11 @@ class SceneServer:
         self._server.scene.world_axes.visible = False
         # Embedded in the dashboard: the scene fills the frame (the control panel starts
         # minimised); no logo, no share button (nothing leaves this machine).
-        self._server.gui.configure_theme(show_logo=False, show_share_button=False)
+        # Embedded in the dashboard: no logo or share button, the control panel collapsed so it
+        # does not cover the view.
+        self._server.gui.configure_theme(
+            show_logo=False, show_share_button=False, control_layout="collapsible"
+        )
         self._server.gui.main_panel.minimize()
         self._lock = threading.RLock()
         self._scene: ModelScene | None = None

@@ -97,6 +97,17 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         " && document.querySelector(\"#scene-exports a[href$='rollout.mp4?step=400']\")"
     )
 
+    # Headless Chromium draws WebGL in software: the 3D view starts off and says why; turned
+    # on, its one Viser client stays (the same element and address) across checkpoints.
+    assert not page.locator("#show-3d").is_checked()
+    assert "software" in page.locator("#scene-3d-note").inner_text()
+    page.locator("#show-3d").check()
+    page.wait_for_function("() => document.getElementById('viser-frame').dataset.src")
+    viser_src = page.evaluate(
+        "() => { const f = document.getElementById('viser-frame'); f.dataset.mark = 'kept';"
+        " return f.dataset.src; }"
+    )
+
     page.locator("#slider").focus()
     page.keyboard.press("Home")
     _position_is(page, 100)
@@ -117,6 +128,11 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     page.locator("#scene-body input[type=range]").fill("120")
     page.wait_for_function("() => document.getElementById('scene-frame').src.endsWith('/120')")
     page.wait_for_function(FRAME_LOADED, arg=200)
+    kept = page.evaluate(
+        "() => { const f = document.getElementById('viser-frame');"
+        " return [f.dataset.mark, f.dataset.src, f.hidden]; }"
+    )
+    assert kept == ["kept", viser_src, False]
     page.wait_for_timeout(1500)  # let the Viser iframe draw before the picture
     page.screenshot(path=str(SCREENSHOT), full_page=True)
     assert not errors, errors
