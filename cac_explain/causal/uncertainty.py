@@ -18,6 +18,7 @@ reward row into effects that mean something:
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -179,6 +180,7 @@ def bootstrap_causal_weights(
 ) -> BootstrapWeights:
     """Refit `causal_weights` on `n_resamples` resamples of the rows of `data` (drawn as
     `sklearn.utils.resample` draws, lingam's bootstrap's resampling)."""
+    from sklearn.exceptions import ConvergenceWarning
     from sklearn.utils import resample
 
     if n_resamples <= 0:
@@ -196,7 +198,11 @@ def bootstrap_causal_weights(
     failed = 0
     for _ in range(n_resamples):
         rows = resample(index, random_state=generator)
-        fit = causal_weights(data[rows], layout, method=method, reward_as_sink=reward_as_sink)
+        # A resample repeats rows, so LARS often stops early on exact fits: sklearn warns
+        # each time, which would flood a training log; the fit is what it is either way.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            fit = causal_weights(data[rows], layout, method=method, reward_as_sink=reward_as_sink)
         if fit.is_fallback:
             failed += 1
         else:
