@@ -104,13 +104,21 @@ export function cursorShape(step) {
   };
 }
 
-export function timelineLayout(stages, cursorStep, hasSuccess) {
+// What the two step-axis plots (weights, exploration) share: margins, the cursor, the stages.
+function stepPlotLayout(stages, cursorStep, top) {
   return {
     font: FONT,
-    margin: { l: 56, r: 120, t: 22, b: 30 },
+    margin: { l: 56, r: 120, t: top, b: 30 },
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "#fff",
     hovermode: "x unified",
+    shapes: [...stageShapes(stages), cursorShape(cursorStep)],
+  };
+}
+
+export function timelineLayout(stages, cursorStep, hasSuccess) {
+  return {
+    ...stepPlotLayout(stages, cursorStep, 22),
     showlegend: true,
     legend: { orientation: "h", x: 0, y: -0.2, font: { size: 11 }, traceorder: "normal" },
     xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
@@ -123,7 +131,6 @@ export function timelineLayout(stages, cursorStep, hasSuccess) {
       title: { text: "return", font: { color: "#888" } }, overlaying: "y", side: "right",
       anchor: "free", position: 1.0, showgrid: false, zeroline: false, tickfont: { color: "#888" },
     },
-    shapes: [...stageShapes(stages), cursorShape(cursorStep)],
     annotations: stageLabels(stages),
     uirevision: "timeline",
   };
@@ -245,11 +252,7 @@ export function explorationTraces(exploration) {
 
 export function explorationLayout(stages, cursorStep) {
   return {
-    font: FONT,
-    margin: { l: 56, r: 120, t: 10, b: 30 },
-    paper_bgcolor: "rgba(0,0,0,0)",
-    plot_bgcolor: "#fff",
-    hovermode: "x unified",
+    ...stepPlotLayout(stages, cursorStep, 10),
     legend: { orientation: "h", x: 0, y: -0.18, font: { size: 11 }, entrywidth: 170 },
     xaxis: { domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
     yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
@@ -257,7 +260,6 @@ export function explorationLayout(stages, cursorStep) {
       title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
       zeroline: false,
     },
-    shapes: [...stageShapes(stages), cursorShape(cursorStep)],
     uirevision: "exploration",
   };
 }

@@ -5,29 +5,19 @@ pytorch_sac values that the `pytorch-sac` presets keep."""
 import dataclasses
 import math
 
-import numpy as np
 import pytest
 import torch
+from support.replay import fixed_batch
 from torch import nn
 
-from cac_explain.agents import Policy, ReplayBuffer, SACConfig, TwinCritic, make_agent
+from cac_explain.agents import Policy, SACConfig, TwinCritic, make_agent
 from cac_explain.agents.config import LEGACY_SAC_FIELDS
 
 OBS_DIM, ACT_DIM = 6, 3
 
 
 def _batch(batch_size=64, seed=0):
-    rng = np.random.default_rng(seed)
-    replay = ReplayBuffer(256, OBS_DIM, ACT_DIM)
-    for _ in range(256):
-        replay.add(
-            rng.standard_normal(OBS_DIM),
-            rng.uniform(-1, 1, ACT_DIM),
-            rng.standard_normal(),
-            rng.standard_normal(OBS_DIM),
-            False,
-        )
-    return replay.sample(batch_size, torch.Generator().manual_seed(seed))
+    return fixed_batch(OBS_DIM, ACT_DIM, batch_size, seed, terminal_share=0.0)
 
 
 def test_paper_defaults_are_ace_values():

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
+from support.replay import fixed_batch as support_batch
+from support.replay import random_replay as support_replay
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
 from cac_explain.agents import (
@@ -25,22 +27,11 @@ SMALL = SACConfig(hidden_sizes=(64, 64), batch_size=32, bf16=False)
 
 
 def random_replay(n=200, seed=0):
-    rng = np.random.default_rng(seed)
-    replay = ReplayBuffer(n, OBS_DIM, ACT_DIM)
-    for _ in range(n):
-        replay.add(
-            rng.standard_normal(OBS_DIM),
-            rng.uniform(-1, 1, ACT_DIM),
-            rng.standard_normal(),
-            rng.standard_normal(OBS_DIM),
-            rng.random() < 0.2,
-        )
-    return replay
+    return support_replay(OBS_DIM, ACT_DIM, n, seed)
 
 
 def fixed_batch(batch_size=32, seed=0):
-    batch = random_replay(seed=seed).sample(batch_size, torch.Generator().manual_seed(seed))
-    return type(batch)(*(t.clone() for t in batch))
+    return support_batch(OBS_DIM, ACT_DIM, batch_size, seed)
 
 
 def reference_log_prob_per_dim(agent, obs, noise):

@@ -5,26 +5,16 @@ import json
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
+from support.replay import fixed_batch as support_batch
 
-from cac_explain.agents import TD3, AgentState, Policy, ReplayBuffer, TD3Config, make_agent
+from cac_explain.agents import TD3, AgentState, Policy, TD3Config, make_agent
 
 OBS_DIM, ACT_DIM = 6, 3
 SMALL = TD3Config(hidden_sizes=(64, 64), batch_size=32, bf16=False)
 
 
 def fixed_batch(seed=0):
-    rng = np.random.default_rng(seed)
-    replay = ReplayBuffer(100, OBS_DIM, ACT_DIM)
-    for _ in range(100):
-        replay.add(
-            rng.standard_normal(OBS_DIM),
-            rng.uniform(-1, 1, ACT_DIM),
-            rng.standard_normal(),
-            rng.standard_normal(OBS_DIM),
-            rng.random() < 0.1,
-        )
-    batch = replay.sample(32, torch.Generator().manual_seed(seed))
-    return type(batch)(*(t.clone() for t in batch))
+    return support_batch(OBS_DIM, ACT_DIM, 32, seed, n=100, terminal_share=0.1)
 
 
 def test_target_actions_are_smoothed_clipped_and_bounded():
