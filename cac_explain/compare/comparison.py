@@ -148,21 +148,36 @@ def _flat_config(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 def variant_labels(runs: Sequence[Run]) -> list[str]:
     """Per run its variant: the algorithm, and the hyperparameters in which runs of that
     algorithm on the same task differ. Settings that differ only between tasks (a task's own
-    tuning) do not split a variant, so the variant stays one across the tasks it is compared on."""
+    tuning) do not split a variant, so the variant stays one across the tasks it is compared on.
+    Runs of different presets are named by the preset (it implies its other settings), plus
+    what differs among the runs of one preset."""
     configs = [_flat_config(run.config) for run in runs]
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    presets_differ: dict[str, bool] = {}
+    for algo in {run.algo for run in runs}:
+        presets = {
+            repr(c.get("preset")) for r, c in zip(runs, configs, strict=True) if r.algo == algo
+        }
+        presets_differ[algo] = len(presets) > 1
+
+    def family(run: Run, config: dict[str, Any]) -> str:
+        return str(config.get("preset")) if presets_differ[run.algo] else ""
+
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for run, config in zip(runs, configs, strict=True):
-        groups.setdefault((run.algo, run.task_id), []).append(config)
-    varying: dict[str, set[str]] = {}
-    for (algo, _), group in groups.items():
-        keys = {k for config in group for k in config} - IDENTITY_KEYS
-        varying.setdefault(algo, set()).update(
+        groups.setdefault((run.algo, family(run, config), run.task_id), []).append(config)
+    varying: dict[tuple[str, str], set[str]] = {}
+    for (algo, preset, _), group in groups.items():
+        keys = {k for config in group for k in config} - IDENTITY_KEYS - {"preset"}
+        varying.setdefault((algo, preset), set()).update(
             k for k in keys if len({repr(config.get(k)) for config in group}) > 1
         )
     labels = []
     for run, config in zip(runs, configs, strict=True):
-        details = ", ".join(f"{k}={_plain(config.get(k))}" for k in sorted(varying[run.algo]))
-        labels.append(f"{run.algo} ({details})" if details else run.algo)
+        preset = family(run, config)
+        details = [f"{k}={_plain(config.get(k))}" for k in sorted(varying[(run.algo, preset)])]
+        if preset:
+            details.insert(0, preset)
+        labels.append(f"{run.algo} ({', '.join(details)})" if details else run.algo)
     return labels
 
 

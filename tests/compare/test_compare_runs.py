@@ -89,6 +89,26 @@ def test_ablation_runs_are_labelled_by_what_differs(tmp_path):
     assert len(comparison.variants) == 3
 
 
+def test_runs_of_different_presets_are_named_by_the_preset(tmp_path):
+    """A backbone A/B: the presets differ in many fields; the label names the preset, plus what
+    differs among one preset's runs."""
+    fast = {"preset": "fast", "agent": {"hidden_sizes": [256, 256, 256], "initial_alpha": 1.0}}
+    old = {
+        "preset": "pytorch-sac-fast",
+        "agent": {"hidden_sizes": [256, 256], "initial_alpha": 0.1},
+    }
+    for seed in (0, 1):
+        write_run(tmp_path, f"fast-{seed}", seed=seed, successes=[0.5], config=fast)
+        write_run(tmp_path, f"old-{seed}", seed=seed, successes=[0.5], config=old)
+    write_run(tmp_path, "fast-i1000", successes=[0.5], config={**fast, "causal_interval": 1000})
+    labels = dict(zip(sorted(p.name for p in tmp_path.iterdir()),
+                      variant_labels([open_run(p) for p in sorted(tmp_path.iterdir())]),
+                      strict=True))  # fmt: skip
+    assert labels["fast-0"] == labels["fast-1"] == "cac (fast, causal_interval=5000)"
+    assert labels["fast-i1000"] == "cac (fast, causal_interval=1000)"
+    assert labels["old-0"] == labels["old-1"] == "cac (pytorch-sac-fast)"
+
+
 def test_returns_are_normalised_per_task_where_there_is_no_success_signal(tmp_path):
     write_run(tmp_path, "a", task_id="gym/Hopper-v5", returns=[100.0, 300.0])
     write_run(tmp_path, "b", task_id="gym/Hopper-v5", algo="sac", returns=[100.0, 200.0])
