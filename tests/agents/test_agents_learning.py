@@ -68,10 +68,12 @@ def test_cac_with_bf16_and_sac_fp32_both_learn_reacher():
         "SAC fp32": sac_fp32,
     }.items():
         print(f"Reacher-v5 {name}: return {ret:.2f}, final distance to target {distance:.3f}")
-    # Learning shows as the fingertip ending nearer the target: the untrained arm stays about
-    # 0.23 away. Measured here (seeded, reproducible): CAC bf16 0.148, SAC fp32 0.110 after
-    # 5000 updates; a short budget, so the bar is a clear improvement, not a solved task.
+    # Learning shows as the return: with the paper preset's networks (Xavier init, zero biases)
+    # the untrained arm barely moves, ending about as near the target as a trained one, so the
+    # distance alone no longer tells. Measured here (seeded, reproducible): untrained -28.3,
+    # CAC bf16 -10.1, SAC fp32 -9.9 after 5000 updates; a short budget, so the bar is a clear
+    # improvement, not a solved task.
     for trained in (cac_bf16, sac_fp32):
-        assert trained[1] < 0.75 * untrained[1]
-        assert trained[0] > untrained[0]
+        assert trained[0] > untrained[0] + 0.3 * abs(untrained[0])
+    assert abs(cac_bf16[0] - sac_fp32[0]) < 0.25 * abs(untrained[0])
     assert abs(cac_bf16[1] - sac_fp32[1]) < 0.5 * untrained[1]
