@@ -110,14 +110,18 @@ export class ComparePanel {
     AGGREGATES.forEach((metric, panel) => {
       const axis = panel === 0 ? "" : String(panel + 1);
       const rows = this.view.aggregates.filter((a) => a.metric === metric);
-      traces.push({
-        type: "scatter", mode: "markers", xaxis: `x${axis}`, yaxis: `y${axis}`,
-        x: rows.map((r) => r.estimate), y: rows.map((r) => r.variant),
-        marker: { size: 9, color: rows.map((r) => colors.get(r.variant)) },
-        error_x: { type: "data", symmetric: false, array: rows.map((r) => r.high - r.estimate),
-          arrayminus: rows.map((r) => r.estimate - r.low), thickness: 2, width: 4 },
-        hovertemplate: rows.map((r) => `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${r.n_tasks} tasks, ${r.n_runs} runs</extra>`),
-      });
+      // One trace per variant: an error bar takes one colour (an array of them is invalid and
+      // comes out black).
+      for (const r of rows) {
+        const color = colors.get(r.variant);
+        traces.push({
+          type: "scatter", mode: "markers", xaxis: `x${axis}`, yaxis: `y${axis}`, showlegend: false,
+          x: [r.estimate], y: [r.variant], marker: { size: 9, color },
+          error_x: { type: "data", symmetric: false, array: [r.high - r.estimate],
+            arrayminus: [r.estimate - r.low], thickness: 2, width: 4, color },
+          hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${r.n_tasks} tasks, ${r.n_runs} runs</extra>`,
+        });
+      }
       layout[`yaxis${axis}`] = { showticklabels: panel === 0, automargin: true };
       layout[`xaxis${axis}`] = {};
       layout.annotations.push({ text: `${metric} ${metric === "Optimality Gap" ? "↓" : "↑"}`, showarrow: false,

@@ -152,12 +152,14 @@ def variant_labels(runs: Sequence[Run]) -> list[str]:
     Runs of different presets are named by the preset (it implies its other settings), plus
     what differs among the runs of one preset."""
     configs = [_flat_config(run.config) for run in runs]
-    presets_differ: dict[str, bool] = {}
-    for algo in {run.algo for run in runs}:
-        presets = {
-            repr(c.get("preset")) for r, c in zip(runs, configs, strict=True) if r.algo == algo
-        }
-        presets_differ[algo] = len(presets) > 1
+    # As for every setting: presets split an algorithm's variants only where its runs on one
+    # task differ in preset.
+    presets: dict[tuple[str, str], set[str]] = {}
+    for run, config in zip(runs, configs, strict=True):
+        presets.setdefault((run.algo, run.task_id), set()).add(repr(config.get("preset")))
+    presets_differ = {run.algo: False for run in runs}
+    for (algo, _), found in presets.items():
+        presets_differ[algo] = presets_differ[algo] or len(found) > 1
 
     def family(run: Run, config: dict[str, Any]) -> str:
         return str(config.get("preset")) if presets_differ[run.algo] else ""

@@ -153,6 +153,7 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     server = start_server(tmp_path / "served")
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
+    page.on("console", lambda m: errors.append(m.text) if m.type in ("error", "warning") else None)
     page.goto(server.url + "/")
     page.wait_for_selector("#compare-card[data-ready=true]", state="attached", timeout=60_000)
     status = page.locator("#compare-status").inner_text()
@@ -161,10 +162,13 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
         "() => document.getElementById('compare-curves').data.filter(t => t.name).map(t => t.name)"
     )
     assert sorted(set(curve_names)) == ["cac (n=1)", "sac (n=1)"]
-    aggregate_panels = page.evaluate(
-        "() => document.getElementById('compare-aggregates').data.length"
+    aggregates = page.evaluate(
+        "() => document.getElementById('compare-aggregates').data"
+        ".map(t => [t.xaxis, t.marker.color, t.error_x.color])"
     )
-    assert aggregate_panels == 4
+    assert len({axis for axis, _, _ in aggregates}) == 4  # Median, IQM, Mean, Optimality Gap
+    # Each error bar in its variant's colour (an array of colours is invalid: they came out black).
+    assert all(marker == bar and bar.startswith("#") for _, marker, bar in aggregates)
     bars = page.evaluate("() => document.getElementById('compare-time').data.map(t => t.name)")
     assert bars == ["cac", "sac"]
     assert page.locator("#compare-files a[download]").count() >= 20
