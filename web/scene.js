@@ -59,6 +59,7 @@ export class Scene {
   selectRun(runId) {
     this.runId = runId;
     this.step = undefined;
+    this.token++; // polls and fetches of the previous run's scene stop (no scenes/undefined)
   }
 
   message(text) {
