@@ -1,9 +1,8 @@
 // Number formats and the colour of each action dimension, shared by every panel.
 
-const PALETTE = [
-  "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd",
-  "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf",
-];
+// The server writes palette.js from cac_explain/export/style.py: the page and the paper figures
+// draw each dimension in the same colour (Okabe & Ito's palette).
+import { PALETTE } from "./palette.js";
 
 export const dimensionColor = (index) => PALETTE[index % PALETTE.length];
 

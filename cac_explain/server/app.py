@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import importlib.resources
+import json
 import secrets
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
@@ -11,7 +12,7 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.middleware.gzip import GZipMiddleware
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
@@ -97,6 +98,17 @@ def create_app(
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:
         return FileResponse(web / "index.html", headers={"Cache-Control": "no-cache"})
+
+    @app.get("/static/palette.js", include_in_schema=False)
+    def palette() -> Response:
+        # The one palette of the page and the figures, as an ES module (before /static below).
+        from cac_explain.export.style import COMPONENT_COLORS, OKABE_ITO
+
+        body = (
+            f"export const PALETTE = {json.dumps(list(OKABE_ITO))};\n"
+            f"export const COMPONENT_COLORS = {json.dumps(list(COMPONENT_COLORS))};\n"
+        )
+        return Response(body, media_type="text/javascript", headers={"Cache-Control": "no-cache"})
 
     @app.get("/vendor/plotly.min.js", include_in_schema=False)
     def plotly_bundle() -> FileResponse:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -131,6 +132,14 @@ def test_large_responses_are_compressed_and_scripts_do_not_block(server):
     assert gzip.decompress(packed.body) == plain.body
     page = server.get("/").body.decode()
     assert '<script defer src="/vendor/plotly.min.js">' in page
+
+
+def test_the_page_draws_with_the_figures_palette(server):
+    from cac_explain.export.style import OKABE_ITO
+
+    reply = server.get("/static/palette.js")
+    assert reply.status == 200 and reply.headers["content-type"].startswith("text/javascript")
+    assert f"export const PALETTE = {json.dumps(list(OKABE_ITO))};" in reply.body.decode()
 
 
 def test_cached_responses_carry_an_etag_and_answer_304(server):
