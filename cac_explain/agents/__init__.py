@@ -12,8 +12,9 @@ read by the command line, which should not pay for importing torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from cac_explain.lazy import lazy_attributes
 
 ALGOS: tuple[str, ...] = ("cac", "sac", "td3")
 
@@ -51,11 +52,7 @@ if TYPE_CHECKING:
     from cac_explain.agents.td3 import TD3
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-
+__getattr__ = lazy_attributes(__name__, _EXPORTS)
 
 __all__ = [
     "ALGOS",

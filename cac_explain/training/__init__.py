@@ -6,9 +6,9 @@ its options from it; the trainer's names are imported on first use (PEP 562).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from cac_explain.lazy import lazy_attributes
 from cac_explain.training.config import (
     ALGOS,
     CAUSAL_PRIORS,
@@ -30,11 +30,7 @@ if TYPE_CHECKING:
     from cac_explain.training.trainer import Progress, Trainer, TrainResult, episode_seed
 
 
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-
+__getattr__ = lazy_attributes(__name__, _EXPORTS)
 
 __all__ = [
     "ALGOS",
