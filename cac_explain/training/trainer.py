@@ -151,78 +151,95 @@ class Trainer:
 
     # ------------------------------------------------------------------------------ the loop
     def run(self) -> TrainResult:
+        """Algorithm 1 (CAC paper, App. F), one environment step per iteration."""
         config = self.config
-        start_time = self._session_start = time.perf_counter()
-        window_start, window_step = start_time, self.step
-        episode_returns: list[float] = []
-        episode_successes: list[bool] = []
-        observation, episode_return, episode_success = self._start_episode()
-        scalars: dict[str, Any] = {}
+        self._begin_session()
         try:
-            while self.step < config.total_steps:
-                if self.step < config.learning_starts:
-                    action = self.rng.uniform(-1.0, 1.0, self.layout.n_actions).astype(np.float32)
-                else:
-                    action = self.agent.act(observation)
-                next_observation, reward, terminated, truncated, info = self.task.step(action)
-                self.replay.add(observation, action, reward, next_observation, terminated)
-                self.step += 1
-                episode_return += reward
-                episode_success = episode_success or bool(info.get(SUCCESS_KEY, False))
-                if terminated or truncated:
-                    episode_returns.append(episode_return)
-                    episode_successes.append(episode_success)
-                    self.episode += 1
-                    observation, episode_return, episode_success = self._start_episode()
-                else:
-                    observation = next_observation
-
-                if self.step % config.causal_interval == 0:
-                    self._causal_step()
-                if self.step > config.learning_starts:
-                    for _ in range(config.updates_per_step):
-                        batch = self.replay.sample(
-                            self.agent.config.batch_size, self.sample_generator
-                        )
-                        scalars = self.agent.update(batch)
-                if self.step % config.train_log_every == 0:
-                    now = time.perf_counter()
-                    steps_per_s = (self.step - window_step) / max(now - window_start, 1e-9)
-                    window_start, window_step = now, self.step
-                    self._log_train(scalars, steps_per_s, episode_returns, episode_successes)
-                    episode_returns, episode_successes = [], []
-                    self._report(steps_per_s)
-                if config.eval_episodes and self.step % config.eval_every == 0:
-                    self.last_eval = evaluate(
-                        self.agent,
-                        self.eval_task,
-                        config.eval_episodes,
-                        episode_seed(config.seed, 0, evaluation=True),
-                    )
-                    self.writer.append_eval({"step": self.step, **self.last_eval})
-                if self.step % config.checkpoint_every == 0 or self.step == config.total_steps:
-                    self.checkpoint()
+            while self.step < config.total_steps:  # for each environment step t
+                self._collect()  # collect data with pi_theta, add it to D and D_c
+                if self.step % config.causal_interval == 0:  # every I environment steps:
+                    self._causal_step()  # B_{a->r|s} from the N_c newest transitions
+                if self.step > config.learning_starts:  # for each gradient step:
+                    self._gradient_steps()  # Q_phi by Eq. E.1, then pi_theta by Eq. 2.1
+                self._log_evaluate_and_checkpoint()
                 if self._stop_requested:
                     self.checkpoint()
                     break
         except KeyboardInterrupt:
-            # An interrupt keeps everything up to the current step.
-            self.checkpoint()
+            self.checkpoint()  # an interrupt keeps everything up to the current step
             raise
         finally:
             self.writer.close()
         return TrainResult(
             run_dir=self.run_dir,
             steps=self.step,
-            wall_seconds=time.perf_counter() - start_time,
+            wall_seconds=time.perf_counter() - self._session_start,
             causal_seconds=self.causal_seconds,
             last_eval=self.last_eval,
             interrupted=self.step < config.total_steps,
         )
 
-    def _start_episode(self) -> tuple[np.ndarray, float, bool]:
-        observation, _ = self.task.reset(seed=episode_seed(self.config.seed, self.episode))
-        return observation, 0.0, False
+    # ------------------------------------------------------------------------------ the steps
+    def _begin_session(self) -> None:
+        self._session_start = time.perf_counter()
+        self._window = (self._session_start, self.step)  # steps/s since the last train record
+        self._finished_returns: list[float] = []
+        self._finished_successes: list[bool] = []
+        self._scalars: dict[str, Any] = {}
+        self._start_episode()
+
+    def _start_episode(self) -> None:
+        self._observation, _ = self.task.reset(seed=episode_seed(self.config.seed, self.episode))
+        self._episode_return, self._episode_success = 0.0, False
+
+    def _collect(self) -> None:
+        """One environment step: a uniform random action before `learning_starts`, the
+        policy's sample after; the transition goes into the replay buffer, whose newest N_c
+        rows are the local buffer D_c."""
+        if self.step < self.config.learning_starts:
+            action = self.rng.uniform(-1.0, 1.0, self.layout.n_actions).astype(np.float32)
+        else:
+            action = self.agent.act(self._observation)
+        next_observation, reward, terminated, truncated, info = self.task.step(action)
+        self.replay.add(self._observation, action, reward, next_observation, terminated)
+        self.step += 1
+        self._episode_return += reward
+        self._episode_success = self._episode_success or bool(info.get(SUCCESS_KEY, False))
+        if terminated or truncated:
+            self._finished_returns.append(self._episode_return)
+            self._finished_successes.append(self._episode_success)
+            self.episode += 1
+            self._start_episode()
+        else:
+            self._observation = next_observation
+
+    def _gradient_steps(self) -> None:
+        for _ in range(self.config.updates_per_step):
+            batch = self.replay.sample(self.agent.config.batch_size, self.sample_generator)
+            self._scalars = self.agent.update(batch)
+
+    def _log_evaluate_and_checkpoint(self) -> None:
+        config = self.config
+        if self.step % config.train_log_every == 0:
+            now = time.perf_counter()
+            window_start, window_step = self._window
+            steps_per_s = (self.step - window_step) / max(now - window_start, 1e-9)
+            self._window = (now, self.step)
+            self._log_train(
+                self._scalars, steps_per_s, self._finished_returns, self._finished_successes
+            )
+            self._finished_returns, self._finished_successes = [], []
+            self._report(steps_per_s)
+        if config.eval_episodes and self.step % config.eval_every == 0:
+            self.last_eval = evaluate(
+                self.agent,
+                self.eval_task,
+                config.eval_episodes,
+                episode_seed(config.seed, 0, evaluation=True),
+            )
+            self.writer.append_eval({"step": self.step, **self.last_eval})
+        if self.step % config.checkpoint_every == 0 or self.step == config.total_steps:
+            self.checkpoint()
 
     # ------------------------------------------------------------------------------ pieces
     def _causal_step(self) -> None:
