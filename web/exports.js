@@ -39,6 +39,36 @@ export function downloadLink(href, label) {
   return link;
 }
 
+// A download that takes the server seconds to encode (a GIF of a whole rollout): fetched here
+// so the link can say it is being prepared, then saved under the server's name.
+export function slowDownloadLink(href, label) {
+  const link = downloadLink(href, label);
+  link.addEventListener("click", async (event) => {
+    event.preventDefault();
+    if (link.dataset.busy) return;
+    link.dataset.busy = "1";
+    link.textContent = `${label} (preparing…)`;
+    try {
+      const response = await fetch(href);
+      if (!response.ok) throw new Error(`${response.status} ${response.statusText}`);
+      const disposition = response.headers.get("content-disposition") ?? "";
+      const name = /filename\*=UTF-8''([^;]+)/.exec(disposition)?.[1];
+      const save = Object.assign(document.createElement("a"), {
+        href: URL.createObjectURL(await response.blob()),
+        download: name ? decodeURIComponent(name) : "",
+      });
+      save.click();
+      URL.revokeObjectURL(save.href);
+      link.textContent = label;
+    } catch (error) {
+      link.textContent = `${label} (failed: ${error.message})`;
+    } finally {
+      delete link.dataset.busy;
+    }
+  });
+  return link;
+}
+
 export class ExportMenu {
   constructor(menu) {
     this.menu = menu;

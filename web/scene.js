@@ -2,7 +2,7 @@
 // Rollouts not rendered yet get a background job; the panel shows its progress and polls.
 
 import { ApiError, getJSON, runPath } from "./api.js";
-import { downloadLink } from "./exports.js";
+import { downloadLink, slowDownloadLink } from "./exports.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 
 const POLL_MS = 500;
@@ -163,9 +163,10 @@ export class Scene {
 
   // Only once rendered: the export encodes the cached frames (the server answers 409 before).
   showExports() {
-    const link = (format, label) =>
-      downloadLink(`${runPath(this.runId)}/exports/rollout.${format}?step=${this.step}`, label);
-    this.exports.replaceChildren("download ", link("mp4", "MP4"), " · ", link("gif", "GIF"));
+    const href = (format) => `${runPath(this.runId)}/exports/rollout.${format}?step=${this.step}`;
+    this.exports.replaceChildren(
+      "download ", downloadLink(href("mp4"), "MP4"), " · ", slowDownloadLink(href("gif"), "GIF"),
+    );
   }
 
   buildPanel() {
