@@ -75,11 +75,14 @@ def test_same_seed_same_result_other_seed_other_noise():
 
 
 def test_bad_step_lists_the_available_checkpoints(capsys):
-    with pytest.raises(NoCheckpointError, match=r"no checkpoint at step 12345.*10000, 20000"):
+    from cac_explain import open_run
+
+    steps = [step for step, _ in open_run(RUN).checkpoints]  # whatever run is shipped
+    with pytest.raises(NoCheckpointError, match=rf"no checkpoint at step 12345.*{steps[0]}"):
         intervention_check(RUN, 12_345, episodes=1, max_episode_steps=5)
     assert main(["intervene", str(RUN), "--step", "12345"]) == 2
     error = capsys.readouterr().err
-    assert "12345" in error and "80000" in error and "330000" in error
+    assert "12345" in error and str(steps[1]) in error and str(steps[-1]) in error
 
 
 def test_bad_settings_are_clear_errors():

@@ -93,9 +93,10 @@ def test_exploration_is_the_train_records_per_dimension(server, trained_run):
 def test_checkpoints_and_stages(server):
     assert server.get(f"/api/runs/{RUN_ID}/checkpoints").json() == [{"step": 200}, {"step": 400}]
     stages = server.get(f"/api/runs/{RUN_ID}/stages").json()
-    assert stages["source"] in ("detected", "none")
-    if stages["source"] == "detected":
-        assert stages["stages"][-1]["end_step"] == 400 and stages["stages"][0]["sentence"]
+    # A non-empty timeline always has at least one stage: they tile it from start to end.
+    assert stages["source"] == "detected" and stages["reason"] is None
+    assert stages["stages"][0]["start_step"] == 0 and stages["stages"][-1]["end_step"] == 400
+    assert all(stage["sentence"] for stage in stages["stages"])
 
 
 def test_interval_view_is_everything_a_slider_position_shows(server, trained_run):
