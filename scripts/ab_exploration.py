@@ -41,8 +41,13 @@ def run_figures(path: Path) -> dict:
     weights = timeline[[f"weights[{name}]" for name in names]].to_numpy()
     steps = timeline["step"].to_numpy()
     rhos, spreads = [], []
+    entropy_spread = None
     if set(entropy_columns) <= set(train.columns):
         entropies = train[entropy_columns].to_numpy()
+        # How unequal the dimensions' exploration is, over the second half of training.
+        late = train["step"].to_numpy() > train["step"].iloc[-1] / 2
+        if late.any():
+            entropy_spread = float(np.nanmean(np.ptp(entropies[late], axis=1)))
         train_steps = train["step"].to_numpy()
         for i, step in enumerate(steps):
             until = steps[i + 1] if i + 1 < len(steps) else np.inf
@@ -76,6 +81,7 @@ def run_figures(path: Path) -> dict:
         "intervals_non_uniform": int(sum(s > 1e-6 for s in spreads)),
         "intervals": len(spreads),
         "rho_mean": float(np.mean(finite)) if finite else None,
+        "entropy_dim_spread": entropy_spread,
         "rho_defined": len(finite),
         "final_success": None if last is None else float(last.get("success_rate", np.nan)),
         "final_return": None if last is None else float(last["mean_return"]),
@@ -123,8 +129,9 @@ def main() -> int:
     args = parser.parse_args()
     paths = find_runs(args.folder)
     rows = [run_figures(path) for path in paths]
-    columns = ["run", "steps", "alpha_20k", "alpha_end", "entropy_end", "weight_spread_mean",
-               "intervals_non_uniform", "rho_mean", "final_success", "final_return"]  # fmt: skip
+    columns = ["run", "steps", "alpha_20k", "alpha_end", "entropy_end", "entropy_dim_spread",
+               "weight_spread_mean", "intervals_non_uniform", "rho_mean", "final_success",
+               "final_return"]  # fmt: skip
     print(" | ".join(columns))
     for row in rows:
         print(" | ".join(
@@ -141,6 +148,7 @@ def main() -> int:
             "rho_mean": float(np.mean(rhos)) if rhos else None,
             "alpha_20k": [m["alpha_20k"] for m in members],
             "weight_spread_mean": [m["weight_spread_mean"] for m in members],
+            "entropy_dim_spread": [m["entropy_dim_spread"] for m in members],
         }
         print(f"{label}: {summary[label]}")
     if args.out:
