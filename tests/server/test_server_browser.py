@@ -252,3 +252,15 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     page.keyboard.press("Escape")
     assert not page.evaluate("() => document.getElementById('export-menu').open")
     assert not problems, problems
+
+
+@pytest.mark.parametrize("width", [480, 800, 1400])
+def test_the_page_fits_the_screen_without_sideways_scrolling(page, server, width):
+    page.set_viewport_size({"width": width, "height": 900})
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    overflow = page.evaluate("() => document.documentElement.scrollWidth - window.innerWidth")
+    assert overflow <= 0, f"{overflow} px wider than a {width} px screen"
+    # The header's links stay on screen.
+    box = page.locator("a.docs").bounding_box()
+    assert box is not None and box["x"] + box["width"] <= width
