@@ -88,6 +88,11 @@ def run_figures(path: Path) -> dict:
     }
 
 
+def _last_train_step(path: Path) -> int:
+    records = open_run(path).records("train")
+    return int(records[-1]["step"]) if records else 0
+
+
 def plot(paths: list[Path], out: Path) -> Path:
     import matplotlib
 
@@ -126,8 +131,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path)
     parser.add_argument("--out", type=Path, help="folder for the figure")
+    parser.add_argument("--min-steps", type=int, default=0, help="leave out runs not this far")
     args = parser.parse_args()
-    paths = find_runs(args.folder)
+    paths = [path for path in find_runs(args.folder) if _last_train_step(path) >= args.min_steps]
     rows = [run_figures(path) for path in paths]
     columns = ["run", "steps", "alpha_20k", "alpha_end", "entropy_end", "entropy_dim_spread",
                "weight_spread_mean", "intervals_non_uniform", "rho_mean", "final_success",
