@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
-from cac_explain.runs.layout import RUN_FILE, writer_lock_held
+from cac_explain.runs.layout import RUN_FILE, held_flock_inodes, writer_lock_held
 from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
 
 log = logging.getLogger(__name__)
@@ -258,8 +258,11 @@ class ServedRun:
         self._responses[key] = built
         return built
 
-    def summary(self) -> RunSummary:
+    def summary(self, held_locks: set[tuple[int, int, int]] | None = None) -> RunSummary:
+        """`held_locks`: `held_flock_inodes()` read once for a list of runs (default: read
+        here)."""
         snapshot, run = self.snapshot, self._run
+        held = held_flock_inodes() if held_locks is None else held_locks
         return RunSummary(
             id=self.id,
             name=self.path.name,
@@ -273,7 +276,7 @@ class ServedRun:
             evaluations=len(snapshot.eval_steps),
             checkpoints=len(snapshot.checkpoint_steps),
             version=snapshot.version,
-            training=writer_lock_held(self.path),
+            training=writer_lock_held(self.path, held),
             error=self.error,
         )
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response
 
+from cac_explain.runs.layout import held_flock_inodes
 from cac_explain.server.deps import Entry, Registry, cached_json
 from cac_explain.server.models import ErrorMessage, RunDetail, RunSummary
 
@@ -12,7 +13,8 @@ router = APIRouter(prefix="/api/runs", tags=["runs"])
 
 @router.get("", response_model=list[RunSummary], summary="every run served, in discovery order")
 def list_runs(registry: Registry) -> list[RunSummary]:
-    return [entry.summary() for entry in list(registry.entries.values())]
+    held = held_flock_inodes()  # /proc/locks read once for the whole list
+    return [entry.summary(held) for entry in list(registry.entries.values())]
 
 
 @router.get(
