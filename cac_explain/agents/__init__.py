@@ -21,6 +21,7 @@ ALGOS: tuple[str, ...] = ("cac", "sac", "td3")
 _EXPORTS = {
     "Agent": "base",
     "resolve_device": "base",
+    "native_bf16": "base",
     "SACConfig": "config",
     "TD3Config": "config",
     "Policy": "networks",
@@ -37,7 +38,7 @@ _EXPORTS = {
 }
 
 if TYPE_CHECKING:
-    from cac_explain.agents.base import Agent, resolve_device
+    from cac_explain.agents.base import Agent, native_bf16, resolve_device
     from cac_explain.agents.config import SACConfig, TD3Config
     from cac_explain.agents.factory import make_agent
     from cac_explain.agents.networks import (
@@ -68,6 +69,7 @@ __all__ = [
     "TwinCritic",
     "causal_log_prob",
     "make_agent",
+    "native_bf16",
     "resolve_device",
     "sample_tanh_gaussian",
     "tanh_gaussian_log_prob_per_dim",

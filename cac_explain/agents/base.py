@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 from typing import Any, Protocol
 
 import numpy as np
@@ -20,6 +19,7 @@ class Agent(Protocol):
     act_dim: int
     device: torch.device
     num_updates: int
+    bf16: bool
 
     def act(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray: ...
 
@@ -41,9 +41,18 @@ def resolve_device(device: torch.device | str) -> torch.device:
     return torch.device(device)
 
 
-def bf16_autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager:
-    """bf16 autocast on `device` (matmuls only; elementwise math keeps the dtype it is given)."""
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=enabled)
+def native_bf16(device: torch.device) -> bool:
+    """Whether `device` runs bf16 matmuls in hardware: CUDA with bf16 support, or a CPU with AMX
+    or AVX512-BF16. Elsewhere (an AVX2-only CPU) oneDNN emulates bf16, measured about 35x slower
+    than fp32 on a 2-core AMD EPYC: a bf16 request then runs in fp32 instead."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    if device.type == "cpu":
+        return any(
+            getattr(torch.cpu, probe, lambda: False)()
+            for probe in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+        )
+    return False
 
 
 def make_generator(seed: int, device: torch.device) -> torch.Generator:

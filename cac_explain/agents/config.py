@@ -92,8 +92,15 @@ class SACConfig:
     )
     bf16: bool = _field(
         True,
-        "bf16 autocast for the hidden layers' matmuls (AMX on this CPU, tensor cores on CUDA); "
-        "master weights, log-probabilities, entropies and losses stay fp32",
+        "bf16 autocast for the hidden layers' matmuls where the hardware has bf16 (AMX or "
+        "AVX512-BF16 CPUs, CUDA); fp32 elsewhere, where bf16 is emulated and far slower. Master "
+        "weights, log-probabilities, entropies and losses stay fp32",
+    )
+    compile_losses: bool = _field(
+        False,
+        "torch.compile the critic and policy loss computations (forward and backward); costs "
+        "10-25 s of compiling at the first updates, then the same numbers to float tolerance. "
+        "Measured on a 2-core AVX2 CPU in fp32: no faster (the update is matmul-bound there)",
     )
 
     def __post_init__(self) -> None:
@@ -143,7 +150,9 @@ class TD3Config:
     policy_delay: int = _field(2, "actor and both targets updated once every this many updates")
     exploration_noise: float = _field(0.1, "std of the Gaussian noise added to explore")
     critic_head_fp32: bool = _field(True, "the critics' output layer in fp32 under bf16")
-    bf16: bool = _field(True, "bf16 autocast for the hidden layers' matmuls")
+    bf16: bool = _field(
+        True, "bf16 autocast for the hidden layers' matmuls where the hardware has bf16"
+    )
 
     def __post_init__(self) -> None:
         _validate(self)

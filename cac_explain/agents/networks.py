@@ -84,7 +84,8 @@ class Policy(nn.Module):
     tanh squashes; `"deterministic"` (TD3): the head gives the action through tanh.
     `log_std_bounds="clamp"` clamps the head's log std into [log_std_min, log_std_max] (ACE
     model.py `GaussianCausalPolicy.forward`); `"tanh"` squashes it into them (pytorch_sac).
-    This class is all a renderer needs to act from a checkpoint (`from_state_dict`).
+    With `bf16`, `forward` runs the matmuls under bf16 autocast and returns fp32; acting is
+    always fp32. This class is all a renderer needs to act from a checkpoint (`from_state_dict`).
     """
 
     def __init__(
@@ -101,6 +102,7 @@ class Policy(nn.Module):
         activations: tuple[str, ...] | None = None,
         log_std_bounds: str = "tanh",
         weight_init: str = "torch_default",
+        bf16: bool = False,
     ) -> None:
         super().__init__()
         if distribution not in DISTRIBUTIONS:
@@ -116,6 +118,7 @@ class Policy(nn.Module):
         self.log_std_min, self.log_std_max = float(log_std_min), float(log_std_max)
         self.log_std_bounds = log_std_bounds
         self.algo = algo
+        self.bf16 = bf16
         widths = (self.obs_dim, *self.hidden_sizes)
         layers: list[nn.Module] = []
         for (fan_in, fan_out), name in zip(
@@ -183,10 +186,17 @@ class Policy(nn.Module):
         policy.load_state_dict(tensors)
         return policy.to(device).eval()
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """(mean, log_std) of the pre-tanh Gaussian; (tanh action, None) when deterministic."""
-        # fp32 from here on, also under bf16 autocast: log-probabilities need the precision.
-        out = self.head(self.trunk(obs)).float()
+    def forward(
+        self, obs: torch.Tensor, *, bf16: bool | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(mean, log_std) of the pre-tanh Gaussian; (tanh action, None) when deterministic.
+        `bf16` overrides the policy's own setting for this call."""
+        with torch.autocast(
+            obs.device.type, dtype=torch.bfloat16, enabled=self.bf16 if bf16 is None else bf16
+        ):
+            out = self.head(self.trunk(obs))
+        # fp32 from here on: log-probabilities need the precision.
+        out = out.float()
         if self.distribution == "deterministic":
             return torch.tanh(out), None
         mean, raw_log_std = out.chunk(2, dim=-1)
@@ -205,7 +215,7 @@ class Policy(nn.Module):
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
         """Actions for a batch of observations (fp32, no autocast: acting is not the hot path)."""
-        mean, log_std = self(obs)
+        mean, log_std = self(obs, bf16=False)
         if self.distribution == "deterministic":
             if not deterministic:
                 raise ValueError("a deterministic policy samples no actions; the agent adds noise")
@@ -233,9 +243,10 @@ class Policy(nn.Module):
 class TwinCritic(nn.Module):
     """Two Q(s, a) MLPs evaluated together: forward gives Q values shaped (2, B).
 
-    With `head_fp32`, the output layer runs in fp32 also under bf16 autocast: bf16 keeps 8
-    significant bits, so Q values near 100 come out 0.5 apart, as coarse as the differences
-    Q(s, a') - Q(s, a) the actor climbs and the TD errors the critic learns from.
+    With `bf16`, the hidden layers' matmuls run under bf16 autocast. With `head_fp32`, the output
+    layer runs in fp32 even then: bf16 keeps 8 significant bits, so Q values near 100 come out
+    0.5 apart, as coarse as the differences Q(s, a') - Q(s, a) the actor climbs and the TD errors
+    the critic learns from.
     """
 
     def __init__(
@@ -249,6 +260,7 @@ class TwinCritic(nn.Module):
         activations: tuple[str, ...] | None = None,
         weight_init: str = "torch_default",
         head_fp32: bool = False,
+        bf16: bool = False,
     ) -> None:
         super().__init__()
         widths = (obs_dim + act_dim, *hidden_sizes, 1)
@@ -267,6 +279,7 @@ class TwinCritic(nn.Module):
             self.biases.append(nn.Parameter(bias))
         self.n_critics = n_critics
         self.head_fp32 = head_fp32
+        self.bf16 = bf16
 
     def forward(
         self, obs: torch.Tensor, action: torch.Tensor, detach_params: bool = False
@@ -277,15 +290,17 @@ class TwinCritic(nn.Module):
         params = list(zip(self.weights, self.biases, strict=True))
         if detach_params:
             params = [(weight.detach(), bias.detach()) for weight, bias in params]
-        for (weight, bias), name in zip(params[:-1], self.activations, strict=True):
-            x = torch.baddbmm(bias, x, weight)
-            # in place: one activation buffer less per layer
-            x = torch.relu_(x) if name == "relu" else nn.functional.elu_(x)
         weight, bias = params[-1]
+        with torch.autocast(x.device.type, dtype=torch.bfloat16, enabled=self.bf16):
+            for (hidden_weight, hidden_bias), name in zip(
+                params[:-1], self.activations, strict=True
+            ):
+                x = torch.baddbmm(hidden_bias, x, hidden_weight)
+                # in place: one activation buffer less per layer
+                x = torch.relu_(x) if name == "relu" else nn.functional.elu_(x)
+            if not self.head_fp32:
+                x = torch.baddbmm(bias, x, weight)
         if self.head_fp32:
-            with torch.autocast(x.device.type, enabled=False):
+            with torch.autocast(x.device.type, enabled=False):  # also under a caller's autocast
                 x = torch.baddbmm(bias.float(), x.float(), weight.float())
-        else:
-            x = torch.baddbmm(bias, x, weight)
-        # fp32 Q values under autocast too: the TD error and the losses are computed in fp32.
         return x.squeeze(-1).float()

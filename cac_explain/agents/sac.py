@@ -25,9 +25,9 @@ import numpy as np
 import torch
 
 from cac_explain.agents.base import (
-    bf16_autocast,
     make_adam,
     make_generator,
+    native_bf16,
     polyak_update_,
     resolve_device,
     scalars,
@@ -73,6 +73,7 @@ class CausalSAC:
         init_generator = torch.Generator().manual_seed(int(seed))
         self.generator = make_generator(seed, self.device)  # action sampling and update noise
         activations = layer_activations(len(cfg.hidden_sizes), cfg.first_activation, cfg.activation)
+        bf16 = cfg.bf16 and native_bf16(self.device)
 
         self.actor = Policy(
             self.obs_dim,
@@ -86,6 +87,7 @@ class CausalSAC:
             activations=activations,
             log_std_bounds=cfg.log_std_bounds,
             weight_init=cfg.weight_init,
+            bf16=bf16,
         ).to(self.device)
         self.critic = TwinCritic(
             self.obs_dim,
@@ -95,6 +97,7 @@ class CausalSAC:
             activations=activations,
             weight_init=cfg.weight_init,
             head_fp32=cfg.critic_head_fp32,
+            bf16=bf16,
         ).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.log_alpha = torch.tensor(
@@ -114,6 +117,11 @@ class CausalSAC:
         self._critic_target_params = list(self.critic_target.parameters())
         self._noise: torch.Tensor | None = None
         self.num_updates = 0
+        # What `update` calls for its losses: these methods, or their compiled versions.
+        self._critic_losses = self.critic_losses
+        self._policy_losses = self.policy_losses
+        if cfg.compile_losses:
+            self.compile()
         nan = torch.full((), float("nan"), device=self.device)
         # Diagnostics of the newest actor step (NaN before the first), reported at every update.
         self._policy_diagnostics: dict[str, torch.Tensor] = {
@@ -145,6 +153,23 @@ class CausalSAC:
         generator unless `deterministic` (then tanh(mean))."""
         return self.actor.act(obs, deterministic=deterministic, generator=self.generator)
 
+    def compile(self) -> None:
+        """Compile the critic and policy loss computations, forward and backward, with
+        torch.compile (inductor); the optimizer steps and the Polyak step stay eager."""
+        self._critic_losses = torch.compile(self.critic_losses, dynamic=False)
+        self._policy_losses = torch.compile(self.policy_losses, dynamic=False)
+
+    @property
+    def bf16(self) -> bool:
+        """Whether the networks' matmuls run under bf16 autocast: `config.bf16` where the device
+        computes bf16 natively (`native_bf16`). Settable, e.g. to test emulated bf16."""
+        return self.critic.bf16
+
+    @bf16.setter
+    def bf16(self, enabled: bool) -> None:
+        for network in (self.actor, self.critic, self.critic_target):
+            network.bf16 = enabled
+
     @property
     def alpha(self) -> float:
         return float(self.log_alpha.detach().exp())
@@ -160,17 +185,14 @@ class CausalSAC:
         alpha = self.log_alpha.detach().exp()
 
         # Policy evaluation with the causal soft Bellman target (Eq. E.1).
-        target_q = self.soft_bellman_target(batch, noise[0])
-        with bf16_autocast(self.device, cfg.bf16):
-            q = self.critic(batch.obs, batch.actions)
-        critic_loss = (q - target_q).square().mean(1).sum()  # MSE of each critic, summed
+        critic_loss, q, target_q = self._critic_losses(batch, noise[0])
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_optimizer.step()
 
         # Policy optimisation with the causal entropy (Eq. 2.1), against the updated critics.
         if update_index % cfg.policy_update_interval == 0:
-            losses = self.policy_losses(batch, noise[1])
+            losses = self._policy_losses(batch, noise[1])
             self.actor_optimizer.zero_grad(set_to_none=True)
             if self.alpha_optimizer is not None:
                 self.alpha_optimizer.zero_grad(set_to_none=True)
@@ -209,29 +231,33 @@ class CausalSAC:
         values["entropy_per_dim"], values["log_std_per_dim"] = per_dim.tolist()
         return values
 
+    def critic_losses(
+        self, batch: Batch, noise: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(sum over both critics of the MSE to the target y, Q (2, B), y (B,))."""
+        target_q = self.soft_bellman_target(batch, noise)
+        q = self.critic(batch.obs, batch.actions)
+        return (q - target_q).square().mean(1).sum(), q, target_q
+
     @torch.no_grad()
     def soft_bellman_target(self, batch: Batch, noise: torch.Tensor) -> torch.Tensor:
         """y = r + gamma (1 - terminated) (min_j Q'_j(s', a') - alpha sum_i w_i log pi(a'_i|s'))."""
         alpha = self.log_alpha.exp()
-        with bf16_autocast(self.device, self.config.bf16):
-            next_mean, next_log_std = self.actor(batch.next_obs)
+        next_mean, next_log_std = self.actor(batch.next_obs)
         next_action, next_log_prob_per_dim = sample_tanh_gaussian(next_mean, next_log_std, noise)
         next_causal_log_prob = causal_log_prob(next_log_prob_per_dim, self.causal_weights)
-        with bf16_autocast(self.device, self.config.bf16):
-            next_q = self.critic_target(batch.next_obs, next_action).amin(0)
+        next_q = self.critic_target(batch.next_obs, next_action).amin(0)
         soft_value = next_q - alpha * next_causal_log_prob
         return batch.rewards + self.config.gamma * (1.0 - batch.terminated) * soft_value
 
     def policy_losses(self, batch: Batch, noise: torch.Tensor) -> dict[str, torch.Tensor]:
         """Actor loss and temperature loss, both with the weighted log-probability."""
         alpha = self.log_alpha.detach().exp()
-        with bf16_autocast(self.device, self.config.bf16):
-            mean, log_std = self.actor(batch.obs)
+        mean, log_std = self.actor(batch.obs)
         action, log_prob_per_dim = sample_tanh_gaussian(mean, log_std, noise)
         weighted = causal_log_prob(log_prob_per_dim, self.causal_weights)
-        with bf16_autocast(self.device, self.config.bf16):
-            # Critic weights detached: the actor's gradient flows through Q into the action only.
-            q_pi = self.critic(batch.obs, action, detach_params=True).amin(0)
+        # Critic weights detached: the actor's gradient flows through Q into the action only.
+        q_pi = self.critic(batch.obs, action, detach_params=True).amin(0)
         actor_loss = (alpha * weighted - q_pi).mean()
         entropy_gap = (-weighted.detach() - self.target_entropy).mean()
         # Both push log_alpha up while H_c is below its target. "log_alpha" is ACE's

@@ -10,9 +10,9 @@ import numpy as np
 import torch
 
 from cac_explain.agents.base import (
-    bf16_autocast,
     make_adam,
     make_generator,
+    native_bf16,
     polyak_update_,
     resolve_device,
     scalars,
@@ -42,6 +42,7 @@ class TD3:
         self.device = resolve_device(device)
         init_generator = torch.Generator().manual_seed(int(seed))
         self.generator = make_generator(seed, self.device)  # exploration and smoothing noise
+        bf16 = cfg.bf16 and native_bf16(self.device)
 
         self.actor = Policy(
             self.obs_dim,
@@ -50,6 +51,7 @@ class TD3:
             distribution="deterministic",
             algo=self.algo,
             generator=init_generator,
+            bf16=bf16,
         ).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic = TwinCritic(
@@ -58,6 +60,7 @@ class TD3:
             cfg.hidden_sizes,
             generator=init_generator,
             head_fp32=cfg.critic_head_fp32,
+            bf16=bf16,
         ).to(self.device)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_optimizer = make_adam(self.actor.parameters(), cfg.actor_lr, self.device)
@@ -78,17 +81,25 @@ class TD3:
         action = action.cpu().numpy()
         return action[0] if single else action
 
+    @property
+    def bf16(self) -> bool:
+        """Whether the networks' matmuls run under bf16 autocast (see `CausalSAC.bf16`)."""
+        return self.critic.bf16
+
+    @bf16.setter
+    def bf16(self, enabled: bool) -> None:
+        for network in (self.actor, self.actor_target, self.critic, self.critic_target):
+            network.bf16 = enabled
+
     def update(self, batch: Batch) -> dict[str, float]:
         """A critic step; every `policy_delay` updates also an actor step and a Polyak step of
         both targets. `actor_loss` is that of the latest actor step (NaN before the first)."""
         cfg = self.config
         with torch.no_grad():
             next_action = self.smoothed_target_action(batch.next_obs)
-            with bf16_autocast(self.device, cfg.bf16):
-                next_q = self.critic_target(batch.next_obs, next_action).amin(0)
+            next_q = self.critic_target(batch.next_obs, next_action).amin(0)
             target_q = batch.rewards + cfg.gamma * (1.0 - batch.terminated) * next_q
-        with bf16_autocast(self.device, cfg.bf16):
-            q = self.critic(batch.obs, batch.actions)
+        q = self.critic(batch.obs, batch.actions)
         critic_loss = (q - target_q).square().mean(1).sum()
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -96,10 +107,9 @@ class TD3:
 
         self.num_updates += 1
         if self.num_updates % cfg.policy_delay == 0:
-            with bf16_autocast(self.device, cfg.bf16):
-                action, _ = self.actor(batch.obs)
-                # Q_1 only, as in the TD3 paper; critic weights detached (gradient to the action).
-                actor_loss = -self.critic(batch.obs, action, detach_params=True)[0].mean()
+            action, _ = self.actor(batch.obs)
+            # Q_1 only, as in the TD3 paper; critic weights detached (gradient to the action).
+            actor_loss = -self.critic(batch.obs, action, detach_params=True)[0].mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_optimizer.step()
@@ -118,8 +128,7 @@ class TD3:
         """Target policy smoothing: mu'(s') + clip(N(0, policy_noise^2), +-noise_clip), clipped
         to [-1, 1]."""
         cfg = self.config
-        with bf16_autocast(self.device, cfg.bf16):
-            target_action, _ = self.actor_target(next_obs)
+        target_action, _ = self.actor_target(next_obs)
         noise = torch.randn(target_action.shape, generator=self.generator, device=self.device)
         noise = (noise * cfg.policy_noise).clamp(-cfg.noise_clip, cfg.noise_clip)
         return (target_action + noise).clamp(-1.0, 1.0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+import os
 import platform
 from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime, timezone
@@ -38,6 +39,20 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+def machine_description() -> dict[str, Any]:
+    """The CPU model, its logical CPU count and the OS, for the record of where a run trained."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as cpuinfo:
+            models = [
+                line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")
+            ]
+        cpu = models[0] if models else cpu
+    except OSError:
+        pass
+    return {"cpu": cpu, "logical_cpus": os.cpu_count(), "platform": platform.platform()}
+
+
 def _dimension_names(kind: str, names: Sequence[str]) -> list[str]:
     names = list(names)
     if not all(isinstance(name, str) and name for name in names):
@@ -69,6 +84,7 @@ def build_run_info(
         "observation_names": _dimension_names("observation", observation_names),
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "versions": package_versions(),
+        "machine": machine_description(),
     }
 
 

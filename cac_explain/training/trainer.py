@@ -297,6 +297,8 @@ class Trainer:
             "episodes": self.episode,
             "updates": self.agent.num_updates,
             "causal_seconds_total": self.causal_seconds,
+            # bf16 as run, not as asked: `config.bf16` applies only where the hardware has it.
+            "bf16_matmuls": float(self.agent.bf16),
             **scalars,
         }
         if self.wall_seconds_before is not None:

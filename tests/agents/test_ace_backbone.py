@@ -101,14 +101,15 @@ def test_fp32_q_head_under_bf16():
     with torch.no_grad():
         critic.biases[-1].fill_(117.0)
     obs, action = torch.randn(256, OBS_DIM), torch.rand(256, ACT_DIM)
-    with torch.autocast("cpu", dtype=torch.bfloat16):
-        q_fp32_head = critic(obs, action)
-        critic.head_fp32 = False
-        q_bf16_head = critic(obs, action)
+    critic.bf16 = True
+    q_fp32_head = critic(obs, action)
+    critic.head_fp32 = False
+    q_bf16_head = critic(obs, action)
     assert q_fp32_head.dtype == q_bf16_head.dtype == torch.float32
     on_grid = lambda q: torch.all(q * 2 == torch.round(q * 2))  # noqa: E731
     assert on_grid(q_bf16_head)
     assert not on_grid(q_fp32_head)
+    critic.bf16 = False
     with torch.no_grad():
         exact = critic(obs, action)  # fp32 throughout
     assert (q_fp32_head - exact).abs().max() < (q_bf16_head - exact).abs().max()

@@ -1,5 +1,6 @@
-"""Evidence that bf16 autocast does not hurt learning: CAC with bf16 and plain fp32 SAC both learn
-Reacher-v5 (two action dimensions, so CAC's weights matter) within the same short budget.
+"""Evidence that bf16 autocast does not hurt learning: CAC with bf16 (where the CPU has it; fp32
+elsewhere, see `native_bf16`) and plain fp32 SAC both learn Reacher-v5 (two action dimensions,
+so CAC's weights matter) within the same short budget.
 
 The loop here is the minimal one (no causal discovery: CAC runs with fixed non-uniform weights);
 Algorithm 1 in full lives in cac_explain.training.

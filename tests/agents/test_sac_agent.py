@@ -12,13 +12,16 @@ from support.replay import random_replay as support_replay
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
 from cac_explain.agents import (
+    TD3,
     AgentState,
     CausalSAC,
     Policy,
     ReplayBuffer,
     SACConfig,
+    TD3Config,
     causal_log_prob,
     make_agent,
+    native_bf16,
     tanh_gaussian_log_prob_per_dim,
 )
 
@@ -275,14 +278,25 @@ def test_policy_from_state_dict_acts_like_the_agent():
     np.testing.assert_array_equal(policy.act(obs[0]), agent.act(obs[0], True))
 
 
+def test_bf16_request_follows_the_hardware():
+    """bf16 autocast only where bf16 is native; elsewhere emulation would cost ~35x."""
+    agent = CausalSAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=(64, 64), bf16=True))
+    native = native_bf16(torch.device("cpu"))
+    assert agent.bf16 is native
+    assert agent.actor.bf16 is agent.critic_target.bf16 is native
+    assert CausalSAC(OBS_DIM, ACT_DIM, SACConfig(hidden_sizes=(64, 64), bf16=False)).bf16 is False
+    td3 = TD3(OBS_DIM, ACT_DIM, TD3Config(hidden_sizes=(64, 64), bf16=True))
+    assert td3.bf16 is native and td3.actor_target.bf16 is native
+
+
 def test_bf16_autocast_losses_are_close_to_fp32():
-    config32 = SACConfig(hidden_sizes=(256, 256), batch_size=128, bf16=False)
-    config16 = SACConfig(hidden_sizes=(256, 256), batch_size=128, bf16=True)
+    config = SACConfig(hidden_sizes=(256, 256), batch_size=128)
     batch = random_replay().sample(128, torch.Generator().manual_seed(3))
     batch = type(batch)(*(t.clone() for t in batch))
     results = []
-    for config in (config32, config16):
+    for bf16 in (False, True):
         agent = CausalSAC(OBS_DIM, ACT_DIM, config, seed=8)
+        agent.bf16 = bf16  # emulated where the CPU has no bf16: slow, but the same numbers
         agent.set_causal_weights(np.array([1.3, 0.7, 1.0, 1.0]))
         results.append([agent.update(batch) for _ in range(3)][-1])
         # Master weights stay fp32 under autocast.
