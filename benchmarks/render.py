@@ -8,8 +8,13 @@ checkpoint, so every figure is a cold one and the run itself is left untouched. 
 
 - record: the deterministic 500-step rollout of the checkpoint (policy + physics), seconds;
 - render: replaying the recorded states off-screen and writing the JPEG frames, seconds and fps;
+  both with the full meshes (the renderer before `simplify_meshes`) and with the default
+  simplified ones, side by side in the same run, and the speed-up of record + render;
 - frame_jpeg: one cached frame as JPEG bytes (what the server answers a slider move with), ms;
-- scene: viser server start, scene build (task + meshes), per-frame pose update, ms.
+- scene: viser server start, scene build (task + meshes), per-frame pose update, ms;
+- slider stop to first frame: a real `cac-explain serve`, the render requests of a 2 s drag
+  across 10 un-rendered checkpoints (`--drag-checkpoints`), then the seconds from the stop until
+  the first frame of the checkpoint stopped on is served.
 
 Last line of output: one JSON object with every figure.
 """
@@ -29,11 +34,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cac_explain.rendering import RolloutCache, SceneServer
+from cac_explain.rendering.offscreen import DEFAULT_MESH_CELLS
 
-TARGET_SECONDS = 10.0  # issue 6: a 500-step 320x240 rollout, replay and render
+# Today's renderer before mesh simplification, and the default now (offscreen.simplify_meshes).
+VARIANTS = {"full": None, "simplified": DEFAULT_MESH_CELLS}
 
 
-def untrained_run(path: Path) -> Path:
+def untrained_run(path: Path, checkpoints: int = 1) -> Path:
+    """A hammer-v3 run with `checkpoints` untrained policies (differently seeded, so each
+    rollout differs), at steps 1000, 2000, ..."""
     from cac_explain.agents import SACConfig, make_agent
     from cac_explain.envs.metaworld import ACTION_NAMES, OBSERVATION_NAMES
     from cac_explain.runs import RunWriter
@@ -48,8 +57,11 @@ def untrained_run(path: Path) -> Path:
         action_names=ACTION_NAMES,
         observation_names=OBSERVATION_NAMES,
     ) as writer:
-        agent = make_agent("cac", len(OBSERVATION_NAMES), len(ACTION_NAMES), config)
-        writer.save_policy(1000, agent.policy_state_dict(), {"policy": agent.policy_config()})
+        for index in range(checkpoints):
+            agent = make_agent("cac", len(OBSERVATION_NAMES), len(ACTION_NAMES), config, seed=index)
+            writer.save_policy(
+                1000 * (index + 1), agent.policy_state_dict(), {"policy": agent.policy_config()}
+            )
     return path
 
 
@@ -61,6 +73,57 @@ def copy_checkpoint(run: Path, step: int | None, destination: Path) -> tuple[Pat
     name = f"policy-{chosen:09d}.safetensors"
     shutil.copy2(run / "checkpoints" / name, destination / "checkpoints" / name)
     return destination, chosen
+
+
+def slider_stop_to_frame(run: Path, drag_seconds: float = 2.0) -> dict:
+    """A real `cac-explain serve` on `run` (no rollout rendered yet): the page's requests of a
+    drag across every checkpoint but the last (a render request per checkpoint passed, spread
+    over `drag_seconds`, as the slider sends them), then the time from the stop until the first
+    frame of the checkpoint stopped on can be fetched."""
+    import subprocess
+    import urllib.error
+    import urllib.request
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "cac_explain", "serve", str(run), "--port", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        url = process.stdout.readline().split()[2].rstrip("/")
+
+        def call(path: str, method: str = "GET") -> int:
+            request = urllib.request.Request(url + path, method=method)
+            try:
+                with urllib.request.urlopen(request, timeout=30) as reply:
+                    reply.read()
+                    return reply.status
+            except urllib.error.HTTPError as error:
+                return error.code
+
+        with urllib.request.urlopen(url + "/api/runs", timeout=30) as reply:
+            run_id = json.loads(reply.read())[0]["id"]
+        with urllib.request.urlopen(f"{url}/api/runs/{run_id}/checkpoints", timeout=30) as reply:
+            steps = [point["step"] for point in json.loads(reply.read())]
+        walked = steps[:-1]
+        for step in walked:
+            call(f"/api/runs/{run_id}/scenes/{step}/render", "POST")
+            time.sleep(drag_seconds / len(walked))
+        stop = walked[-1]
+        stopped = time.perf_counter()
+        while call(f"/api/runs/{run_id}/scenes/{stop}/frames/0") != 200:
+            if time.perf_counter() - stopped > 300:
+                raise RuntimeError(f"no frame of checkpoint {stop} within 300 s")
+            time.sleep(0.05)
+        return {
+            "checkpoints_dragged_across": len(walked),
+            "slider_stop_to_first_frame_s": round(time.perf_counter() - stopped, 3),
+        }
+    finally:
+        process.terminate()
+        process.wait(timeout=30)
 
 
 def percentiles(seconds: list[float]) -> tuple[float, float]:
@@ -77,6 +140,9 @@ def main() -> None:
     parser.add_argument("--step", type=int, help="any step; its nearest checkpoint is used")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
+    parser.add_argument(
+        "--drag-checkpoints", type=int, default=10, help="un-rendered checkpoints the drag crosses"
+    )
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory(prefix="cac-render-bench-") as temp:
@@ -85,21 +151,31 @@ def main() -> None:
             source, label = untrained_run(temp_dir / "source"), "untrained hammer-v3 checkpoint"
         else:
             source, label = args.run, str(args.run)
-        run, step = copy_checkpoint(source, args.step, temp_dir / "run")
-        cache = RolloutCache(run)
-
-        started = time.perf_counter()
-        rollout = cache.record(step)
-        record_s = time.perf_counter() - started
-        started = time.perf_counter()
-        cache.render(step, args.width, args.height)
-        render_s = time.perf_counter() - started
-        frames = rollout.length
+        # Twice each, alternating, the faster kept: the first pass also pays one-time costs
+        # (imports, the first env), which would otherwise count against the variant run first.
+        timings: dict[str, tuple[float, float]] = {}
+        for attempt in range(2):
+            for variant, mesh_cells in VARIANTS.items():
+                run, step = copy_checkpoint(source, args.step, temp_dir / f"{variant}-{attempt}")
+                cache = RolloutCache(run, mesh_cells=mesh_cells)
+                started = time.perf_counter()
+                rollout = cache.record(step)
+                record_s = time.perf_counter() - started
+                started = time.perf_counter()
+                cache.render(step, args.width, args.height)
+                render_s = time.perf_counter() - started
+                frames = rollout.length
+                if variant not in timings or record_s + render_s < sum(timings[variant]):
+                    timings[variant] = (record_s, render_s)
+                print(
+                    f"{variant:>10}: record {record_s:5.2f} s, render {render_s:5.2f} s "
+                    f"({frames / render_s:.1f} frames/s), total {record_s + render_s:5.2f} s"
+                )
         print(f"{label}, checkpoint {step}: {frames} steps, {args.width}x{args.height}")
-        print(f"record  {record_s:6.2f} s")
-        print(f"render  {render_s:6.2f} s  ({frames / render_s:.1f} frames/s)")
+        record_s, render_s = timings["simplified"]
         total = record_s + render_s
-        print(f"total   {total:6.2f} s  (target <= {TARGET_SECONDS:.0f} s)")
+        speedup = sum(timings["full"]) / total
+        print(f"record + render {speedup:.2f}x faster than with the full meshes (target >= 2x)")
 
         reads = []
         for index in list(range(frames)) * 2:
@@ -134,6 +210,20 @@ def main() -> None:
             f"p95 {update_p95} ms, same-task swap {scene_swap_s * 1e3:.0f} ms"
         )
 
+        if args.run is None:
+            drag_run = untrained_run(temp_dir / "drag", checkpoints=args.drag_checkpoints + 1)
+        else:  # its checkpoints without their rendered rollouts
+            drag_run = temp_dir / "drag"
+            drag_run.mkdir()
+            shutil.copy2(args.run / "run.json", drag_run / "run.json")
+            shutil.copytree(args.run / "checkpoints", drag_run / "checkpoints")
+        drag = slider_stop_to_frame(drag_run)
+        print(
+            f"slider drag across {drag['checkpoints_dragged_across']} un-rendered checkpoints: "
+            f"first frame {drag['slider_stop_to_first_frame_s']:.2f} s after the stop "
+            f"(one record + render alone: {total:.2f} s)"
+        )
+
     summary = {
         "run": label,
         "checkpoint_step": step,
@@ -147,7 +237,10 @@ def main() -> None:
         "render_s": round(render_s, 3),
         "render_fps": round(frames / render_s, 1),
         "record_and_render_s": round(total, 3),
-        "target_s": TARGET_SECONDS,
+        "full_meshes_record_s": round(timings["full"][0], 3),
+        "full_meshes_render_s": round(timings["full"][1], 3),
+        "speedup_vs_full_meshes": round(speedup, 2),
+        **drag,
         "frame_jpeg_p50_ms": jpeg_p50,
         "frame_jpeg_p95_ms": jpeg_p95,
         "scene_server_start_ms": round(scene_start_s * 1e3, 1),

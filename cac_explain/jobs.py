@@ -4,8 +4,10 @@ A `JobQueue` runs jobs one at a time on one daemon thread. The next job is the o
 highest priority and, among equals, the one asked for most recently: a dashboard user dragging a
 slider across ten checkpoints wants the one the slider stopped on first, not the first it
 passed. Asking again for a queued job makes it the newest; asking again for a failed one retries
-it; a queued job can be cancelled. Jobs never raise into the caller: a failure is
-`state="failed"` with the error's text.
+it; a queued job can be cancelled. With `preempt`, a running job that a newer request outranks
+is put back in the queue at its next progress report and runs after it: the slider's stop does
+not wait for the render of a checkpoint it only passed. Jobs never raise into the caller: a
+failure is `state="failed"` with the error's text.
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ from typing import Any, Generic, Literal, TypeVar
 Key = TypeVar("Key", bound=Hashable)
 JobState = Literal["queued", "running", "done", "failed", "cancelled"]
 FINISHED: tuple[JobState, ...] = ("done", "failed", "cancelled")
+
+
+class Preempted(Exception):
+    """Raised by `JobQueue.report` into a preemptible job's runner: stop, the job is requeued."""
 
 
 @dataclass
@@ -50,6 +56,9 @@ class JobQueue(Generic[Key]):
     `run` receives the job and reports through `report(job, ...)`; what it returns becomes
     `job.result`. `niceness` lowers the worker thread's priority on Linux, so the thread that
     answers requests stays responsive. `max_finished` finished jobs are kept, the oldest dropped.
+    `preempt`: `report` raises `Preempted` in a running job that a queued one outranks (a higher
+    priority, or the same and asked for later); the job goes back to the queue with its place,
+    its progress starts again, and what the runner stored before (a cache) stays stored.
     """
 
     def __init__(
@@ -59,8 +68,10 @@ class JobQueue(Generic[Key]):
         *,
         niceness: int = 0,
         max_finished: int = 512,
+        preempt: bool = False,
     ) -> None:
         self._run = run
+        self._preempt = preempt
         self._niceness = niceness
         self._max_finished = max_finished
         self._jobs: dict[Key, Job[Key]] = {}
@@ -122,8 +133,11 @@ class JobQueue(Generic[Key]):
         phase: str | None = None,
         detail: str | None = None,
     ) -> None:
-        """For runners: progress never goes back; phase and detail replace the old ones."""
+        """For runners: progress never goes back; phase and detail replace the old ones. A
+        preemptible job that a queued one outranks gets `Preempted` here."""
         with self._condition:
+            if self._preempt and job.state == "running" and self._ahead(job):
+                raise Preempted(f"{job.key!r} yields to a newer request")
             if progress is not None:
                 job.progress = max(job.progress, min(1.0, float(progress)))
             if phase is not None:
@@ -186,6 +200,10 @@ class JobQueue(Generic[Key]):
                 job.state, job.started = "running", time.time()
             try:
                 result = self._run(job)
+            except Preempted:
+                with self._condition:
+                    job.state, job.started, job.progress, job.phase = "queued", None, 0.0, None
+                    heapq.heappush(self._heap, (-job.priority, -job.sequence, job.key))
             except Exception as error:  # reported through the job, never raised
                 with self._condition:
                     job.state, job.finished = "failed", time.time()

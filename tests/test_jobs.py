@@ -81,3 +81,43 @@ def test_waiting_has_a_timeout_and_an_unknown_key_is_a_key_error(blocked_queue):
     with pytest.raises(KeyError):
         queue.wait("never-submitted", timeout=1)
     assert queue.snapshot("never-submitted") is None
+
+
+def test_a_newer_request_preempts_a_running_job_which_runs_after_it():
+    """The slider passed "passed" and stopped on "stopped": "passed" yields at its next progress
+    report, "stopped" runs, then "passed" again from the start; background work never preempts."""
+    reporting, release = threading.Event(), threading.Event()
+    attempts: list[str] = []
+
+    def run(job):
+        attempts.append(job.key)
+        for step in range(100):
+            queue.report(job, progress=step / 100)
+            if job.key == "passed" and attempts.count("passed") == 1 and step == 10:
+                reporting.set()
+                release.wait(10)
+        return job.key
+
+    queue = JobQueue("test-preempt", run, preempt=True)
+    try:
+        queue.submit("passed")
+        assert reporting.wait(10)
+        queue.submit("warm", priority=-1)
+        queue.submit("stopped")
+        assert queue.snapshot("passed")["state"] == "running"
+        release.set()
+        assert queue.wait("warm", timeout=10).state == "done"
+        assert attempts == ["passed", "stopped", "passed", "warm"]
+        passed = queue.snapshot("passed")
+        assert passed["state"] == "done" and passed["progress"] == 1.0
+        assert queue.snapshot("stopped")["finished"] < passed["finished"]
+    finally:
+        queue.close()
+
+
+def test_without_preempt_a_running_job_finishes_first(blocked_queue):
+    queue, gate, ran = blocked_queue
+    queue.submit("newer")
+    gate.set()
+    queue.wait("newer", timeout=10)
+    assert ran == ["gate", "newer"]

@@ -33,7 +33,12 @@ from cac_explain.rendering.errors import (
     RenderingError,
     UnsafePathError,
 )
-from cac_explain.rendering.offscreen import DEFAULT_HEIGHT, DEFAULT_WIDTH, camera_key
+from cac_explain.rendering.offscreen import (
+    DEFAULT_HEIGHT,
+    DEFAULT_MESH_CELLS,
+    DEFAULT_WIDTH,
+    camera_key,
+)
 from cac_explain.rendering.rollout import Rollout, checkpoint_step_of, read_info, record_rollout
 
 ROLLOUTS_DIR = "rollouts"
@@ -51,9 +56,17 @@ class RolloutCache:
 
     Steps are checkpoint steps: a step without a checkpoint raises NoCheckpointError (a
     KeyError); `nearest_step` maps any step (a stage of the timeline) to its checkpoint.
+    `mesh_cells` is the renderer's mesh simplification (`offscreen.simplify_meshes`; None draws
+    the full meshes).
     """
 
-    def __init__(self, run_path: str | os.PathLike[str], *, episode: int = 0) -> None:
+    def __init__(
+        self,
+        run_path: str | os.PathLike[str],
+        *,
+        episode: int = 0,
+        mesh_cells: int | None = DEFAULT_MESH_CELLS,
+    ) -> None:
         from cac_explain.runs import open_run
 
         if episode < 0:
@@ -61,6 +74,7 @@ class RolloutCache:
         self.run = open_run(run_path)
         self.run_path = Path(self.run.path).resolve()
         self.episode = episode
+        self.mesh_cells = mesh_cells
 
     # ------------------------------------------------------------------------------ paths
 
@@ -157,12 +171,15 @@ class RolloutCache:
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
         try:
             started = time.perf_counter()
-            last_frame = _render_jpegs(rollout, staging, width, height, camera, progress)
+            last_frame = _render_jpegs(
+                rollout, staging, width, height, camera, self.mesh_cells, progress
+            )
             info = {
                 "n_frames": rollout.length,
                 "width": width,
                 "height": height,
                 "camera": camera,
+                "mesh_cells": self.mesh_cells,
                 "checkpoint_step": rollout.checkpoint_step,
                 "episode": rollout.episode,
                 "seconds": round(time.perf_counter() - started, 3),
@@ -299,6 +316,7 @@ def _render_jpegs(
     width: int,
     height: int,
     camera: str | None,
+    mesh_cells: int | None,
     progress: ProgressCallback | None,
 ) -> Any:
     """Replay every recorded state into a task reset with the rollout's seed and write its JPEG;
@@ -313,7 +331,7 @@ def _render_jpegs(
     last_frame = None
     try:
         task.reset(seed=rollout.reset_seed)
-        with _frame_source(task, width, height, camera) as draw:
+        with _frame_source(task, width, height, camera, mesh_cells) as draw:
             report_every = max(1, rollout.length // 100)
             for index in range(rollout.length):
                 task.set_physics_state(rollout.state(index))
@@ -333,7 +351,7 @@ def _render_jpegs(
 
 @contextlib.contextmanager
 def _frame_source(
-    task: Any, width: int, height: int, camera: str | None
+    task: Any, width: int, height: int, camera: str | None, mesh_cells: int | None
 ) -> Iterator[Callable[[Any], None]]:
     """A function that draws the task's current state into an (height, width, 3) uint8 array:
     the MuJoCo off-screen renderer, or for PyBullet (panda-gym) its CPU TinyRenderer from the
@@ -342,7 +360,12 @@ def _frame_source(
         from cac_explain.rendering.offscreen import FrameRenderer
 
         with FrameRenderer(
-            task.model, suite=task.suite, width=width, height=height, camera=camera
+            task.model,
+            suite=task.suite,
+            width=width,
+            height=height,
+            camera=camera,
+            mesh_cells=mesh_cells,
         ) as renderer:
             yield lambda out: renderer.render(task.data, out=out)
     elif task.simulator == "pybullet":

@@ -4,7 +4,12 @@ On Mesa's llvmpipe the defaults cost most of the frame: 4x multisampling, shadow
 light and planar reflections. Dropping them (and tessellating primitives a little coarser) takes
 hammer-v3 at 320x240 from about 11 to 50-60 frames per second on two idle cores; drawing
 textured materials in their texture's mean colour (`flat_textures`, the default) saves another
-quarter of the frame. The pictures stay clear enough for a dashboard.
+quarter of the frame. What is left is geometry: Meta-World's Sawyer arm alone has 67k mesh
+triangles over 47k vertices, about as many as a 320x240 frame has pixels, and llvmpipe transforms
+every vertex of every mesh in each frame. `simplify_meshes` (the default, `mesh_cells`) clusters
+each mesh's vertices on a grid for drawing, which takes the arm to 18k triangles and halves the
+frame time with no difference visible at dashboard sizes. The pictures stay clear enough for a
+dashboard.
 """
 
 from __future__ import annotations
@@ -21,6 +26,9 @@ from cac_explain.rendering.errors import RenderingError
 
 DEFAULT_WIDTH = 320
 DEFAULT_HEIGHT = 240
+# Grid cells along a mesh's longest side for `simplify_meshes`: at 32 the Sawyer's meshes keep
+# 27 % of their triangles and look the same at 320x240; at 24 small gaps show on the arm.
+DEFAULT_MESH_CELLS = 32
 FREE_CAMERA = "free"
 """`camera=FREE_CAMERA`: MuJoCo's default free camera (the model's centre, 1.5 extents away)."""
 
@@ -81,9 +89,9 @@ class FrameRenderer:
     """Renders RGB frames of one model from one camera; use it from the thread that made it.
 
     `camera`: None for the suite's default, `"free"` for MuJoCo's default free camera, or the
-    name of a camera in the model. The model's visual quality settings (and with
-    `flat_textures` its textured materials' colours) are changed in place (see the module
-    docstring), so give it a model that only this renderer draws.
+    name of a camera in the model. The model's visual quality settings (with `flat_textures`
+    its textured materials' colours, with `mesh_cells` its meshes: `simplify_meshes`) are changed
+    in place (see the module docstring), so give it a model that only this renderer draws.
     """
 
     def __init__(
@@ -95,6 +103,7 @@ class FrameRenderer:
         height: int = DEFAULT_HEIGHT,
         camera: str | None = None,
         flat_textures: bool = True,
+        mesh_cells: int | None = DEFAULT_MESH_CELLS,
     ) -> None:
         use_offscreen_gl()
         import mujoco
@@ -110,6 +119,8 @@ class FrameRenderer:
         model.vis.quality.numstacks = min(int(model.vis.quality.numstacks), 8)
         model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
         model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
+        if mesh_cells is not None:
+            simplify_meshes(model, mesh_cells)
         self._options = mujoco.MjvOption()
         if flat_textures:
             flat_colours = [material_rgba(model, material) for material in range(model.nmat)]
@@ -200,6 +211,58 @@ class FrameRenderer:
             free.distance = 3.0 * _body_extent(model)
             free.azimuth, free.elevation = 90.0, -20.0
         return free
+
+
+def simplify_meshes(model: Any, cells: int = DEFAULT_MESH_CELLS) -> tuple[int, int]:
+    """Simplify every mesh of `model` in place for drawing, by vertex clustering: a grid of
+    `cells` cells along the mesh's longest side, one vertex kept per occupied cell, triangles
+    mapped onto the kept vertices, collapsed and repeated ones dropped. Returns the triangle
+    count (before, after).
+
+    Only what the renderer reads changes (the first rows of each mesh's vertex and face blocks and
+    their counts, before `mujoco.Renderer` uploads them); collision uses the convex hulls and the
+    inertia was computed at compile time, so physics is untouched, but a simplified model is for
+    drawing only.
+    """
+    if cells < 2:
+        raise ValueError(f"mesh cells must be at least 2, got {cells}")
+    before = int(model.mesh_facenum.sum())
+    has_texcoords = model.mesh_facetexcoord.size > 0
+    for mesh in range(model.nmesh):
+        vertex_start, n_vertices = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
+        face_start, n_faces = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
+        if n_faces == 0:
+            continue
+        vertices = model.mesh_vert[vertex_start : vertex_start + n_vertices].copy()
+        face_rows = slice(face_start, face_start + n_faces)
+        faces = model.mesh_face[face_rows].astype(np.int64)
+        low = vertices.min(axis=0)
+        cell = max(float((vertices.max(axis=0) - low).max()), 1e-12) / cells
+        grid = np.floor((vertices - low) / cell).astype(np.int64)
+        _, first, cluster = np.unique(grid, axis=0, return_index=True, return_inverse=True)
+        merged = first[cluster.reshape(-1)][faces]  # each corner moved to its cell's vertex
+        kept = (
+            (merged[:, 0] != merged[:, 1])
+            & (merged[:, 1] != merged[:, 2])
+            & (merged[:, 0] != merged[:, 2])
+        )
+        _, unique = np.unique(np.sort(merged[kept], axis=1), axis=0, return_index=True)
+        rows = np.flatnonzero(kept)[np.sort(unique)]
+        used = np.unique(merged[rows])
+        renumber = np.zeros(n_vertices, dtype=np.int64)
+        renumber[used] = np.arange(used.size)
+        model.mesh_vert[vertex_start : vertex_start + used.size] = vertices[used]
+        model.mesh_vertnum[mesh] = used.size
+        # Normals and texture coordinates are indexed per face corner: keep the kept faces' own.
+        normals = model.mesh_facenormal[face_rows][rows]
+        texcoords = model.mesh_facetexcoord[face_rows][rows] if has_texcoords else None
+        new_rows = slice(face_start, face_start + rows.size)
+        model.mesh_face[new_rows] = renumber[merged[rows]]
+        model.mesh_facenormal[new_rows] = normals
+        if texcoords is not None:
+            model.mesh_facetexcoord[new_rows] = texcoords
+        model.mesh_facenum[mesh] = rows.size
+    return before, int(model.mesh_facenum.sum())
 
 
 def material_rgba(model: Any, material: int) -> np.ndarray:

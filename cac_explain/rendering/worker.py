@@ -4,7 +4,8 @@ One worker thread (`cac_explain.jobs.JobQueue`) keeps rendering from starving th
 llvmpipe already spreads one frame over the cores); it runs at a lower priority so the thread
 that answers the page stays responsive, and the GL context lives in it, as it must. The newest
 request goes first: a slider dragged across ten checkpoints renders the one it stopped on next,
-and warming jobs (priority < 0) wait until nobody is asking for anything.
+pausing the render of one it passed (which runs again later, its recorded rollout kept), and
+warming jobs (priority < 0) wait until nobody is asking for anything.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ class RenderWorker:
 
     def __init__(self, *, niceness: int = WORKER_NICENESS) -> None:
         self._queue: JobQueue[RenderRequest] = JobQueue(
-            "cac-render-worker", self._run, niceness=niceness
+            "cac-render-worker", self._run, niceness=niceness, preempt=True
         )
         self._requests: dict[str, RenderRequest] = {}
 
