@@ -1,0 +1,254 @@
+"""Runs of one task and variant over seeds, explained as a group.
+
+A researcher trusts a stage only if it shows across seeds. For a group (the runs of one task and
+one variant, `cac_explain.compare.variant_labels`, one per seed) this module gives
+
+* the group timeline: at the causal steps every seed has, the mean weight of each action
+  dimension over seeds with a percentile bootstrap interval of that mean (seeds resampled, as
+  `cac-explain compare` does for learning curves), and each seed's own weights;
+* the group's stages: the stage detector (`explain.changepoints`, as `detect_stages` runs it) on
+  the mean weights, and for each change between stages in how many seeds it appears: a seed
+  shows a change if one of its own stage boundaries lies within `tolerance` env steps of the
+  group's and the dimension that moved most there moved the same way, by at least
+  `MIN_WEIGHT_CHANGE`, across that seed's boundary;
+* the median seed by final success (then return), whose scene a dashboard shows by default.
+
+The functions take `SeedSeries` (arrays), so a server can build them from its snapshots and a
+script from `Run`s (`seed_series`).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cac_explain.explain.changepoints import find_change_points
+from cac_explain.explain.stages import (
+    MIN_WEIGHT_CHANGE,
+    detect_stages,
+    format_step,
+    weight_matrix,
+)
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+BAND_LEVEL = 0.9
+BAND_RESAMPLES = 2000
+BAND_SEED = 0  # the bootstrap's own seed: the same group gives the same band
+
+
+@dataclass(frozen=True)
+class SeedSeries:
+    """What the group needs of one seed's run."""
+
+    run_id: str
+    seed: int | None
+    steps: np.ndarray  # causal steps, ascending
+    weights: np.ndarray  # (len(steps), n_actions)
+    stage_starts: tuple[int, ...]  # start step of each of its stages after the first
+    final_success: float | None
+    final_return: float | None
+
+
+@dataclass(frozen=True)
+class GroupTimeline:
+    steps: np.ndarray  # the causal steps every seed has
+    mean: np.ndarray  # (n_steps, n_actions)
+    low: np.ndarray
+    high: np.ndarray
+    per_seed: np.ndarray  # (n_seeds, n_steps, n_actions)
+    level: float
+
+
+@dataclass(frozen=True)
+class GroupStage:
+    """A stage of the mean timeline. `leading` is the dimension whose mean weight moved most
+    from the stage before (None for the first stage), `change` its (before, after), and
+    `seeds_showing` how many of `n_seeds` seeds show that change (None for the first stage)."""
+
+    start_step: int
+    end_step: int
+    mean_weights: dict[str, float]
+    leading: str | None
+    change: tuple[float, float] | None
+    seeds_showing: int | None
+    n_seeds: int
+    sentence: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "start_step": self.start_step,
+            "end_step": self.end_step,
+            "mean_weights": self.mean_weights,
+            "leading": self.leading,
+            "change": None if self.change is None else list(self.change),
+            "seeds_showing": self.seeds_showing,
+            "n_seeds": self.n_seeds,
+            "sentence": self.sentence,
+        }
+
+
+def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
+    """A run's `SeedSeries` (its stages detected here)."""
+    if len(run.timeline):
+        steps, weights = weight_matrix(run)
+    else:
+        steps, weights = np.zeros(0, np.int64), np.zeros((0, len(run.action_names)))
+    stages = detect_stages(run)
+    metrics = run.metrics
+    return SeedSeries(
+        run_id=run_id or run.path.name,
+        seed=run.seed,
+        steps=steps,
+        weights=weights,
+        stage_starts=tuple(stage.start_step for stage in stages[1:]),
+        final_success=_last(metrics, "success_rate"),
+        final_return=_last(metrics, "mean_return"),
+    )
+
+
+def _last(metrics: Any, column: str) -> float | None:
+    if column not in getattr(metrics, "columns", ()):
+        return None
+    values = metrics[column].dropna()
+    return float(values.iloc[-1]) if len(values) else None
+
+
+def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> GroupTimeline:
+    """Mean weights over seeds with their bootstrap band, at the steps all seeds share."""
+    if not series:
+        raise ValueError("a group needs at least one run")
+    from cac_explain.compare.comparison import bootstrap_band
+
+    shared = series[0].steps
+    for one in series[1:]:
+        shared = np.intersect1d(shared, one.steps)
+    per_seed = np.stack(
+        [one.weights[np.searchsorted(one.steps, shared)] for one in series]
+    ) if len(shared) else np.zeros((len(series), 0, series[0].weights.shape[1]))  # fmt: skip
+    n_steps, n_actions = per_seed.shape[1:]
+    flat = per_seed.reshape(len(series), n_steps * n_actions)
+    mean, low, high = bootstrap_band(flat, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
+    shape = (n_steps, n_actions)
+    return GroupTimeline(
+        steps=shared,
+        mean=mean.reshape(shape),
+        low=low.reshape(shape),
+        high=high.reshape(shape),
+        per_seed=per_seed,
+        level=level,
+    )
+
+
+def group_stages(
+    series: Sequence[SeedSeries],
+    action_names: Sequence[str],
+    *,
+    tolerance: int | None = None,
+    max_stages: int = 6,
+) -> list[GroupStage]:
+    """Stages of the group's mean timeline and, for each change, how many seeds show it.
+    `tolerance` (env steps; default: two causal intervals, or a twentieth of the span if more)
+    is how far a seed's own boundary may lie from the group's."""
+    timeline = group_timeline(series)
+    steps, mean = timeline.steps, timeline.mean
+    if len(steps) == 0:
+        return []
+    min_intervals = max(2, len(steps) // 20)
+    change_points = find_change_points(
+        mean, max_segments=max_stages, min_size=min_intervals, min_shift=MIN_WEIGHT_CHANGE
+    )
+    bounds = [0, *change_points, len(steps)]
+    names = list(action_names)
+    # A stage starts where the data of its first interval begins, as `detect_stages` says it:
+    # the previous stage's last causal step; the first, one interval before its first.
+    interval = int(np.median(np.diff(steps))) if len(steps) > 1 else int(steps[0])
+    if tolerance is None:
+        tolerance = max(2 * interval, int(steps[-1] - steps[0]) // 20)
+    stages: list[GroupStage] = []
+    previous: np.ndarray | None = None
+    for first, stop in itertools.pairwise(bounds):
+        means = mean[first:stop].mean(axis=0)
+        start_step = int(steps[first - 1]) if first else max(0, int(steps[0]) - interval)
+        end_step = int(steps[stop - 1])
+        leading = change = showing = None
+        if previous is not None:
+            moved = means - previous
+            lead = int(np.argmax(np.abs(moved)))
+            leading, change = names[lead], (float(previous[lead]), float(means[lead]))
+            showing = sum(
+                _seed_shows(one, start_step, lead, np.sign(moved[lead]), tolerance)
+                for one in series
+            )
+        stages.append(
+            GroupStage(
+                start_step=start_step,
+                end_step=end_step,
+                mean_weights={n: float(v) for n, v in zip(names, means, strict=True)},
+                leading=leading,
+                change=change,
+                seeds_showing=showing,
+                n_seeds=len(series),
+                sentence=_sentence(start_step, end_step, leading, change, showing, len(series)),
+            )
+        )
+        previous = means
+    return stages
+
+
+def _seed_shows(
+    one: SeedSeries, group_start: int, dimension: int, direction: float, tolerance: int
+) -> bool:
+    """Whether the seed has a boundary near `group_start` across which `dimension` moved in
+    `direction` by at least MIN_WEIGHT_CHANGE (its own stages' means on either side)."""
+    starts = [s for s in one.stage_starts if abs(s - group_start) <= tolerance]
+    # Its stages as `detect_stages` bounds them: a stage holds the causal steps after its start.
+    bounds = [-np.inf, *one.stage_starts, np.inf]
+    for start in starts:
+        index = bounds.index(start)
+        before = (one.steps > bounds[index - 1]) & (one.steps <= start)
+        after = (one.steps > start) & (one.steps <= bounds[index + 1])
+        if before.any() and after.any():
+            moved = one.weights[after, dimension].mean() - one.weights[before, dimension].mean()
+            if np.sign(moved) == direction and abs(moved) >= MIN_WEIGHT_CHANGE:
+                return True
+    return False
+
+
+def _sentence(
+    start: int,
+    end: int,
+    leading: str | None,
+    change: tuple[float, float] | None,
+    showing: int | None,
+    n_seeds: int,
+) -> str:
+    span = f"{format_step(start)}-{format_step(end)}"
+    if leading is None or change is None:
+        return f"{span}: the first stage, over {n_seeds} seed{'s' if n_seeds != 1 else ''}"
+    verb = "rises" if change[1] > change[0] else "falls"
+    return (
+        f"{span}: {leading} {verb} from {change[0]:.2f} to {change[1]:.2f} (mean over seeds), "
+        f"in {showing} of {n_seeds} seeds"
+    )
+
+
+def median_seed(series: Sequence[SeedSeries]) -> SeedSeries:
+    """The seed in the middle by final success, then final return (the lower middle of an even
+    count); runs without evaluations sort first."""
+    if not series:
+        raise ValueError("a group needs at least one run")
+
+    def key(one: SeedSeries) -> tuple[float, float]:
+        return (
+            -np.inf if one.final_success is None else one.final_success,
+            -np.inf if one.final_return is None else one.final_return,
+        )
+
+    ordered = sorted(series, key=key)
+    return ordered[(len(ordered) - 1) // 2]

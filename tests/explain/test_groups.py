@@ -1,0 +1,91 @@
+"""A task's runs over seeds as a group: mean weights with a band, and stages counted across
+seeds ("in k of n seeds"), on runs with planted stages written through the real RunWriter."""
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+from planted_timelines import HAMMER_STAGE_WEIGHTS, write_staged_run
+
+from cac_explain.explain.groups import (
+    group_stages,
+    group_timeline,
+    median_seed,
+    seed_series,
+)
+from cac_explain.runs import open_run
+
+NAMES = ["end-effector dx", "end-effector dy", "end-effector dz", "gripper effort"]
+
+
+def staged_seeds(tmp_path, lengths_per_seed, stage_weights=HAMMER_STAGE_WEIGHTS):
+    return [
+        seed_series(
+            open_run(write_staged_run(tmp_path / f"s{seed}", stage_weights, lengths, seed=seed))
+        )
+        for seed, lengths in enumerate(lengths_per_seed)
+    ]
+
+
+def test_every_seed_shows_the_planted_changes(tmp_path):
+    seeds = staged_seeds(tmp_path, [(8, 14, 10)] * 3)
+    stages = group_stages(seeds, NAMES)
+    assert [s.start_step for s in stages] == [0, 40_000, 110_000]  # as detect_stages says
+    assert stages[0].seeds_showing is None and stages[0].leading is None
+    # Fig. 1's story: the gripper gives way to the end-effector, then takes over again.
+    assert stages[1].leading == "gripper effort" and stages[1].change[1] < stages[1].change[0]
+    assert stages[2].leading == "gripper effort" and stages[2].change[1] > stages[2].change[0]
+    assert [s.seeds_showing for s in stages[1:]] == [3, 3]
+    assert stages[1].sentence.endswith("in 3 of 3 seeds")
+    # One seed's group has that seed's own stages.
+    alone = group_stages(seeds[:1], NAMES)
+    assert [s.start_step for s in alone[1:]] == list(seeds[0].stage_starts)
+    assert re.search(r"gripper effort falls from 1\.\d\d to 0\.\d\d", stages[1].sentence)
+
+
+def test_a_seed_without_the_change_is_not_counted(tmp_path):
+    seeds = staged_seeds(tmp_path, [(8, 14, 10)] * 2)
+    flat = np.tile(HAMMER_STAGE_WEIGHTS[1], (32, 1))  # one seed stays in the middle stage
+    seeds += staged_seeds(tmp_path / "flat", [(32,)], stage_weights=flat[:1])
+    seeds[2] = dataclasses.replace(seeds[2], run_id="flat")
+    stages = group_stages(seeds, NAMES)
+    assert [s.seeds_showing for s in stages[1:]] == [2, 2]
+    assert stages[1].sentence.endswith("in 2 of 3 seeds")
+
+
+def test_a_change_far_from_the_groups_is_not_counted(tmp_path):
+    # Seed 2 changes 12 intervals (60k steps) later than the others: not the same change.
+    seeds = staged_seeds(tmp_path, [(8, 14, 10), (8, 14, 10), (20, 6, 6)])
+    stages = group_stages(seeds, NAMES, tolerance=10_000)
+    assert stages[1].seeds_showing == 2
+
+
+def test_the_band_holds_the_mean_and_narrows_with_agreeing_seeds(tmp_path):
+    seeds = staged_seeds(tmp_path, [(8, 14, 10)] * 3)
+    timeline = group_timeline(seeds)
+    assert timeline.per_seed.shape == (3, 32, 4) and timeline.level == 0.9
+    assert np.all(timeline.low <= timeline.mean) and np.all(timeline.mean <= timeline.high)
+    np.testing.assert_allclose(timeline.mean, timeline.per_seed.mean(axis=0))
+    assert 0 < np.mean(timeline.high - timeline.low) < 0.15  # noise sd 0.05 per seed
+    one = group_timeline(seeds[:1])
+    np.testing.assert_array_equal(one.low, one.high)  # one seed: no spread to show
+    shorter = dataclasses.replace(
+        seeds[1], steps=seeds[1].steps[:20], weights=seeds[1].weights[:20]
+    )
+    assert len(group_timeline([seeds[0], shorter]).steps) == 20  # the steps all seeds have
+
+
+def test_the_median_seed_is_chosen_by_final_success_then_return(tmp_path):
+    seeds = staged_seeds(tmp_path, [(8, 14, 10)] * 3)
+    ranked = [
+        dataclasses.replace(seeds[0], run_id="low", final_success=0.1, final_return=5.0),
+        dataclasses.replace(seeds[1], run_id="high", final_success=0.9, final_return=1.0),
+        dataclasses.replace(seeds[2], run_id="mid", final_success=0.5, final_return=0.0),
+    ]
+    assert median_seed(ranked).run_id == "mid"
+    tied = [dataclasses.replace(s, final_success=0.5) for s in ranked[:2]]
+    # Equal success: return decides the order; of two seeds the lower one is the median.
+    assert median_seed(tied).run_id == "high"
+    with pytest.raises(ValueError, match="at least one run"):
+        median_seed([])
