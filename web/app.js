@@ -6,6 +6,7 @@ import {
 } from "./charts.js";
 import { ComparePanel } from "./compare.js";
 import { ExportMenu } from "./exports.js";
+import { GroupPanel } from "./group.js";
 import { InterventionPanel } from "./intervention.js";
 import { formatNumber, formatStep } from "./format.js";
 import { Scene } from "./scene.js";
@@ -47,6 +48,7 @@ const scene = new Scene($("scene-card"));
 const exportMenu = new ExportMenu($("export-menu"));
 const comparePanel = new ComparePanel($("compare-card"));
 const interventionPanel = new InterventionPanel($("intervention-card"));
+const groupPanel = new GroupPanel($("group-card"), (runId) => guard(selectRun(runId), "seed"));
 
 function steps() {
   return state.timeline.steps;
@@ -121,6 +123,8 @@ async function loadRuns() {
   state.runs.sort((a, b) => order(a) - order(b) || String(state.sweepOf.get(a.id) ?? "").localeCompare(String(state.sweepOf.get(b.id) ?? "")));
   renderPicker();
   renderMeta();
+  // The seeds card is an extra: without it the run's own panels still work.
+  await groupPanel.refresh().catch((error) => console.error("groups:", error));
 }
 
 async function loadRunData() {
@@ -158,7 +162,7 @@ async function openFromHash(wanted) {
   if (wanted.run && !known) {
     notify(`No run "${wanted.run}" on this server; showing ${state.runs[0].id}.`);
   }
-  const runId = known ? wanted.run : (state.runId ?? state.runs[0].id);
+  const runId = known ? wanted.run : (state.runId ?? groupPanel.defaultRun(state.runs[0].id));
   if (runId !== state.runId) {
     await selectRun(runId, wanted.step);
     return;
@@ -190,6 +194,8 @@ async function selectRun(runId, step = null) {
   renderMeta();
   scene.selectRun(runId);
   interventionPanel.selectRun(runId);
+  const nameOf = (id) => state.runs.find((r) => r.id === id)?.name ?? id;
+  groupPanel.selectRun(runId, nameOf).catch((error) => console.error("seeds card:", error));
   await showPosition(index >= 0 ? index : steps().length - 1);
 }
 

@@ -35,6 +35,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on")
     parser.add_argument("--port", type=int, default=8000, help="port (0: any free one)")
     parser.add_argument("--open", action="store_true", help="open the page in a web browser")
+    parser.add_argument(
+        "--no-warm-cache",
+        dest="warm_cache",
+        action="store_false",
+        help="do not render a few checkpoints of runs with nothing rendered in the background "
+        "at start (by default, those at the detected stage changes, the last and the first)",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -109,7 +116,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: listening on {args.host}: others on the network can see these runs")
     # Open event streams would hold shutdown forever; after a second uvicorn cancels them.
     config = uvicorn.Config(
-        create_app(sources, host=args.host), log_level="warning", timeout_graceful_shutdown=1
+        create_app(sources, host=args.host, warm_cache=args.warm_cache),
+        log_level="warning",
+        timeout_graceful_shutdown=1,
     )
     Server(config).run(sockets=[sock])
     return 0

@@ -19,12 +19,14 @@ script from `Run`s (`seed_series`).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pandas as pd
 
 from cac_explain.explain.changepoints import find_change_points
 from cac_explain.explain.stages import (
@@ -37,6 +39,7 @@ from cac_explain.explain.stages import (
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
+PROGRESS_METRICS = ("success_rate", "mean_return")
 BAND_LEVEL = 0.9
 BAND_RESAMPLES = 2000
 BAND_SEED = 0  # the bootstrap's own seed: the same group gives the same band
@@ -53,6 +56,10 @@ class SeedSeries:
     stage_starts: tuple[int, ...]  # start step of each of its stages after the first
     final_success: float | None
     final_return: float | None
+    # Evaluations: steps and, per progress metric ("success_rate", "mean_return"), values
+    # (NaN where an evaluation lacks it).
+    eval_steps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
+    eval_values: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -101,6 +108,13 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         steps, weights = np.zeros(0, np.int64), np.zeros((0, len(run.action_names)))
     stages = detect_stages(run)
     metrics = run.metrics
+    has_evals = len(metrics) > 0 and "step" in metrics
+    eval_steps = metrics["step"].to_numpy(dtype=np.int64) if has_evals else np.zeros(0, np.int64)
+    eval_values = {
+        metric: pd.to_numeric(metrics[metric], errors="coerce").to_numpy(dtype=float)
+        for metric in PROGRESS_METRICS
+        if has_evals and metric in metrics
+    }
     return SeedSeries(
         run_id=run_id or run.path.name,
         seed=run.seed,
@@ -109,6 +123,8 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         stage_starts=tuple(stage.start_step for stage in stages[1:]),
         final_success=_last(metrics, "success_rate"),
         final_return=_last(metrics, "mean_return"),
+        eval_steps=eval_steps,
+        eval_values=eval_values,
     )
 
 
@@ -143,6 +159,35 @@ def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> G
         per_seed=per_seed,
         level=level,
     )
+
+
+def group_progress(
+    series: Sequence[SeedSeries], metric: str, level: float = BAND_LEVEL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, mean, low, high) of an evaluation metric over seeds, at the evaluation steps
+    where every seed has a value; empty arrays when none has."""
+    from cac_explain.compare.comparison import bootstrap_band
+
+    shared: np.ndarray | None = None
+    for one in series:
+        values = one.eval_values.get(metric)
+        steps = np.zeros(0, np.int64) if values is None else one.eval_steps[np.isfinite(values)]
+        shared = steps if shared is None else np.intersect1d(shared, steps)
+    if shared is None or not len(shared):
+        empty = np.zeros(0)
+        return np.zeros(0, np.int64), empty, empty, empty
+    matrix = np.stack(
+        [
+            one.eval_values[metric][
+                [int(np.flatnonzero(one.eval_steps == step)[-1]) for step in shared]
+            ]
+            for one in series
+        ]
+    )
+    mean, low, high = bootstrap_band(
+        matrix, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED)
+    )
+    return shared, mean, low, high
 
 
 def group_stages(

@@ -16,7 +16,12 @@ from typing import Any
 import numpy as np
 
 from cac_explain.rendering.errors import FrameIndexError, RenderingError
-from cac_explain.rendering.offscreen import CameraPose, default_camera, material_rgba
+from cac_explain.rendering.offscreen import (
+    CameraPose,
+    default_camera,
+    material_rgba,
+    simplify_meshes,
+)
 
 # MuJoCo's default mjvOption shows geom groups 0-2; higher groups hold collision geometry.
 VISIBLE_GEOM_GROUPS = 3
@@ -24,6 +29,32 @@ VISIBLE_GEOM_GROUPS = 3
 INFINITE_PLANE_SIZE = 10.0
 # Poses that moved less than this (metres, quaternion components) are not sent again.
 POSE_TOLERANCE = 1e-6
+
+
+# The id of the notice Viser's page shows, unasked, when the browser's WebGL runs in software
+# (viser client/src/BrowserWarning.tsx). The dashboard says so itself and starts the 3D view off
+# there; inside the small embedded view the notice would cover most of the scene.
+SOFTWARE_WEBGL_NOTICE = "webgl-software-rendering"
+# The page shows it after connecting; dismiss it then and once more after this delay (s).
+NOTICE_DISMISS_DELAY = 1.5
+
+
+def _dismiss_software_webgl_notice(client: Any) -> None:
+    """Ask a newly connected Viser page to close its software-WebGL notice. Viser has no public
+    call for a notice it did not send, so its RemoveNotificationMessage goes out directly; with
+    a Viser that no longer has it, the notice simply stays."""
+    try:
+        from viser._messages import RemoveNotificationMessage
+
+        send = client._websock_connection.queue_message
+    except (ImportError, AttributeError):
+        return
+    send(RemoveNotificationMessage(SOFTWARE_WEBGL_NOTICE))
+    timer = threading.Timer(
+        NOTICE_DISMISS_DELAY, send, args=(RemoveNotificationMessage(SOFTWARE_WEBGL_NOTICE),)
+    )
+    timer.daemon = True
+    timer.start()
 
 
 @dataclass
@@ -203,12 +234,9 @@ class SceneServer:
         self._server.scene.world_axes.visible = False
         # Embedded in the dashboard: the scene fills the frame (the control panel starts
         # minimised); no logo, no share button (nothing leaves this machine).
-        # Embedded in the dashboard: no logo or share button, the control panel collapsed so it
-        # does not cover the view.
-        self._server.gui.configure_theme(
-            show_logo=False, show_share_button=False, control_layout="collapsible"
-        )
+        self._server.gui.configure_theme(show_logo=False, show_share_button=False)
         self._server.gui.main_panel.minimize()
+        self._server.on_client_connect(_dismiss_software_webgl_notice)
         self._lock = threading.RLock()
         self._scene: ModelScene | None = None
         self._scene_key: tuple[str, int] | None = None
@@ -278,6 +306,9 @@ class SceneServer:
                     task.reset(seed=rollout.reset_seed)
                     if self._scene is not None:
                         self._scene.remove()
+                    # The frames' simplification: a quarter of the triangles for the browser to
+                    # draw, which decides the frame rate under software WebGL.
+                    simplify_meshes(task.model)
                     self._scene = ModelScene(self._server, task.model)
                     self._scene_key = key
                     self._aim_initial_camera(task.suite, task.model)

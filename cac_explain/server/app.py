@@ -6,6 +6,7 @@ import asyncio
 import importlib.resources
 import json
 import secrets
+import threading
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
 from pathlib import Path
@@ -23,6 +24,7 @@ from cac_explain.server.routers import (
     compare,
     events,
     exports,
+    groups,
     interventions,
     metrics,
     runs,
@@ -50,11 +52,17 @@ def plotly_js_path() -> Path:
 
 
 def create_app(
-    run_paths: Sequence[str | Path], *, poll_interval: float = 0.5, host: str = "127.0.0.1"
+    run_paths: Sequence[str | Path],
+    *,
+    poll_interval: float = 0.5,
+    host: str = "127.0.0.1",
+    warm_cache: bool = True,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
     ``host`` is where the embedded Viser scene listens: the dashboard's own address.
+    ``warm_cache``: render a few checkpoints of runs that have none rendered, in the background
+    (`SceneService.warm`).
     """
 
     @asynccontextmanager
@@ -66,6 +74,14 @@ def create_app(
         app.state.interventions = InterventionService()
         app.state.comparisons = ComparisonService()
         registry.start()
+        if warm_cache:
+            # In a thread: choosing the checkpoints builds each task once (MuJoCo imports).
+            threading.Thread(
+                target=app.state.scenes.warm,
+                args=(list(registry.entries.values()),),
+                name="cac-warm-cache",
+                daemon=True,
+            ).start()
         try:
             yield
         finally:
@@ -86,6 +102,7 @@ def create_app(
         app.include_router(router)
     app.include_router(exports.router)
     app.include_router(compare.router)
+    app.include_router(groups.router)
     app.include_router(interventions.router)
     app.include_router(events.router)
     # plotly.min.js is 4.8 MB and the JSON of a long run several hundred kB: compressed, they

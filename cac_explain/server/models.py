@@ -320,3 +320,53 @@ class InterventionJob(BaseModel):
         description="InterventionResult.to_record(): per dimension the effects on return and "
         "reward with CIs, the stage's weights, Spearman rho and p"
     )
+
+
+class GroupSummary(BaseModel):
+    """Runs of one task and variant over seeds (the variant as `cac-explain compare` names it)."""
+
+    id: str = Field(description="opaque id of the group on this server")
+    task_id: str
+    variant: str = Field(description="the algorithm and what sets its runs apart, e.g. 'cac'")
+    run_ids: list[str] = Field(description="its runs, by seed")
+    seeds: list[int | None]
+    median_run_id: str = Field(
+        description="the run of the median seed by final success (then return): the default "
+        "for the scene, the interval view and the interventional check"
+    )
+
+
+class GroupStage(BaseModel):
+    start_step: int
+    end_step: int
+    mean_weights: dict[str, float]
+    leading: str | None = Field(description="the dimension whose mean weight moved most")
+    change: list[float] | None = Field(description="its mean weight before and after")
+    seeds_showing: int | None = Field(
+        description="seeds whose own stages change that dimension the same way near this step"
+    )
+    n_seeds: int
+    sentence: str = Field(description="e.g. '... rises from 0.95 to 1.40 ..., in 3 of 3 seeds'")
+
+
+class Band(BaseModel):
+    steps: list[int]
+    mean: list[float]
+    low: list[float]
+    high: list[float]
+
+
+class GroupView(BaseModel):
+    """The group's timeline: mean weights over seeds with a bootstrap band (seeds resampled) at
+    the causal steps every seed has, each seed's weights, stages, and the progress metrics."""
+
+    group: GroupSummary
+    steps: list[int]
+    action_names: list[str]
+    level: float = Field(description="level of the bands, e.g. 0.9")
+    mean: dict[str, list[float]]
+    low: dict[str, list[float]]
+    high: dict[str, list[float]]
+    per_seed: dict[str, dict[str, list[float]]] = Field(description="run id -> action -> weights")
+    stages: list[GroupStage]
+    progress: dict[str, Band] = Field(description="success_rate and mean_return over seeds")

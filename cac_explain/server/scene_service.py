@@ -2,13 +2,14 @@
 
 Loaded on first use: importing MuJoCo and picking a GL backend costs time at start, and a server
 whose runs have no checkpoints never needs them. Without the rendering package (or its GL
-libraries) the panel says why instead of failing.
+libraries) the panel says why instead of failing. `warm` renders a few checkpoints of untouched
+runs in the background when the server starts.
 """
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,6 +18,12 @@ if TYPE_CHECKING:
     from cac_explain.rendering import RolloutCache
     from cac_explain.rendering.scene import SceneServer
     from cac_explain.rendering.worker import RenderWorker
+    from cac_explain.server.state import ServedRun, Snapshot
+
+# Renders queued when the server starts on runs nobody has looked at: below every request (the
+# render worker runs requests first) and few, so a laptop is not kept busy for long.
+WARMING_PRIORITY = -1
+WARMING_CHECKPOINTS_PER_RUN = 4
 
 
 class RenderingUnavailable(Exception):
@@ -99,11 +106,56 @@ class SceneService:
                 self._viser.set_frame(frame)
             return self._viser.port, int(self._viser.frame or 0)
 
+    def warm(self, runs: Iterable[ServedRun]) -> int:
+        """Queue background renders of a few checkpoints (`warming_steps`) of every run with a
+        scene and nothing rendered yet, below every request's priority, so that a newcomer's
+        first scrub finds frames. Returns the number of jobs queued."""
+        queued = 0
+        for entry in runs:
+            steps = warming_steps(entry.snapshot)
+            if not steps or not _is_listed(entry.run.task_id):
+                continue
+            if self.why_no_scene(entry.run.task_id) is not None:
+                continue
+            try:
+                with self.cache(entry.path) as cache:
+                    checkpoints = entry.snapshot.checkpoint_steps
+                    if any(cache.status(step)["recorded"] for step in checkpoints):
+                        continue  # already looked at: its owner knows what to render
+                worker = self.worker()
+            except RenderingUnavailable:
+                return queued
+            # Among equal priorities the newest submission runs first: submit the first last.
+            for step in reversed(steps):
+                worker.submit(entry.path, step, priority=WARMING_PRIORITY)
+            queued += len(steps)
+        return queued
+
     def close(self) -> None:
         if self._worker is not None:
             self._worker.close(timeout=2.0)
         if self._viser is not None:
             self._viser.close()
+
+
+def warming_steps(snapshot: Snapshot, limit: int = WARMING_CHECKPOINTS_PER_RUN) -> list[int]:
+    """The checkpoints worth rendering before anyone asks, first first: the one at (or just
+    before) the start of each detected stage after the first, where the weights changed, then
+    the last one, then the first; at most `limit`."""
+    steps = [snapshot.checkpoint_for(stage.start_step) for stage in snapshot.stages[1:]]
+    if snapshot.checkpoint_steps:
+        steps += [snapshot.checkpoint_steps[-1], snapshot.checkpoint_steps[0]]
+    return list(dict.fromkeys(step for step in steps if step is not None))[:limit]
+
+
+def _is_listed(task_id: str) -> bool:
+    from cac_explain.envs import UnknownTaskError, task_spec
+
+    try:
+        task_spec(task_id)
+    except UnknownTaskError:
+        return False
+    return True
 
 
 def _scene_reason(task_id: str) -> str | None:

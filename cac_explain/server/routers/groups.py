@@ -1,0 +1,126 @@
+"""Runs of one task and variant over seeds, as a group (`cac_explain.explain.groups`)."""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Path
+
+from cac_explain.server.deps import Registry
+from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
+from cac_explain.server.state import RunRegistry, ServedRun
+
+router = APIRouter(prefix="/api/groups", tags=["groups"])
+
+
+def _series(entry: ServedRun):
+    """The group analysis's view of a served run, from its current snapshot."""
+    import numpy as np
+
+    from cac_explain.explain.groups import PROGRESS_METRICS, SeedSeries
+
+    snapshot = entry.snapshot
+    evaluations = snapshot.eval_records
+
+    def last(metric: str) -> float | None:
+        values = [r[metric] for r in evaluations if r.get(metric) is not None]
+        return float(values[-1]) if values else None
+
+    return SeedSeries(
+        run_id=entry.id,
+        seed=entry.run.seed,
+        steps=snapshot.steps,
+        weights=snapshot.weights,
+        stage_starts=tuple(stage.start_step for stage in snapshot.stages[1:]),
+        final_success=last("success_rate"),
+        final_return=last("mean_return"),
+        eval_steps=np.asarray([r["step"] for r in evaluations], dtype=np.int64),
+        eval_values={
+            metric: np.asarray(
+                [np.nan if r.get(metric) is None else r[metric] for r in evaluations], float
+            )
+            for metric in PROGRESS_METRICS
+        },
+    )
+
+
+def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun]]]:
+    """Every task and variant with two runs or more, its runs ordered by seed."""
+    from cac_explain.compare.comparison import variant_labels
+    from cac_explain.explain.groups import median_seed
+
+    entries = [e for e in list(registry.entries.values()) if len(e.snapshot.steps)]
+    labels = variant_labels([entry.run for entry in entries])
+    members: dict[tuple[str, str], list[ServedRun]] = {}
+    for entry, label in zip(entries, labels, strict=True):
+        members.setdefault((entry.run.task_id, label), []).append(entry)
+    found = []
+    for (task_id, variant), runs in members.items():
+        if len(runs) < 2:
+            continue
+        runs.sort(key=lambda e: (e.run.seed is None, e.run.seed or 0, e.id))
+        median = median_seed([_series(entry) for entry in runs])
+        group_id = hashlib.sha1(f"{task_id}\0{variant}".encode()).hexdigest()[:12]
+        summary = GroupSummary(
+            id=group_id,
+            task_id=task_id,
+            variant=variant,
+            run_ids=[entry.id for entry in runs],
+            seeds=[entry.run.seed for entry in runs],
+            median_run_id=median.run_id,
+        )
+        found.append((summary, runs))
+    return found
+
+
+@router.get("", response_model=list[GroupSummary], summary="runs grouped over seeds")
+def list_groups(registry: Registry) -> list[GroupSummary]:
+    return [summary for summary, _ in groups(registry)]
+
+
+@router.get(
+    "/{group_id}",
+    response_model=GroupView,
+    responses={404: {"model": ErrorMessage}},
+    summary="a group's mean weights with bands, each seed's weights, stages across seeds",
+)
+def get_group(
+    registry: Registry,
+    group_id: Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")],
+) -> GroupView:
+    from cac_explain.explain.groups import group_progress, group_stages, group_timeline
+
+    match = next(((s, runs) for s, runs in groups(registry) if s.id == group_id), None)
+    if match is None:
+        raise HTTPException(404, f"no group {group_id!r} on this server; see /api/groups")
+    summary, runs = match
+    series = [_series(entry) for entry in runs]
+    names = runs[0].run.action_names
+    timeline = group_timeline(series)
+
+    def columns(matrix) -> dict[str, list[float]]:
+        return {name: matrix[:, i].tolist() for i, name in enumerate(names)}
+
+    progress = {}
+    for metric in ("success_rate", "mean_return"):
+        steps, mean, low, high = group_progress(series, metric)
+        if len(steps):
+            progress[metric] = Band(
+                steps=steps.tolist(), mean=mean.tolist(), low=low.tolist(), high=high.tolist()
+            )
+    return GroupView(
+        group=summary,
+        steps=timeline.steps.tolist(),
+        action_names=names,
+        level=timeline.level,
+        mean=columns(timeline.mean),
+        low=columns(timeline.low),
+        high=columns(timeline.high),
+        per_seed={
+            entry.id: columns(weights)
+            for entry, weights in zip(runs, timeline.per_seed, strict=True)
+        },
+        stages=[stage.to_dict() for stage in group_stages(series, names)],
+        progress=progress,
+    )

@@ -1,0 +1,62 @@
+"""/api/groups: a real `cac-explain serve` of three seeds of a planted hammer run and one run of
+another algorithm; the group's bands, per-seed lines, stages across seeds and median seed."""
+
+import pytest
+from support.runs import HAMMER_STAGE_WEIGHTS, RunBuilder, staged_weights
+from support.server import Server
+
+INTERVAL = 5000
+
+
+def write_seed(path, algo, seed):
+    """Fig. 1's three stages (8, 14 and 10 intervals) with noise, evaluated every 2nd interval."""
+    rows = staged_weights(HAMMER_STAGE_WEIGHTS, (8, 14, 10), noise=0.05, seed=seed)
+    with RunBuilder(path, algo=algo, seed=seed, config={"causal_interval": INTERVAL}) as run:
+        for i, weights in enumerate(rows):
+            run.interval((i + 1) * INTERVAL, weights)
+            if i % 2 == 1:
+                progress = i / (len(rows) - 1)
+                run.evaluation(
+                    (i + 1) * INTERVAL, mean_return=100 * progress, success_rate=progress
+                )
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    for seed in range(3):
+        write_seed(folder / f"hammer-cac-s{seed}", "cac", seed)
+    write_seed(folder / "hammer-sac-s0", "sac", 9)
+    with Server(folder) as server:
+        yield server
+
+
+def test_the_seeds_of_a_variant_form_a_group_and_a_lone_run_none(study):
+    groups = study.get("/api/groups").json()
+    assert len(groups) == 1
+    group = groups[0]
+    assert group["task_id"] == "metaworld/hammer-v3" and group["variant"] == "cac"
+    assert group["seeds"] == [0, 1, 2] and len(group["run_ids"]) == 3
+    assert group["median_run_id"] in group["run_ids"]
+
+
+def test_the_group_view_has_bands_seeds_and_stages_across_seeds(study):
+    group = study.get("/api/groups").json()[0]
+    view = study.get(f"/api/groups/{group['id']}").json()
+    assert view["group"] == group and view["level"] == 0.9
+    gripper = "gripper effort"
+    assert len(view["steps"]) == 32
+    bands = zip(view["low"][gripper], view["mean"][gripper], view["high"][gripper], strict=True)
+    assert all(low <= mean <= high for low, mean, high in bands)
+    assert set(view["per_seed"]) == set(group["run_ids"])
+    assert [stage["seeds_showing"] for stage in view["stages"]] == [None, 3, 3]
+    assert view["stages"][1]["sentence"].endswith("in 3 of 3 seeds")
+    assert view["stages"][1]["leading"] == gripper
+    success = view["progress"]["success_rate"]
+    assert len(success["steps"]) == 16 and success["low"][-1] <= success["mean"][-1]
+
+
+def test_an_unknown_group_is_a_clear_404(study):
+    reply = study.get("/api/groups/0123456789ab")
+    assert reply.status == 404 and "no group '0123456789ab'" in reply.detail
+    assert study.get("/api/groups/not-an-id").status == 422

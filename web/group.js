@@ -1,0 +1,132 @@
+// The seeds card: when the shown run is one seed of a group (the runs of one task and variant,
+// GET /api/groups), the group's mean weights with their bootstrap band, each seed's own line
+// (click its legend entry to show or hide it), the stages of the mean with the number of seeds
+// that show each change, success over seeds, and a seed picker that the rest of the page follows.
+
+import { getJSON } from "./api.js";
+import { FONT, PLOT_CONFIG } from "./charts.js";
+import { bandColor, dimensionColor } from "./format.js";
+
+const MARGIN = { l: 52, r: 12, t: 12, b: 40 };
+
+export class GroupPanel {
+  // `onSeed(runId)` shows another seed's run (the page's own run picker does the same).
+  constructor(card, onSeed) {
+    this.card = card;
+    this.title = card.querySelector("#group-title");
+    this.seedPicker = card.querySelector("#group-seed");
+    this.plot = card.querySelector("#group-plot");
+    this.progress = card.querySelector("#group-progress");
+    this.stages = card.querySelector("#group-stages");
+    this.groups = [];
+    this.shown = null; // the group id on screen
+    this.seedPicker.addEventListener("change", () => onSeed(this.seedPicker.value));
+  }
+
+  async refresh() {
+    this.groups = await getJSON("/api/groups");
+    this.shown = null; // runs joined or grew: the next selectRun redraws
+  }
+
+  groupOf(runId) {
+    return this.groups.find((group) => group.run_ids.includes(runId)) ?? null;
+  }
+
+  // The run a page opened without naming one shows: a group's median seed.
+  defaultRun(runId) {
+    return this.groupOf(runId)?.median_run_id ?? runId;
+  }
+
+  async selectRun(runId, labelOf) {
+    const group = this.groupOf(runId);
+    this.card.hidden = group === null;
+    if (group === null) {
+      this.shown = null;
+      return;
+    }
+    this.seedPicker.replaceChildren(...group.run_ids.map((id, i) => {
+      const option = document.createElement("option");
+      option.value = id;
+      const median = id === group.median_run_id ? " (median by final success)" : "";
+      option.textContent = `seed ${group.seeds[i] ?? "?"}: ${labelOf(id)}${median}`;
+      return option;
+    }));
+    this.seedPicker.value = runId;
+    if (this.shown === group.id) return;
+    this.shown = group.id;
+    const view = await getJSON(`/api/groups/${group.id}`);
+    if (this.shown !== group.id) return; // another group was picked meanwhile
+    const seeds = group.run_ids.length;
+    this.title.textContent = `${group.task_id} · ${group.variant} · ${seeds} seeds, ` +
+      `mean with its ${Math.round(view.level * 100)}% band`;
+    await this.drawWeights(view);
+    await this.drawProgress(view);
+    this.stages.replaceChildren(...view.stages.map((stage) => {
+      const item = document.createElement("li");
+      item.textContent = stage.sentence;
+      return item;
+    }));
+  }
+
+  drawWeights(view) {
+    const traces = [];
+    view.action_names.forEach((name, i) => {
+      const color = dimensionColor(i);
+      // The band: its upper edge, then the lower edge filled up to it.
+      traces.push(
+        { x: view.steps, y: view.high[name], mode: "lines", line: { width: 0 }, hoverinfo: "skip",
+          legendgroup: name, showlegend: false },
+        { x: view.steps, y: view.low[name], mode: "lines", line: { width: 0 }, fill: "tonexty",
+          fillcolor: bandColor(color, 0.18), hoverinfo: "skip", legendgroup: name, showlegend: false },
+        { x: view.steps, y: view.mean[name], mode: "lines", name, legendgroup: name,
+          line: { color, width: 2.5 }, hovertemplate: `${name}: %{y:.3f} (mean)<extra></extra>` },
+      );
+      Object.entries(view.per_seed).forEach(([runId, weights], s) => {
+        // One legend entry per seed (on its first dimension) shows or hides all its lines.
+        traces.push({
+          x: view.steps, y: weights[name], mode: "lines", name: `seed ${view.group.seeds[s]}`,
+          legendgroup: `seed ${runId}`, showlegend: i === 0, visible: "legendonly",
+          line: { color, width: 1, dash: "dot" },
+          hovertemplate: `${name}, seed ${view.group.seeds[s]}: %{y:.3f}<extra></extra>`,
+        });
+      });
+    });
+    const marks = view.stages.slice(1).map((stage) => ({
+      type: "line", xref: "x", yref: "paper", x0: stage.start_step, x1: stage.start_step, y0: 0, y1: 1,
+      line: { color: "#7a8190", width: 1, dash: "dash" },
+    }));
+    const labels = view.stages.slice(1).map((stage) => ({
+      xref: "x", yref: "paper", x: stage.start_step, y: 1, yanchor: "bottom", showarrow: false,
+      text: `${stage.seeds_showing} of ${stage.n_seeds}`, font: { size: 10, color: "#4a5160" },
+    }));
+    const layout = {
+      font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
+      xaxis: { title: { text: "env step" }, gridcolor: "#eef0f3" },
+      yaxis: { title: { text: "weight" }, gridcolor: "#eef0f3", zeroline: false },
+      legend: { orientation: "h", y: -0.25 }, shapes: marks, annotations: labels,
+    };
+    return Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
+  }
+
+  drawProgress(view) {
+    const band = view.progress.success_rate ?? view.progress.mean_return;
+    this.progress.hidden = !band;
+    if (!band) return Promise.resolve();
+    const metric = view.progress.success_rate ? "success rate" : "mean return";
+    const color = "#1d2330";
+    const traces = [
+      { x: band.steps, y: band.high, mode: "lines", line: { width: 0 }, hoverinfo: "skip", showlegend: false },
+      { x: band.steps, y: band.low, mode: "lines", line: { width: 0 }, fill: "tonexty",
+        fillcolor: bandColor("#1d2330", 0.12), hoverinfo: "skip", showlegend: false },
+      { x: band.steps, y: band.mean, mode: "lines", name: `${metric} (mean over seeds)`,
+        line: { color, width: 2 }, hovertemplate: `step %{x}: %{y:.3f}<extra></extra>` },
+    ];
+    const layout = {
+      font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
+      xaxis: { title: { text: "env step" }, gridcolor: "#eef0f3" },
+      yaxis: { title: { text: metric }, gridcolor: "#eef0f3", zeroline: false },
+      showlegend: false,
+    };
+    return Plotly.react(this.progress, traces, layout, PLOT_CONFIG);
+  }
+}
