@@ -2,10 +2,7 @@
 
 from pathlib import Path
 
-from cac_explain.runs import RunWriter
-
-ACTIONS = ["dx", "dy", "dz", "gripper effort"]
-OBSERVATIONS = [f"o{i}" for i in range(5)]
+from support.runs import RunBuilder
 
 
 def write_run(
@@ -24,25 +21,12 @@ def write_run(
 ) -> Path:
     """A run evaluated every `eval_every` steps with these success rates and returns."""
     returns = returns if returns is not None else [10.0 * (i + 1) for i in range(len(successes))]
-    writer = RunWriter.create(
-        folder / name,
-        task_id=task_id,
-        algo=algo,
-        config={"causal_interval": 5000, "agent": {"hidden_sizes": [32, 32]}, **(config or {})},
-        seed=seed,
-        action_names=ACTIONS,
-        observation_names=OBSERVATIONS,
-    )
-    for i, mean_return in enumerate(returns):
-        step = (i + 1) * eval_every
-        record = {"step": step, "steps_per_s": steps_per_s, "causal_seconds_total": 0.01 * i}
-        if wall_seconds:
-            record["wall_seconds"] = step / steps_per_s
-        writer.append_train(record)
-        writer.append_eval({
-            "step": step,
-            "mean_return": mean_return,
-            "success_rate": None if successes is None else successes[i],
-        })  # fmt: skip
-    writer.close()
-    return folder / name
+    config = {"causal_interval": 5000, "agent": {"hidden_sizes": [32, 32]}, **(config or {})}
+    with RunBuilder(folder / name, task_id=task_id, algo=algo, seed=seed, config=config) as run:
+        for i, mean_return in enumerate(returns):
+            step = (i + 1) * eval_every
+            wall = {"wall_seconds": step / steps_per_s} if wall_seconds else {}
+            run.train(step, steps_per_s=steps_per_s, causal_seconds_total=0.01 * i, **wall)
+            success_rate = None if successes is None else successes[i]
+            run.evaluation(step, mean_return=mean_return, success_rate=success_rate)
+    return run.path

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from compare_sample_runs import write_run
+from support.runs import RunBuilder
 
 from cac_explain.compare import ComparisonError, compare_runs, variant_labels
 from cac_explain.runs import open_run
@@ -161,16 +162,10 @@ def test_bad_sources_are_clear_errors(tmp_path):
 
 
 def test_foreign_streams_with_missing_or_odd_values_still_compare(tmp_path):
-    from cac_explain.runs import RunWriter
-
-    writer = RunWriter.create(
-        tmp_path / "odd", task_id="metaworld/reach-v3", algo="cac", config={}, seed=0,
-        action_names=["a"], observation_names=["o"],
-    )  # fmt: skip
-    writer.append_train({"step": 100, "loss": 1.0})  # no throughput, no wall time
-    writer.append_eval({"step": 100, "success_rate": "high", "mean_return": 3.0})
-    writer.append_eval({"step": 200, "success_rate": 0.5, "mean_return": None})
-    writer.close()
+    with RunBuilder(tmp_path / "odd", task_id="metaworld/reach-v3") as run:
+        run.train(100, loss=1.0)  # no throughput, no wall time
+        run.evaluation(100, success_rate="high", mean_return=3.0)
+        run.evaluation(200, success_rate=0.5, mean_return=None)
     comparison = compare_runs([tmp_path], reps=20)
     assert comparison.runs["final_success_rate"].tolist() == [0.5]
     assert comparison.runs["final_return"].tolist() == [3.0]

@@ -6,7 +6,8 @@ import re
 
 import numpy as np
 import pytest
-from planted_timelines import HAMMER_STAGE_WEIGHTS, write_staged_run
+from planted_timelines import write_staged_run
+from support.runs import HAMMER_STAGE_WEIGHTS
 
 from cac_explain.explain.groups import (
     group_stages,

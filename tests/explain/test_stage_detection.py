@@ -5,13 +5,13 @@ import time
 
 import numpy as np
 import pytest
-from planted_timelines import HAMMER_ACTIONS, INTERVAL, write_staged_run
+from planted_timelines import INTERVAL, write_staged_run
+from support.runs import create_run
 
 from cac_explain import open_run
 from cac_explain.explain import Stage, describe_stages, detect_stages, find_change_points
 from cac_explain.explain.changepoints import EXACT_ROWS, noise_scale
 from cac_explain.explain.stages import significant_boundaries
-from cac_explain.runs import RunWriter
 
 
 def piecewise(means, lengths, noise, seed=0):
@@ -145,11 +145,7 @@ def test_to_dict_is_plain_json(tmp_path):
 def test_run_without_evaluations_or_timeline(tmp_path):
     sentences = describe_stages(write_staged_run(tmp_path / "run", with_eval=False))
     assert len(sentences) == 3 and "while" not in sentences[0]
-    with RunWriter.create(
-        tmp_path / "empty", task_id="t", algo="cac", config={}, seed=0,
-        action_names=HAMMER_ACTIONS, observation_names=[],
-    ):  # fmt: skip
-        pass
+    create_run(tmp_path / "empty", task_id="t", observation_names=[]).close()
     assert detect_stages(tmp_path / "empty") == []
 
 

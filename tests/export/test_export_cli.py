@@ -4,7 +4,8 @@ import json
 
 import pandas as pd
 import pytest
-from export_sample_runs import ACTIONS, write_sample_run
+from export_sample_runs import write_sample_run
+from support.runs import METAWORLD_ACTIONS as ACTIONS
 
 from cac_explain.cli import main
 

@@ -4,9 +4,11 @@ import io
 import xml.etree.ElementTree as ET
 
 import pytest
-from export_sample_runs import ACTIONS, write_sample_run
+from export_sample_runs import write_sample_run
 from PIL import Image
 from pypdf import PdfReader
+from support.runs import METAWORLD_ACTIONS as ACTIONS
+from support.runs import RunBuilder
 
 from cac_explain import open_run
 from cac_explain.export import (
@@ -14,7 +16,6 @@ from cac_explain.export import (
     export_figure,
     timeline_figure,
 )
-from cac_explain.runs import RunWriter
 
 SVG = "{http://www.w3.org/2000/svg}"
 
@@ -80,12 +81,10 @@ def test_each_dimension_keeps_its_colour(run):
 
 
 def test_a_run_without_evaluations_draws_the_weights_alone(tmp_path):
-    with RunWriter.create(
-        tmp_path / "run", task_id="ace/unknown", algo="ace", config={}, seed=0,
-        action_names=["a0", "a1"], observation_names=[],
-    ) as writer:  # fmt: skip
+    names = {"action_names": ["a0", "a1"], "observation_names": []}
+    with RunBuilder(tmp_path / "run", task_id="ace/unknown", algo="ace", **names) as run:
         for step in range(1000, 11000, 1000):
-            writer.append_timeline({"step": step, "weights": [1.2, 0.8]})
+            run.interval(step, [1.2, 0.8])
     figure = timeline_figure(tmp_path / "run")
     assert len(figure.axes) == 1
     with pytest.raises(ValueError, match="no evaluation records"):

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 import rerun as rr
-from export_sample_runs import ACTIONS, N_INTERVALS, write_sample_run
+from export_sample_runs import N_INTERVALS, write_sample_run
 from rerun.chunk import RrdReader
+from support.runs import METAWORLD_ACTIONS as ACTIONS
 
 from cac_explain import open_run
 from cac_explain.export import export_rrd

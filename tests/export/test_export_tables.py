@@ -6,7 +6,8 @@ import json
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from export_sample_runs import ACTIONS, INTERVAL, N_INTERVALS, OBSERVATIONS, write_sample_run
+from export_sample_runs import INTERVAL, N_INTERVALS, OBSERVATIONS, write_sample_run
+from support.runs import METAWORLD_ACTIONS as ACTIONS
 
 from cac_explain import open_run
 from cac_explain.export import export, export_metrics, export_stages, export_timeline

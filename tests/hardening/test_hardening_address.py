@@ -15,24 +15,24 @@ from hardening_support import listening_addresses
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="reads /proc for bound sockets")
 
 
-def test_default_binds_loopback_only_and_prints_that_address(small_run, serve):
-    server = serve(small_run)
+def test_default_binds_loopback_only_and_prints_that_address(small_run, start_server):
+    server = start_server(small_run)
     assert server.url == f"http://127.0.0.1:{server.port}"
     assert listening_addresses(server.process.pid) == [("127.0.0.1", server.port)]
     assert not any(line.startswith("warning") for line in server.stdout_lines)
     assert server.get("/api/runs").status == 200  # the printed address answers
 
 
-def test_another_loopback_host_is_used_as_given_without_a_warning(small_run, serve):
-    server = serve(small_run, "--host", "127.0.0.2")
+def test_another_loopback_host_is_used_as_given_without_a_warning(small_run, start_server):
+    server = start_server(small_run, "--host", "127.0.0.2")
     assert server.url == f"http://127.0.0.2:{server.port}"
     assert listening_addresses(server.process.pid) == [("127.0.0.2", server.port)]
     assert not any(line.startswith("warning") for line in server.stdout_lines)
     assert server.get("/api/runs").status == 200
 
 
-def test_a_non_loopback_host_is_announced_with_a_warning(small_run, serve):
-    server = serve(small_run, "--host", "0.0.0.0")
+def test_a_non_loopback_host_is_announced_with_a_warning(small_run, start_server):
+    server = start_server(small_run, "--host", "0.0.0.0")
     assert server.url == f"http://0.0.0.0:{server.port}"
     assert listening_addresses(server.process.pid) == [("0.0.0.0", server.port)]
     assert server.stdout_lines[0].startswith("warning: listening on 0.0.0.0")
@@ -48,8 +48,8 @@ def _has_ipv6_loopback() -> bool:
 
 
 @pytest.mark.skipif(not _has_ipv6_loopback(), reason="no IPv6 loopback here")
-def test_an_ipv6_host_is_printed_in_brackets(small_run, serve):
-    server = serve(small_run, "--host", "::1")
+def test_an_ipv6_host_is_printed_in_brackets(small_run, start_server):
+    server = start_server(small_run, "--host", "::1")
     assert server.url == f"http://[::1]:{server.port}"
     assert listening_addresses(server.process.pid) == [("::1", server.port)]
     assert server.get("/api/runs").status == 200

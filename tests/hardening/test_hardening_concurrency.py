@@ -12,7 +12,8 @@ import threading
 import time
 from pathlib import Path
 
-from hardening_support import ServeProcess, wait_for
+from hardening_support import wait_for
+from support.server import Server
 
 # A short real CAC run: intervals every 100 steps, a checkpoint and an evaluation every 200, so
 # every stream and the checkpoint folder change while the servers read them.
@@ -40,7 +41,7 @@ def _strictly_increasing(steps: list[int]) -> bool:
 class Reader(threading.Thread):
     """Polls one server's endpoints until told to stop; records every inconsistency it sees."""
 
-    def __init__(self, server: ServeProcess, run_id: str) -> None:
+    def __init__(self, server: Server, run_id: str) -> None:
         super().__init__(daemon=True)
         self.server, self.run_url = server, f"/api/runs/{run_id}"
         self.stop_event = threading.Event()
@@ -89,12 +90,12 @@ class Reader(threading.Thread):
         return reply.json()
 
 
-def test_two_servers_read_a_run_while_the_trainer_writes_it(tmp_path: Path, serve) -> None:
+def test_two_servers_read_a_run_while_the_trainer_writes_it(tmp_path: Path, start_server) -> None:
     run = tmp_path / "live"
     trainer = subprocess.Popen([sys.executable, "-c", TRAINER, str(run)])
     try:
         wait_for(lambda: (run / "run.json").exists(), 60, "the trainer never created its run")
-        servers = [serve(run), serve(run)]
+        servers = [start_server(run), start_server(run)]
         readers = [Reader(server, "live") for server in servers]
         for reader in readers:
             reader.start()

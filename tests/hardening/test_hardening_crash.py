@@ -19,13 +19,13 @@ import subprocess
 import sys
 import time
 from collections import Counter
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from hardening_support import ServeProcess, wait_for
+from hardening_support import wait_for
+from support.server import Server
 
 from cac_explain import open_run
 from cac_explain.runs.layout import resume_markers
@@ -130,7 +130,7 @@ def check_readable(run_dir: Path) -> dict[str, list[dict[str, Any]]]:
     return records
 
 
-def check_served(server: ServeProcess, timeline_steps: list[int], *, fresh: bool) -> None:
+def check_served(server: Server, timeline_steps: list[int], *, fresh: bool) -> None:
     """Every endpoint the page reads answers; the timeline is the one on disk (a server that was
     running catches up within a poll or two, and never shows a duplicate or a gap meanwhile)."""
     (summary,) = server.get("/api/runs").json()
@@ -156,21 +156,13 @@ def kept_up_to(records: dict[str, list[dict[str, Any]]], step: int) -> dict[str,
     return {stream: [r for r in rows if r["step"] <= step] for stream, rows in records.items()}
 
 
-@pytest.fixture()
-def servers() -> Iterator[list[ServeProcess]]:
-    """Servers a test starts; each is stopped after it."""
-    started: list[ServeProcess] = []
-    yield started
-    for server in started:
-        server.stop()
-
-
-def test_kill_9_at_twenty_moments_loses_nothing_before_the_last_checkpoint(tmp_path, servers):
+def test_kill_9_at_twenty_moments_loses_nothing_before_the_last_checkpoint(tmp_path, start_server):
     run_dir = tmp_path / "run"
     rng = random.Random(20)
     # (newest complete resume step, the records and policy files up to it) after each kill
     promises: list[tuple[int, dict[str, list[dict]], dict[int, str]]] = []
     hits: Counter[str] = Counter()
+    running = None  # a server started after the first kill, kept through every resume
     for kill in range(KILLS):
         phase = PHASES[kill % len(PHASES)]
         occurrence = rng.randint(*OCCURRENCES[phase])
@@ -180,14 +172,10 @@ def test_kill_9_at_twenty_moments_loses_nothing_before_the_last_checkpoint(tmp_p
 
         records = check_readable(run_dir)
         steps = [record["step"] for record in records["timeline"]]
-        fresh = ServeProcess((str(run_dir),))
-        try:
+        with Server(run_dir) as fresh:
             check_served(fresh, steps, fresh=True)
-        finally:
-            fresh.stop()
-        if not servers:
-            servers.append(ServeProcess((str(run_dir),)))
-        check_served(servers[0], steps, fresh=False)
+        running = running or start_server(run_dir)
+        check_served(running, steps, fresh=False)
         for step, kept, digests in promises:
             assert kept_up_to(records, step) == kept, f"kill {kill} lost records up to {step}"
             assert policy_digests(run_dir, step) == digests, f"kill {kill} lost policies"
@@ -210,7 +198,7 @@ def test_kill_9_at_twenty_moments_loses_nothing_before_the_last_checkpoint(tmp_p
     assert [s for s, _ in open_run(run_dir).checkpoints] == list(
         range(CHECKPOINT_EVERY, total + 1, CHECKPOINT_EVERY)
     )
-    check_served(servers[0], [r["step"] for r in records["timeline"]], fresh=False)
+    check_served(running, [r["step"] for r in records["timeline"]], fresh=False)
     for step, kept, digests in promises:
         assert kept_up_to(records, step) == kept
         assert policy_digests(run_dir, step) == digests

@@ -16,10 +16,9 @@ import pytest
 from hardening_support import (
     RENDERED_CHECKPOINT,
     SMALL_CHECKPOINTS,
-    Reply,
-    ServeProcess,
     write_small_run,
 )
+from support.server import Response, Server
 
 from cac_explain.rendering.cache import ROLLOUTS_DIR
 from cac_explain.runs.layout import policy_path
@@ -103,12 +102,11 @@ def hostile_server(tmp_path_factory: pytest.TempPathFactory, small_run: Path) ->
     policy_path(run, SMALL_CHECKPOINTS[2]).unlink()
     policy_path(run, SMALL_CHECKPOINTS[2]).symlink_to(secret)
 
-    process = ServeProcess((str(run),))
-    yield {"server": process, "frames": frames}
-    process.stop()
+    with Server(run) as server:
+        yield {"server": server, "frames": frames}
 
 
-def _assert_refused(reply: Reply, target: str) -> None:
+def _assert_refused(reply: Response, target: str) -> None:
     assert reply.status < 500, (target, reply.status, reply.body[:300])
     assert SECRET not in reply.body, target
     if reply.status in (404, 422):
@@ -117,15 +115,15 @@ def _assert_refused(reply: Reply, target: str) -> None:
 
 @pytest.mark.parametrize(("method", "target"), _targets())
 def test_hostile_parameters_are_refused_with_a_message(hostile_server, method, target):
-    server: ServeProcess = hostile_server["server"]
-    reply = server.get(target, method=method.encode())
+    server: Server = hostile_server["server"]
+    reply = server.request(method, target)
     _assert_refused(reply, target)
     # A hostile value never selects data: only the untouched routes' own defaults could.
     assert reply.status in (400, 404, 405, 409, 422) or "/static/" not in target, target
 
 
 def test_raw_nul_and_backslash_bytes_in_the_request_line(hostile_server):
-    server: ServeProcess = hostile_server["server"]
+    server: Server = hostile_server["server"]
     for target in (
         b"/api/runs/served\x00/timeline",
         b"/api/runs/..\\..\\secret.txt",
@@ -142,7 +140,7 @@ def test_raw_nul_and_backslash_bytes_in_the_request_line(hostile_server):
 
 
 def test_a_frame_symlinked_out_of_the_run_is_not_served(hostile_server):
-    server: ServeProcess = hostile_server["server"]
+    server: Server = hostile_server["server"]
     step = RENDERED_CHECKPOINT
     assert server.get(f"/api/runs/{RUN_ID}/scenes/{step}/frames/0").status == 200
     reply = server.get(f"/api/runs/{RUN_ID}/scenes/{step}/frames/1")
@@ -151,7 +149,7 @@ def test_a_frame_symlinked_out_of_the_run_is_not_served(hostile_server):
 
 
 def test_a_rollout_folder_symlinked_out_of_the_run_is_not_served(hostile_server):
-    server: ServeProcess = hostile_server["server"]
+    server: Server = hostile_server["server"]
     step = SMALL_CHECKPOINTS[1]
     for suffix in ("", "/rollout", "/frames/0"):
         reply = server.get(f"/api/runs/{RUN_ID}/scenes/{step}{suffix}")
@@ -160,7 +158,7 @@ def test_a_rollout_folder_symlinked_out_of_the_run_is_not_served(hostile_server)
 
 
 def test_a_policy_symlinked_out_of_the_run_is_listed_but_its_bytes_never_sent(hostile_server):
-    server: ServeProcess = hostile_server["server"]
+    server: Server = hostile_server["server"]
     step = SMALL_CHECKPOINTS[2]
     assert {"step": step} in server.get(f"/api/runs/{RUN_ID}/checkpoints").json()
     for suffix in ("", "/rollout", "/frames/0"):
@@ -190,7 +188,7 @@ def test_a_policy_symlinked_out_of_the_run_is_listed_but_its_bytes_never_sent(ho
 def test_unknown_ids_get_a_404_or_422_that_says_what_exists(
     hostile_server, method, target, status, words
 ):
-    reply = hostile_server["server"].get(target, method=method.encode())
+    reply = hostile_server["server"].request(method, target)
     assert reply.status == status, reply.body
     assert words in reply.detail
 
@@ -277,9 +275,9 @@ def damaged_folder(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict
     return folder, _damaged_runs(folder, good)
 
 
-def test_damaged_runs_are_listed_or_named_and_the_server_stays_up(damaged_folder, serve):
+def test_damaged_runs_are_listed_or_named_and_the_server_stays_up(damaged_folder, start_server):
     folder, kinds = damaged_folder
-    server = serve(folder)
+    server = start_server(folder)
     listed = {summary["name"]: summary for summary in server.get("/api/runs").json()}
     assert set(listed) == {name for name, kind in kinds.items() if kind == "readable"}
     for name, kind in kinds.items():

@@ -10,7 +10,8 @@ import time
 from collections.abc import Iterator
 
 import pytest
-from hardening_support import ServeProcess, write_huge_run
+from hardening_support import write_huge_run
+from support.server import Server
 
 INTERVALS, CHECKPOINTS = 10_000, 200
 LATENCY_LIMIT_S = 1.0
@@ -19,17 +20,16 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def huge_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[ServeProcess, float]]:
+def huge_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Server, float]]:
     run = write_huge_run(
         tmp_path_factory.mktemp("huge") / "huge", intervals=INTERVALS, checkpoints=CHECKPOINTS
     )
     started = time.perf_counter()
-    server = ServeProcess((str(run),))
-    yield server, time.perf_counter() - started
-    server.stop()
+    with Server(run) as server:
+        yield server, time.perf_counter() - started
 
 
-def _timed_get(server: ServeProcess, target: str) -> tuple[float, object]:
+def _timed_get(server: Server, target: str) -> tuple[float, object]:
     started = time.perf_counter()
     reply = server.get(target)
     elapsed = time.perf_counter() - started

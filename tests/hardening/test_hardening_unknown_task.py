@@ -17,8 +17,8 @@ from hardening_support import (
     SMALL_CHECKPOINTS,
     SMALL_INTERVALS,
     TASK_ID,
-    ServeProcess,
 )
+from support.server import Server
 
 from cac_explain.rendering.cache import ROLLOUTS_DIR
 
@@ -30,7 +30,7 @@ UNRENDERED = SMALL_CHECKPOINTS[1]
 @pytest.fixture(scope="module")
 def unknown_task_server(
     tmp_path_factory: pytest.TempPathFactory, small_run: Path
-) -> Iterator[ServeProcess]:
+) -> Iterator[Server]:
     """The small run (checkpoint 0 recorded and rendered) with run.json and the recorded rollout
     naming a task no registry has, as if it came from an install that has it."""
     run = tmp_path_factory.mktemp("unknown-task") / RUN_ID
@@ -39,9 +39,8 @@ def unknown_task_server(
         info = json.loads(path.read_text())
         assert info["task_id"] == TASK_ID
         path.write_text(json.dumps({**info, "task_id": UNKNOWN_TASK}))
-    server = ServeProcess((str(run),))
-    yield server
-    server.stop()
+    with Server(run) as server:
+        yield server
 
 
 def test_the_numbers_of_a_run_on_an_unknown_task_are_served(unknown_task_server):
@@ -68,7 +67,7 @@ def test_the_numbers_of_a_run_on_an_unknown_task_are_served(unknown_task_server)
 )
 def test_what_needs_the_task_is_a_4xx_naming_it(unknown_task_server, method, suffix):
     server = unknown_task_server
-    reply = server.get(f"/api/runs/{RUN_ID}{suffix}", method=method)
+    reply = server.request(method, f"/api/runs/{RUN_ID}{suffix}")
     assert 400 <= reply.status < 500, (reply.status, reply.body[:300])
     assert UNKNOWN_TASK in reply.detail
     assert server.get("/api/runs").status == 200
@@ -77,7 +76,7 @@ def test_what_needs_the_task_is_a_4xx_naming_it(unknown_task_server, method, suf
 def test_a_refused_render_leaves_no_job_behind(unknown_task_server):
     server = unknown_task_server
     scene = f"/api/runs/{RUN_ID}/scenes/{UNRENDERED}"
-    assert server.get(f"{scene}/render", method=b"POST").status == 409
+    assert server.post(f"{scene}/render").status == 409
     status = server.get(scene)
     assert status.status == 200, status.body[:300]
     assert (status.json()["rendered"], status.json()["job"]) == (False, None)

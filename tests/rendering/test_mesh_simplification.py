@@ -1,4 +1,4 @@
-"""`simplify_meshes`: fewer triangles to draw, the same picture at dashboard size, the same physics."""
+"""`simplify_meshes`: fewer triangles to draw, the same picture at dashboard size and physics."""
 
 import numpy as np
 import pytest

@@ -3,12 +3,11 @@ TinyRenderer; the Viser 3D scene, which needs a MuJoCo model, says so instead of
 
 import numpy as np
 import pytest
+from support.runs import SMALL_AGENT, RunBuilder
 
-from cac_explain.agents import SACConfig, make_agent
 from cac_explain.envs import make
 from cac_explain.rendering import RenderingError, RolloutCache
 from cac_explain.rendering.scene import SceneServer
-from cac_explain.runs import RunWriter
 
 TASK_ID = "panda/PandaPush-v3"
 STEP = 1000
@@ -18,19 +17,11 @@ FRAMES = 12
 @pytest.fixture(scope="module")
 def panda_run(tmp_path_factory):
     task = make(TASK_ID)
-    config = SACConfig(hidden_sizes=(32, 32))
     path = tmp_path_factory.mktemp("runs") / "panda"
-    with RunWriter.create(
-        path,
-        task_id=TASK_ID,
-        algo="cac",
-        config={"agent": config.to_dict()},
-        seed=4,
-        action_names=task.action_names,
-        observation_names=task.observation_names,
-    ) as writer:
-        agent = make_agent("cac", len(task.observation_names), len(task.action_names), config)
-        writer.save_policy(STEP, agent.policy_state_dict(), {"policy": agent.policy_config()})
+    names = {"action_names": task.action_names, "observation_names": task.observation_names}
+    config = {"agent": SMALL_AGENT.to_dict()}
+    with RunBuilder(path, task_id=TASK_ID, config=config, seed=4, **names) as run:
+        run.policy(STEP)
     task.close()
     cache = RolloutCache(path)
     cache.record(STEP, max_steps=FRAMES)

@@ -2,10 +2,12 @@
 
 import json
 import pickle
+from functools import partial
 
 import numpy as np
 import pytest
 import torch
+from support.runs import METAWORLD_ACTIONS, create_run
 
 from cac_explain.runs import (
     CorruptCheckpointError,
@@ -14,21 +16,7 @@ from cac_explain.runs import (
     open_run,
 )
 
-ACTIONS = ["dx", "dy", "dz", "grip"]
-OBSERVATIONS = ["hand x", "hand y"]
-
-
-def new_writer(path, **options):
-    return RunWriter.create(
-        path,
-        task_id="metaworld/hammer-v3",
-        algo="cac",
-        config={"hidden": [32, 32]},
-        seed=0,
-        action_names=ACTIONS,
-        observation_names=OBSERVATIONS,
-        **options,
-    )
+new_writer = partial(create_run, observation_names=["hand x", "hand y"])
 
 
 def policy_tensors(seed=0):
@@ -55,7 +43,8 @@ def test_policy_checkpoint_round_trip_with_metadata(tmp_path):
     assert metadata["step"] == 5000 and metadata["algo"] == "cac"
     assert metadata["task_id"] == "metaworld/hammer-v3" and metadata["dtype"] == "float32"
     assert (metadata["action_dim"], metadata["observation_dim"]) == (4, 2)
-    assert metadata["action_names"] == ACTIONS and metadata["network"] == {"hidden": [32, 32]}
+    assert metadata["action_names"] == METAWORLD_ACTIONS
+    assert metadata["network"] == {"hidden": [32, 32]}
 
 
 def test_an_fp16_policy_keeps_integer_tensors_and_halves_the_file(tmp_path):

@@ -4,9 +4,12 @@ import json
 import math
 import subprocess
 import sys
+from functools import partial
 
 import numpy as np
 import pytest
+from support.runs import METAWORLD_ACTIONS as ACTIONS
+from support.runs import create_run
 
 import cac_explain
 from cac_explain.runs import (
@@ -21,22 +24,9 @@ from cac_explain.runs import (
     open_run,
 )
 
-ACTIONS = ["end-effector dx", "end-effector dy", "end-effector dz", "gripper effort"]
 OBSERVATIONS = ["hand x", "hand y", "hand z"]
 CONFIG = {"hidden": [512, 512], "batch_size": 512, "lr": 3e-4, "causal_interval": 5000}
-
-
-def new_writer(path, **options):
-    return RunWriter.create(
-        path,
-        task_id="metaworld/hammer-v3",
-        algo="cac",
-        config=CONFIG,
-        seed=7,
-        action_names=ACTIONS,
-        observation_names=OBSERVATIONS,
-        **options,
-    )
+new_writer = partial(create_run, config=CONFIG, seed=7, observation_names=OBSERVATIONS)
 
 
 def timeline_record(step, weights=(0.5, 1.5, 1.0, 1.0)):
@@ -292,15 +282,7 @@ def test_find_runs_lists_run_directories_recursively(tmp_path):
 
 def test_dimension_names_must_be_unique(tmp_path):
     with pytest.raises(ValueError, match="unique"):
-        RunWriter.create(
-            tmp_path / "run",
-            task_id="t",
-            algo="sac",
-            config={},
-            seed=0,
-            action_names=["a", "a"],
-            observation_names=[],
-        )
+        create_run(tmp_path / "run", action_names=["a", "a"], observation_names=[])
 
 
 def test_a_fallback_record_may_leave_the_coefficients_out(tmp_path):

@@ -1,10 +1,10 @@
-"""A short real run and a real `cac-explain serve` subprocess on a free loopback port (the
-process wrapper is `support.server.Server`)."""
+"""A short real run and a real `cac-explain serve` of it (the process wrapper is
+`support.server.Server`; `start_server` starts more, from tests/conftest.py)."""
 
 from __future__ import annotations
 
 import shutil
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -22,25 +22,10 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-@pytest.fixture()
-def start_server() -> Iterator[Callable[..., Server]]:
-    """``start_server(*args)`` starts one more server; each is stopped after the test."""
-    started: list[Server] = []
-
-    def start(*args: str | Path) -> Server:
-        started.append(Server(*args))
-        return started[-1]
-
-    yield start
-    for each in started:
-        each.stop()
-
-
 @pytest.fixture(scope="session")
 def server(trained_run: Path) -> Iterator[Server]:
-    started = Server(trained_run)
-    yield started
-    started.stop()
+    with Server(trained_run) as started:
+        yield started
 
 
 @pytest.fixture()

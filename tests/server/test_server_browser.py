@@ -134,6 +134,10 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     )
     assert kept == ["kept", viser_src, False]
     page.wait_for_timeout(1500)  # let the Viser iframe draw before the picture
+    # Viser's own "Software WebGL rendering detected" notice is dismissed: the page says it.
+    viser = page.frame_locator("#viser-frame")
+    assert viser.locator("canvas").count() > 0
+    assert viser.get_by_text("Software WebGL rendering detected").count() == 0
     page.screenshot(path=str(SCREENSHOT), full_page=True)
     assert not errors, errors
 

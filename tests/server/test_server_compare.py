@@ -33,9 +33,8 @@ def sweep_folder(tmp_path_factory, trained_run):
 
 @pytest.fixture(scope="module")
 def compare_server(sweep_folder):
-    started = Server(sweep_folder)
-    yield started
-    started.stop()
+    with Server(sweep_folder) as server:
+        yield server
 
 
 def test_the_comparison_groups_every_served_run(compare_server):

@@ -2,18 +2,8 @@
 
 import json
 import time
-import urllib.request
 
 import pytest
-
-
-def post(server, path):
-    request = urllib.request.Request(server.url + path, method="POST", data=b"")
-    try:
-        with urllib.request.urlopen(request, timeout=10) as reply:
-            return reply.status, json.loads(reply.read())
-    except urllib.error.HTTPError as error:
-        return error.code, json.loads(error.read())
 
 
 def wait_done(server, path, timeout=180):
@@ -30,9 +20,9 @@ def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(serv
     path = "/api/runs/reach-cac/interventions?step=400&episodes=2&max_steps=25"
     before = server.get(path)  # not started yet: a state, not a missing resource
     assert before.status == 200 and before.json()["state"] == "not_started"
-    status, job = post(server, path)
-    assert status == 202 and job["state"] in ("queued", "running", "done")
-    assert post(server, path)[1]["step"] == 400  # asking again joins the same job
+    started = server.post(path)
+    assert started.status == 202 and started.json()["state"] in ("queued", "running", "done")
+    assert server.post(path).json()["step"] == 400  # asking again joins the same job
     job = wait_done(server, path)
     assert job["state"] == "done", job["error"]
     assert job["progress"] == 1.0 and job["detail"] == "10 of 10 rollouts"  # 2 x (1 + 4)
@@ -45,7 +35,7 @@ def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(serv
     assert "run_path" not in result
 
     zero = "/api/runs/reach-cac/interventions?step=200&episodes=1&max_steps=10&noise_scale=0"
-    post(server, zero)
+    server.post(zero)
     job = wait_done(server, zero)
     assert job["state"] == "done" and job["result"]["return_effects"] == [0.0] * 4
 
@@ -61,6 +51,6 @@ def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(serv
     ],
 )
 def test_bad_requests_are_clear(server, path, status, says):
-    code, body = post(server, path)
-    assert code == status, body
-    assert says in json.dumps(body)
+    reply = server.post(path)
+    assert reply.status == status, reply.body
+    assert says in json.dumps(reply.json())

@@ -9,6 +9,7 @@ import time
 import urllib.request
 
 import pytest
+from support.runs import create_run
 
 from cac_explain import open_run
 from cac_explain.runs import RunWriter
@@ -87,16 +88,7 @@ def test_appended_intervals_evaluations_checkpoints_and_runs_arrive_live(
         assert metrics["steps"][-1] == 600 and metrics["success_rate"][-1] == 1.0
         assert server.get("/api/runs/reach-cac/checkpoints").json()[-1] == {"step": 600}
 
-        second = RunWriter.create(
-            growing_folder / "second",
-            task_id=run.task_id,
-            algo="sac",
-            config=run.config,
-            seed=1,
-            action_names=run.action_names,
-            observation_names=run.observation_names,
-        )
-        second.close()
+        create_run(growing_folder / "second", task_id=run.task_id, algo="sac", seed=1).close()
         stream.next("runs")
         assert [r["id"] for r in server.get("/api/runs").json()] == ["reach-cac", "second"]
         assert server.get("/api/runs/second/timeline").json()["steps"] == []
@@ -109,10 +101,7 @@ def test_appended_intervals_evaluations_checkpoints_and_runs_arrive_live(
 
 
 def test_a_run_is_training_while_its_writer_holds_the_lock(tmp_path, start_server):
-    writer = RunWriter.create(
-        tmp_path / "runs" / "growing", task_id="metaworld/reach-v3", algo="cac", config={},
-        seed=0, action_names=["a", "b"], observation_names=["x"],
-    )  # fmt: skip
+    writer = create_run(tmp_path / "runs" / "growing", task_id="metaworld/reach-v3")
     server = start_server(tmp_path / "runs")
     (summary,) = server.get("/api/runs").json()
     assert summary["training"] is True

@@ -1,10 +1,36 @@
-"""Short real training runs for tests that need a run directory written by the trainer."""
+"""Run directories for tests: short real training runs (`short_config`), and runs written
+straight through the real `RunWriter` with the records a test plants (`create_run`,
+`RunBuilder`), so no test pays for training it does not need."""
 
 from __future__ import annotations
 
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cac_explain.agents import SACConfig, make_agent
+from cac_explain.envs.metaworld import ACTION_NAMES, OBSERVATION_NAMES
+from cac_explain.runs import RunWriter
 from cac_explain.training import preset_config
 
 RUN_STEPS = 400
+HAMMER = "metaworld/hammer-v3"
+# Meta-World's names as lists, as a run reads them back (`run.action_names`).
+METAWORLD_ACTIONS = list(ACTION_NAMES)
+METAWORLD_OBSERVATIONS = list(OBSERVATION_NAMES)
+# Fig. 1's story: grasping first (gripper effort), then moving (end-effector), then torque again.
+HAMMER_STAGE_WEIGHTS = np.array(
+    [
+        [0.8, 0.8, 0.7, 1.7],
+        [1.3, 1.2, 0.9, 0.6],
+        [0.7, 0.7, 0.8, 1.8],
+    ]
+)
+# The agent of the untrained policies `RunBuilder.policy` saves: small, so saving one is cheap.
+SMALL_AGENT = SACConfig(hidden_sizes=(32, 32))
 
 
 def short_config(total_steps: int = RUN_STEPS):
@@ -22,3 +48,104 @@ def short_config(total_steps: int = RUN_STEPS):
         train_log_every=100,
         agent={"hidden_sizes": [32, 32], "batch_size": 32},
     )
+
+
+def create_run(
+    path: str | os.PathLike[str],
+    *,
+    task_id: str = HAMMER,
+    algo: str = "cac",
+    seed: int = 0,
+    config: Mapping[str, Any] | None = None,
+    action_names: Sequence[str] = ACTION_NAMES,
+    observation_names: Sequence[str] = OBSERVATION_NAMES,
+    **options: Any,
+) -> RunWriter:
+    """`RunWriter.create` with a Meta-World hammer run's defaults; `options` are the writer's own
+    (`keep_resume_states`, `sync_every_append`)."""
+    return RunWriter.create(
+        path,
+        task_id=task_id,
+        algo=algo,
+        config=dict(config or {}),
+        seed=seed,
+        action_names=action_names,
+        observation_names=observation_names,
+        **options,
+    )
+
+
+class RunBuilder:
+    """A run being written through the real `RunWriter` (`create_run`'s arguments), one record
+    per call; closes the writer on `close()` or at the end of a ``with`` block."""
+
+    def __init__(self, path: str | os.PathLike[str], **run: Any) -> None:
+        self.path = Path(path)
+        self.writer = create_run(self.path, **run)
+
+    def interval(
+        self,
+        step: int,
+        weights: Sequence[float] | np.ndarray,
+        action_coefficients: Sequence[float] | np.ndarray | None = None,
+        observation_coefficients: Sequence[float | None] | np.ndarray | None = None,
+        *,
+        half_widths: Mapping[str, float] | None = None,
+        level: float = 0.9,
+        n_resamples: int = 40,
+        **fields: Any,
+    ) -> None:
+        """A causal interval's timeline record (coefficients left out when None). `half_widths`:
+        field ("weights", "action_coefficients", ...) -> the half-width of a bootstrap interval
+        around it, written as `FIELD_lo`/`FIELD_hi` with `ci_level` and `n_resamples`, as the
+        trainer writes them."""
+        record: dict[str, Any] = {"step": step, "weights": weights}
+        if action_coefficients is not None:
+            record["action_coefficients"] = action_coefficients
+        if observation_coefficients is not None:
+            record["observation_coefficients"] = observation_coefficients
+        record.update(fields)
+        if half_widths:
+            record.update(ci_level=level, n_resamples=n_resamples)
+            for name, half in half_widths.items():
+                values = np.asarray(record[name], dtype=float)
+                record[f"{name}_lo"], record[f"{name}_hi"] = values - half, values + half
+        self.writer.append_timeline(record)
+
+    def train(self, step: int, **fields: Any) -> None:
+        self.writer.append_train({"step": step, **fields})
+
+    def evaluation(self, step: int, **fields: Any) -> None:
+        self.writer.append_eval({"step": step, **fields})
+
+    def policy(self, step: int, tensors: Mapping[str, Any] | None = None, *, seed: int = 0) -> Path:
+        """Save `tensors` as the policy at `step`; without them, a real untrained `SMALL_AGENT`
+        policy of the run's algorithm and sizes (seeded by `seed`) that a rollout can load."""
+        if tensors is not None:
+            return self.writer.save_policy(step, tensors)
+        writer = self.writer
+        sizes = len(writer.observation_names), len(writer.action_names)
+        agent = make_agent(writer.algo, *sizes, SMALL_AGENT, seed=seed)
+        metadata = {"policy": agent.policy_config()}
+        return writer.save_policy(step, agent.policy_state_dict(), metadata)
+
+    def close(self) -> Path:
+        self.writer.close()
+        return self.path
+
+    def __enter__(self) -> RunBuilder:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def staged_weights(
+    stage_weights: np.ndarray, stage_lengths: Sequence[int], *, noise: float, seed: int
+) -> np.ndarray:
+    """One row of weights per interval: each stage's weights `length` times, plus normal noise."""
+    rng = np.random.default_rng(seed)
+    rows = np.vstack(
+        [np.tile(w, (n, 1)) for w, n in zip(stage_weights, stage_lengths, strict=True)]
+    )
+    return rows + rng.normal(0.0, noise, rows.shape)
