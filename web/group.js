@@ -20,12 +20,12 @@ export class GroupPanel {
     this.stages = card.querySelector("#group-stages");
     this.groups = [];
     this.shown = null; // the group id on screen
+    this.request = 0; // a newer selection wins over a slower earlier response
     this.seedPicker.addEventListener("change", () => onSeed(this.seedPicker.value));
   }
 
   async refresh() {
     this.groups = await getJSON("/api/groups");
-    this.shown = null; // runs joined or grew: the next selectRun redraws
   }
 
   groupOf(runId) {
@@ -42,6 +42,7 @@ export class GroupPanel {
     this.card.hidden = group === null;
     if (group === null) {
       this.shown = null;
+      this.request++;
       return;
     }
     this.seedPicker.replaceChildren(...group.run_ids.map((id, i) => {
@@ -53,9 +54,10 @@ export class GroupPanel {
     }));
     this.seedPicker.value = runId;
     if (this.shown === group.id) return;
-    this.shown = group.id;
+    const request = ++this.request;
     const view = await getJSON(`/api/groups/${group.id}`);
-    if (this.shown !== group.id) return; // another group was picked meanwhile
+    if (request !== this.request) return; // another run was picked meanwhile
+    this.shown = group.id;
     const seeds = group.run_ids.length;
     this.title.textContent = `${group.task_id} · ${group.variant} · ${seeds} seeds, ` +
       `mean with its ${Math.round(view.level * 100)}% band`;

@@ -268,3 +268,51 @@ def test_the_page_fits_the_screen_without_sideways_scrolling(page, server, width
     # The header's links stay on screen.
     box = page.locator("a.docs").bounding_box()
     assert box is not None and box["x"] + box["width"] <= width
+
+
+def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
+    page, start_server, tmp_path
+):
+    """Three seeds of one variant: the page opens the median seed, the seeds card draws the mean
+    with its band and says in how many seeds each change appears; picking a seed moves the page;
+    a lone run of another algorithm has no card."""
+    from support.runs import staged_seed_run
+
+    for seed in range(3):
+        staged_seed_run(tmp_path / "study" / f"hammer-cac-s{seed}", seed=seed)
+    staged_seed_run(tmp_path / "study" / "hammer-sac-s0", algo="sac", seed=9)
+    server = start_server(tmp_path / "study")
+    group = server.get("/api/groups").json()[0]
+    problems: list[str] = []
+    page.on("pageerror", lambda error: problems.append(str(error)))
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_function("() => document.getElementById('group-plot').data?.length > 0")
+
+    assert page.locator("#run-picker").input_value() == group["median_run_id"]
+    assert page.locator("#group-seed").input_value() == group["median_run_id"]
+    assert "3 seeds" in page.locator("#group-title").inner_text()
+    bands = page.evaluate(
+        "() => document.getElementById('group-plot').data.filter(t => t.fill === 'tonexty').length"
+    )
+    assert bands == 4  # one per action dimension
+    seed_entries = page.evaluate(
+        "() => document.getElementById('group-plot').data"
+        ".filter(t => t.showlegend !== false && t.name.startsWith('seed ')).map(t => t.name)"
+    )
+    assert seed_entries == ["seed 0", "seed 1", "seed 2"]
+    stages = page.locator("#group-stages li").all_inner_texts()
+    assert len(stages) == 3 and all(s.endswith("in 3 of 3 seeds") for s in stages[1:])
+
+    other = next(run_id for run_id in group["run_ids"] if run_id != group["median_run_id"])
+    page.select_option("#group-seed", other)
+    page.wait_for_function(f"() => location.hash.includes('run={other}')")
+    assert page.locator("#run-picker").input_value() == other
+    assert not page.locator("#group-card").is_hidden()
+
+    lone = next(run["id"] for run in server.get("/api/runs").json() if run["algo"] == "sac")
+    page.select_option("#run-picker", lone)
+    page.wait_for_function("() => document.getElementById('group-card').hidden")
+    assert not problems, problems

@@ -2,31 +2,16 @@
 another algorithm; the group's bands, per-seed lines, stages across seeds and median seed."""
 
 import pytest
-from support.runs import HAMMER_STAGE_WEIGHTS, RunBuilder, staged_weights
+from support.runs import staged_seed_run
 from support.server import Server
-
-INTERVAL = 5000
-
-
-def write_seed(path, algo, seed):
-    """Fig. 1's three stages (8, 14 and 10 intervals) with noise, evaluated every 2nd interval."""
-    rows = staged_weights(HAMMER_STAGE_WEIGHTS, (8, 14, 10), noise=0.05, seed=seed)
-    with RunBuilder(path, algo=algo, seed=seed, config={"causal_interval": INTERVAL}) as run:
-        for i, weights in enumerate(rows):
-            run.interval((i + 1) * INTERVAL, weights)
-            if i % 2 == 1:
-                progress = i / (len(rows) - 1)
-                run.evaluation(
-                    (i + 1) * INTERVAL, mean_return=100 * progress, success_rate=progress
-                )
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     folder = tmp_path_factory.mktemp("study")
     for seed in range(3):
-        write_seed(folder / f"hammer-cac-s{seed}", "cac", seed)
-    write_seed(folder / "hammer-sac-s0", "sac", 9)
+        staged_seed_run(folder / f"hammer-cac-s{seed}", seed=seed)
+    staged_seed_run(folder / "hammer-sac-s0", algo="sac", seed=9)
     with Server(folder) as server:
         yield server
 

@@ -149,3 +149,26 @@ def staged_weights(
         [np.tile(w, (n, 1)) for w, n in zip(stage_weights, stage_lengths, strict=True)]
     )
     return rows + rng.normal(0.0, noise, rows.shape)
+
+
+def staged_seed_run(
+    path: str | os.PathLike[str],
+    *,
+    algo: str = "cac",
+    seed: int = 0,
+    lengths: Sequence[int] = (8, 14, 10),
+    interval: int = 5000,
+) -> Path:
+    """One seed of a hammer group: Fig. 1's three stages (`HAMMER_STAGE_WEIGHTS`, `lengths`
+    intervals each) with noise of sd 0.05, an evaluation every second interval whose success
+    rate and return climb with the run."""
+    rows = staged_weights(HAMMER_STAGE_WEIGHTS, lengths, noise=0.05, seed=seed)
+    with RunBuilder(path, algo=algo, seed=seed, config={"causal_interval": interval}) as run:
+        for i, weights in enumerate(rows):
+            run.interval((i + 1) * interval, weights)
+            if i % 2 == 1:
+                progress = i / (len(rows) - 1)
+                run.evaluation(
+                    (i + 1) * interval, mean_return=100 * progress, success_rate=progress
+                )
+    return Path(path)
