@@ -345,7 +345,9 @@ def end_to_end(args: argparse.Namespace) -> dict:
             steps, starts, fast.hidden_sizes[0], fast.batch_size
         )
     }
-    for algo in ("cac", "sac"):
+    # Twice each, in the order CAC, SAC, SAC, CAC, the faster run of each kept: drift in what
+    # else the machine does (or in its clock) then hits both algorithms alike.
+    for algo in ("cac", "sac", "sac", "cac"):
         with tempfile.TemporaryDirectory() as folder:
             config = preset_config(
                 "fast",
@@ -363,6 +365,8 @@ def end_to_end(args: argparse.Namespace) -> dict:
             )
             result = Trainer(config, f"{folder}/run").run()
             train = open_run(f"{folder}/run").train_scalars
+            if figures.get(f"{algo}_wall_s", float("inf")) <= result.wall_seconds:
+                continue
             # Steps/s once updates run (the warm-up window without updates is left out).
             updating = train[train["step"] > starts + log_every]
             figures[f"{algo}_env_steps_per_s"] = float(updating["steps_per_s"].median())
