@@ -6,7 +6,7 @@ one variant, `cac_explain.compare.variant_labels`, one per seed) this module giv
 * the group timeline: at the causal steps every seed has, the mean weight of each action
   dimension over seeds with a percentile bootstrap interval of that mean (seeds resampled, as
   `cac-explain compare` does for learning curves), and each seed's own weights;
-* the group's stages: the stage detector (`explain.changepoints`, as `detect_stages` runs it) on
+* the group's stages: the stage detector (`stages.weight_change_points`, as `detect_stages` cuts) on
   the mean weights, and for each change between stages in how many seeds it appears: a seed
   shows a change if one of its own stage boundaries lies within `tolerance` env steps of the
   group's and the dimension that moved most there moved the same way, by at least
@@ -28,11 +28,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from cac_explain.explain.changepoints import find_change_points
 from cac_explain.explain.stages import (
     MIN_WEIGHT_CHANGE,
     detect_stages,
     format_step,
+    weight_change_points,
     weight_matrix,
 )
 
@@ -204,10 +204,7 @@ def group_stages(
     steps, mean = timeline.steps, timeline.mean
     if len(steps) == 0:
         return []
-    min_intervals = max(2, len(steps) // 20)
-    change_points = find_change_points(
-        mean, max_segments=max_stages, min_size=min_intervals, min_shift=MIN_WEIGHT_CHANGE
-    )
+    change_points = weight_change_points(mean, max_stages=max_stages)
     bounds = [0, *change_points, len(steps)]
     names = list(action_names)
     # A stage starts where the data of its first interval begins, as `detect_stages` says it:

@@ -286,6 +286,26 @@ def _sentence(
     return sentence
 
 
+def weight_change_points(
+    weights: np.ndarray,
+    *,
+    max_stages: int = 6,
+    min_intervals: int | None = None,
+    penalty: float | None = None,
+) -> list[int]:
+    """Rows of a weight timeline (intervals x actions) where a stage starts, as `detect_stages`
+    cuts it before the significance test (see there for the arguments)."""
+    if min_intervals is None:
+        min_intervals = max(2, len(weights) // 20)
+    return find_change_points(
+        weights,
+        max_segments=max_stages,
+        min_size=min_intervals,
+        penalty=penalty,
+        min_shift=MIN_WEIGHT_CHANGE,
+    )
+
+
 def detect_stages(
     run: Run | str | os.PathLike[str],
     *,
@@ -304,14 +324,8 @@ def detect_stages(
     steps, weights = weight_matrix(run)
     if len(steps) == 0:
         return []
-    if min_intervals is None:
-        min_intervals = max(2, len(steps) // 20)
-    change_points = find_change_points(
-        weights,
-        max_segments=max_stages,
-        min_size=min_intervals,
-        penalty=penalty,
-        min_shift=MIN_WEIGHT_CHANGE,
+    change_points = weight_change_points(
+        weights, max_stages=max_stages, min_intervals=min_intervals, penalty=penalty
     )
     noise = weight_noise(run)
     if noise is not None:
