@@ -22,6 +22,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -320,9 +321,10 @@ def _render_jpegs(
     progress: ProgressCallback | None,
 ) -> Any:
     """Replay every recorded state into a task reset with the rollout's seed and write its JPEG;
-    returns the last frame (an RGB array) or None for an empty rollout."""
+    returns the last frame (an RGB array) or None for an empty rollout. Each frame's JPEG is
+    encoded and written on a second thread while the next one is drawn (Pillow releases the
+    GIL while it encodes)."""
     import numpy as np
-    from PIL import Image
 
     from cac_explain.envs import make
 
@@ -331,22 +333,36 @@ def _render_jpegs(
     last_frame = None
     try:
         task.reset(seed=rollout.reset_seed)
-        with _frame_source(task, width, height, camera, mesh_cells) as draw:
+        with (
+            _frame_source(task, width, height, camera, mesh_cells) as draw,
+            ThreadPoolExecutor(1, thread_name_prefix="cac-jpeg") as encoder,
+        ):
             report_every = max(1, rollout.length // 100)
+            writing: Future[None] | None = None
             for index in range(rollout.length):
                 task.set_physics_state(rollout.state(index))
                 draw(frame)
-                buffer = io.BytesIO()
-                Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
-                (directory / frame_name(index)).write_bytes(buffer.getvalue())
+                if writing is not None:
+                    writing.result()  # one frame in flight: its error surfaces here
+                writing = encoder.submit(_write_jpeg, frame.copy(), directory / frame_name(index))
                 if progress is not None and (index + 1) % report_every == 0:
                     progress((index + 1) / rollout.length)
+            if writing is not None:
+                writing.result()
             last_frame = frame.copy() if rollout.length else None
     finally:
         task.close()
     if progress is not None:
         progress(1.0)
     return last_frame
+
+
+def _write_jpeg(frame: Any, path: Path) -> None:
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
+    path.write_bytes(buffer.getvalue())
 
 
 @contextlib.contextmanager
