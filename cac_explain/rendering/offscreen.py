@@ -7,7 +7,7 @@ textured materials in their texture's mean colour (`flat_textures`, the default)
 quarter of the frame. What is left is geometry: Meta-World's Sawyer arm alone has 67k mesh
 triangles over 47k vertices, about as many as a 320x240 frame has pixels, and llvmpipe transforms
 every vertex of every mesh in each frame. `simplify_meshes` (the default, `mesh_cells`) clusters
-each mesh's vertices on a grid for drawing, which takes the arm to 18k triangles and halves the
+each mesh's vertices on a grid for drawing, which takes the arm to 10k triangles and halves the
 frame time with no difference visible at dashboard sizes. The pictures stay clear enough for a
 dashboard.
 """
@@ -26,9 +26,10 @@ from cac_explain.rendering.errors import RenderingError
 
 DEFAULT_WIDTH = 320
 DEFAULT_HEIGHT = 240
-# Grid cells along a mesh's longest side for `simplify_meshes`: at 32 the Sawyer's meshes keep
-# 27 % of their triangles and look the same at 320x240; at 24 small gaps show on the arm.
-DEFAULT_MESH_CELLS = 32
+# Grid cells along a mesh's longest side for `simplify_meshes`: at 20 the Sawyer's meshes keep
+# 15 % of their triangles and look the same at 320x240 (mean difference 1.2 of 255, 0.8 % of
+# pixels visibly different, at thin edges); at 16 gaps start to show on the arm.
+DEFAULT_MESH_CELLS = 20
 FREE_CAMERA = "free"
 """`camera=FREE_CAMERA`: MuJoCo's default free camera (the model's centre, 1.5 extents away)."""
 
@@ -216,8 +217,8 @@ class FrameRenderer:
 def simplify_meshes(model: Any, cells: int = DEFAULT_MESH_CELLS) -> tuple[int, int]:
     """Simplify every mesh of `model` in place for drawing, by vertex clustering: a grid of
     `cells` cells along the mesh's longest side, one vertex kept per occupied cell, triangles
-    mapped onto the kept vertices, collapsed and repeated ones dropped. Returns the triangle
-    count (before, after).
+    mapped onto the kept vertices (each moved to its cell's mean), collapsed and repeated ones
+    dropped. Returns the triangle count (before, after).
 
     Only what the renderer reads changes (the first rows of each mesh's vertex and face blocks and
     their counts, before `mujoco.Renderer` uploads them); collision uses the convex hulls and the
@@ -251,7 +252,13 @@ def simplify_meshes(model: Any, cells: int = DEFAULT_MESH_CELLS) -> tuple[int, i
         used = np.unique(merged[rows])
         renumber = np.zeros(n_vertices, dtype=np.int64)
         renumber[used] = np.arange(used.size)
-        model.mesh_vert[vertex_start : vertex_start + used.size] = vertices[used]
+        # Each kept vertex moves to the mean of its cell: closer to the surface than any one
+        # of the cell's vertices.
+        cells_of_used = cluster.reshape(-1)[used]
+        sums = np.zeros((first.size, 3))
+        np.add.at(sums, cluster.reshape(-1), vertices)
+        counts = np.bincount(cluster.reshape(-1), minlength=first.size)[:, None]
+        model.mesh_vert[vertex_start : vertex_start + used.size] = (sums / counts)[cells_of_used]
         model.mesh_vertnum[mesh] = used.size
         # Normals and texture coordinates are indexed per face corner: keep the kept faces' own.
         normals = model.mesh_facenormal[face_rows][rows]

@@ -306,7 +306,7 @@ class SceneServer:
                     task.reset(seed=rollout.reset_seed)
                     if self._scene is not None:
                         self._scene.remove()
-                    # The frames' simplification: a quarter of the triangles for the browser to
+                    # The frames' simplification: a sixth of the triangles for the browser to
                     # draw, which decides the frame rate under software WebGL.
                     simplify_meshes(task.model)
                     self._scene = ModelScene(self._server, task.model)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cac_explain.envs import make
-from cac_explain.rendering.offscreen import FrameRenderer, simplify_meshes
+from cac_explain.rendering.offscreen import DEFAULT_MESH_CELLS, FrameRenderer, simplify_meshes
 
 
 def hammer():
@@ -16,9 +16,9 @@ def hammer():
 def test_simplified_meshes_are_valid_and_smaller():
     task = hammer()
     model = task.model
-    before, after = simplify_meshes(model, 32)
+    before, after = simplify_meshes(model, DEFAULT_MESH_CELLS)
     assert before == 67_479  # Meta-World's Sawyer arm and the task's objects
-    assert 0.1 * before < after < 0.4 * before
+    assert 0.1 * before < after < 0.25 * before
     for mesh in range(model.nmesh):
         start, count = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
         faces = model.mesh_face[start : start + count]
@@ -32,7 +32,7 @@ def test_simplified_meshes_are_valid_and_smaller():
 def test_the_frame_looks_the_same_and_the_physics_is_unchanged():
     full, simplified = hammer(), hammer()
     frames = []
-    for task, cells in ((full, None), (simplified, 32)):
+    for task, cells in ((full, None), (simplified, DEFAULT_MESH_CELLS)):
         with FrameRenderer(task.model, suite=task.suite, mesh_cells=cells) as renderer:
             frames.append(renderer.render(task.data).astype(float))
     difference = np.abs(frames[0] - frames[1])
