@@ -15,7 +15,7 @@ from pathlib import Path
 from hardening_support import wait_for
 from support.server import Server
 
-# A short real CAC run: intervals every 100 steps, a checkpoint and an evaluation every 200, so
+# A short real CAC run (2000 steps): intervals every 100 steps, a checkpoint and an evaluation every 200, so
 # every stream and the checkpoint folder change while the servers read them.
 TRAINER = textwrap.dedent(
     """
@@ -24,7 +24,7 @@ TRAINER = textwrap.dedent(
     from cac_explain.training import Trainer, preset_config
 
     config = preset_config(
-        "paper", task_id="gym/Pendulum-v1", algo="cac", total_steps=1000, learning_starts=100,
+        "paper", task_id="gym/Pendulum-v1", algo="cac", total_steps=2000, learning_starts=100,
         causal_interval=100, causal_samples=100, eval_every=200, eval_episodes=1,
         checkpoint_every=200, train_log_every=50,
         agent={"hidden_sizes": [32, 32], "batch_size": 32},
@@ -91,12 +91,22 @@ class Reader(threading.Thread):
 
 
 def test_two_servers_read_a_run_while_the_trainer_writes_it(tmp_path: Path, start_server) -> None:
-    run = tmp_path / "live"
-    trainer = subprocess.Popen([sys.executable, "-c", TRAINER, str(run)])
+    # The servers watch the folder first, so they are up before the (fast) trainer writes.
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    servers = [start_server(folder), start_server(folder)]
+    trainer = subprocess.Popen([sys.executable, "-c", TRAINER, str(folder / "live")])
     try:
-        wait_for(lambda: (run / "run.json").exists(), 60, "the trainer never created its run")
-        servers = [start_server(run), start_server(run)]
-        readers = [Reader(server, "live") for server in servers]
+
+        def found_by_both() -> bool:
+            return all(
+                any(run["name"] == "live" for run in server.get("/api/runs").json())
+                for server in servers
+            )
+
+        wait_for(found_by_both, 60, "the servers never found the trainer's run")
+        run_ids = [server.get("/api/runs").json()[0]["id"] for server in servers]
+        readers = [Reader(server, run_id) for server, run_id in zip(servers, run_ids, strict=True)]
         for reader in readers:
             reader.start()
         assert trainer.wait(timeout=240) == 0
@@ -113,6 +123,9 @@ def test_two_servers_read_a_run_while_the_trainer_writes_it(tmp_path: Path, star
         assert reader.problems == [], reader.problems[:5]
         assert reader.requests > 50
         # It read the run mid-training, not only before and after.
-        assert len(reader.timeline_lengths - {0, 10}) >= 1, reader.timeline_lengths
-    final = [server.get("/api/runs/live/timeline").json()["steps"] for server in servers]
-    assert final[0] == final[1] == list(range(100, 1001, 100))
+        assert len(reader.timeline_lengths - {0, 20}) >= 1, reader.timeline_lengths
+    final = [
+        server.get(f"/api/runs/{run_id}/timeline").json()["steps"]
+        for server, run_id in zip(servers, run_ids, strict=True)
+    ]
+    assert final[0] == final[1] == list(range(100, 2001, 100))
