@@ -15,8 +15,8 @@ from pathlib import Path
 from hardening_support import wait_for
 from support.server import Server
 
-# A short real CAC run (2000 steps): intervals every 100 steps, a checkpoint and an evaluation every 200, so
-# every stream and the checkpoint folder change while the servers read them.
+# A short real CAC run (2000 steps): intervals every 100 steps, a checkpoint and an evaluation
+# every 200, so every stream and the checkpoint folder change while the servers read them.
 TRAINER = textwrap.dedent(
     """
     import sys
