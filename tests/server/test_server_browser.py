@@ -316,3 +316,68 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     page.select_option("#run-picker", lone)
     page.wait_for_function("() => document.getElementById('group-card').hidden")
     assert not problems, problems
+
+
+@pytest.mark.slow
+def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
+    """What a newcomer does on the shipped hammer runs (copies, so their renders stay out of the
+    repository): drag the slider across many un-rendered checkpoints and stop; the frame of the
+    checkpoint stopped on comes within about the time one render takes; toggle the progress
+    signals; switch runs while the scene loads. No console errors, no failed requests."""
+    import shutil
+    import time
+
+    shipped = Path(__file__).resolve().parents[2] / "checkpoints"
+    for run in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
+        shutil.copytree(
+            shipped / run, tmp_path / "runs" / run, ignore=shutil.ignore_patterns("rollouts")
+        )
+    server = start_server(tmp_path / "runs")
+    runs = {run["name"]: run["id"] for run in server.get("/api/runs").json()}
+    cac = runs["hammer-v3-cac-s0"]
+    checkpoints = [c["step"] for c in server.get(f"/api/runs/{cac}/checkpoints").json()]
+    # One render alone, of a checkpoint the walk does not stop on, after a first one that pays
+    # the server's one-time costs (MuJoCo, EGL): the yardstick.
+    for checkpoint in checkpoints[:2]:
+        started = time.monotonic()
+        server.post(f"/api/runs/{cac}/scenes/{checkpoint}/render")
+        while not server.get(f"/api/runs/{cac}/scenes/{checkpoint}").json()["rendered"]:
+            assert time.monotonic() - started < 180
+            time.sleep(0.2)
+    one_render = time.monotonic() - started
+
+    problems: list[str] = []
+    page.on("pageerror", lambda error: problems.append(str(error)))
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
+    page.on(
+        "response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None
+    )
+    page.goto(f"{server.url}/#run={cac}")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    intervals = int(page.locator("#slider").get_attribute("max"))
+    walk = list(range(intervals, intervals // 3, -max(1, intervals // 20)))
+    for index in walk:  # a drag from the end back towards the first third, about 2 s
+        page.locator("#slider").fill(str(index))
+        page.wait_for_timeout(100)
+    stopped = time.monotonic()
+    view = page.evaluate("() => document.getElementById('position').innerText")
+    step = int(view.split()[1].replace(",", ""))
+    shown = max(c for c in checkpoints if c <= step)
+    page.wait_for_function(FRAME_LOADED, arg=shown, timeout=180_000)
+    stop_to_frame = time.monotonic() - stopped
+    print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
+    assert stop_to_frame < 1.5 * one_render + 5, (stop_to_frame, one_render)
+
+    page.locator("#show-signals").check()
+    page.wait_for_function(
+        "() => document.getElementById('timeline-plot').data.some(t => t.name === 'success rate')"
+    )
+    page.locator("#slider").fill(str(intervals // 2))  # a new scene starts loading ...
+    page.select_option("#run-picker", runs["hammer-v3-sac-s0"])  # ... and the run changes
+    page.wait_for_function(
+        "() => document.getElementById('run-picker').value.includes('sac')"
+        " && document.getElementById('scene-title').innerText.includes('checkpoint')"
+    )
+    page.wait_for_timeout(1000)
+    assert not problems, problems
