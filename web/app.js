@@ -329,6 +329,7 @@ function onKey(event) {
 async function onRunGrew(summary) {
   const known = state.runs.findIndex((r) => r.id === summary.id);
   if (known >= 0) state.runs[known] = summary;
+  groupPanel.runGrew(summary.id);
   if (summary.id !== state.runId) return;
   renderMeta();
   if (summary.version === state.version) return;

@@ -8,6 +8,8 @@ import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor } from "./format.js";
 
 const MARGIN = { l: 52, r: 12, t: 12, b: 40 };
+// While seeds train, the card is redrawn at most this often (each redraw recomputes the bands).
+const REDRAW_MS = 10000;
 
 export class GroupPanel {
   // `onSeed(runId)` shows another seed's run (the page's own run picker does the same).
@@ -21,6 +23,8 @@ export class GroupPanel {
     this.groups = [];
     this.shown = null; // the group id on screen
     this.request = 0; // a newer selection wins over a slower earlier response
+    this.labelOf = (id) => id;
+    this.redraw = null; // a pending redraw after a seed grew
     this.seedPicker.addEventListener("change", () => onSeed(this.seedPicker.value));
   }
 
@@ -37,7 +41,19 @@ export class GroupPanel {
     return this.groupOf(runId)?.median_run_id ?? runId;
   }
 
+  // A seed of the shown group grew (a live run): redraw the card soon, at most every REDRAW_MS.
+  runGrew(runId) {
+    const group = this.groups.find((g) => g.id === this.shown);
+    if (!group || !group.run_ids.includes(runId) || this.redraw) return;
+    this.redraw = setTimeout(() => {
+      this.redraw = null;
+      this.shown = null;
+      this.selectRun(this.seedPicker.value, this.labelOf).catch((error) => console.error("seeds card:", error));
+    }, REDRAW_MS);
+  }
+
   async selectRun(runId, labelOf) {
+    this.labelOf = labelOf;
     const group = this.groupOf(runId);
     this.card.hidden = group === null;
     if (group === null) {

@@ -276,10 +276,16 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     """Three seeds of one variant: the page opens the median seed, the seeds card draws the mean
     with its band and says in how many seeds each change appears; picking a seed moves the page;
     a lone run of another algorithm has no card."""
-    from support.runs import staged_seed_run
+    from support.runs import HAMMER_STAGE_WEIGHTS, RunBuilder, staged_seed_run, staged_weights
 
-    for seed in range(3):
-        staged_seed_run(tmp_path / "study" / f"hammer-cac-s{seed}", seed=seed)
+    # The three seeds stay open: they grow while the page shows them (a live study).
+    seeds = [RunBuilder(tmp_path / "study" / f"hammer-cac-s{seed}", seed=seed) for seed in range(3)]
+    for seed, run in enumerate(seeds):
+        rows = staged_weights(HAMMER_STAGE_WEIGHTS, (8, 14, 10), noise=0.05, seed=seed)
+        for i, weights in enumerate(rows):
+            run.interval((i + 1) * 5000, weights)
+            if i % 2 == 1:
+                run.evaluation((i + 1) * 5000, mean_return=3.0 * i, success_rate=i / 31)
     staged_seed_run(tmp_path / "study" / "hammer-sac-s0", algo="sac", seed=9)
     server = start_server(tmp_path / "study")
     group = server.get("/api/groups").json()[0]
@@ -305,6 +311,15 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     assert seed_entries == ["seed 0", "seed 1", "seed 2"]
     stages = page.locator("#group-stages li").all_inner_texts()
     assert len(stages) == 3 and all(s.endswith("in 3 of 3 seeds") for s in stages[1:])
+
+    # The seeds grow: the card follows (redrawn within about ten seconds).
+    for run in seeds:
+        for step in range(165_000, 195_000, 5000):
+            run.interval(step, HAMMER_STAGE_WEIGHTS[2])
+        run.close()
+    page.wait_for_function(
+        "() => document.getElementById('group-plot').data[0].x.length === 38", timeout=40_000
+    )
 
     other = next(run_id for run_id in group["run_ids"] if run_id != group["median_run_id"])
     page.select_option("#group-seed", other)
