@@ -54,6 +54,19 @@ FRAME_LOADED = """(checkpoint) => {
 }"""
 
 
+def _problems(page) -> list[str]:
+    """What a page gets wrong from here on: uncaught errors, console errors, failed requests and
+    answers of 400 or more."""
+    problems: list[str] = []
+    page.on("pageerror", lambda error: problems.append(str(error)))
+    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
+    page.on(
+        "response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None
+    )
+    return problems
+
+
 def _position_is(page, step: int) -> None:
     page.wait_for_function(
         f"() => document.getElementById('position').innerText.startsWith('step {step} ')"
@@ -223,13 +236,7 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     """A newcomer edits the URL: a step between intervals goes to the nearest and says so; a
     step that is no step or an unknown run says what it showed instead; no console errors, no
     failed requests."""
-    problems: list[str] = []
-    page.on("pageerror", lambda error: problems.append(str(error)))
-    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
-    page.on(
-        "response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None
-    )
+    problems = _problems(page)
     page.goto(server.url + "/#run=reach-cac&step=200")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     _position_is(page, 200)
@@ -289,10 +296,7 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     staged_seed_run(tmp_path / "study" / "hammer-sac-s0", algo="sac", seed=9)
     server = start_server(tmp_path / "study")
     group = server.get("/api/groups").json()[0]
-    problems: list[str] = []
-    page.on("pageerror", lambda error: problems.append(str(error)))
-    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
+    problems = _problems(page)
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     page.wait_for_function("() => document.getElementById('group-plot').data?.length > 0")
@@ -361,13 +365,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
             time.sleep(0.2)
     one_render = time.monotonic() - started
 
-    problems: list[str] = []
-    page.on("pageerror", lambda error: problems.append(str(error)))
-    page.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-    page.on("requestfailed", lambda request: problems.append(f"failed {request.url}"))
-    page.on(
-        "response", lambda r: problems.append(f"{r.status} {r.url}") if r.status >= 400 else None
-    )
+    problems = _problems(page)
     page.goto(f"{server.url}/#run={cac}")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     intervals = int(page.locator("#slider").get_attribute("max"))
