@@ -111,7 +111,9 @@ class SceneService:
         scene and nothing rendered yet, below every request's priority, so that a newcomer's
         first scrub finds frames. Returns the number of jobs queued."""
         queued = 0
-        for entry in runs:
+        # Among equal priorities the newest submission runs first: the runs and their
+        # checkpoints are submitted last to first, so the first run the page opens goes first.
+        for entry in reversed(list(runs)):
             steps = warming_steps(entry.snapshot)
             if not steps or not _is_listed(entry.run.task_id):
                 continue
@@ -125,7 +127,6 @@ class SceneService:
                 worker = self.worker()
             except RenderingUnavailable:
                 return queued
-            # Among equal priorities the newest submission runs first: submit the first last.
             for step in reversed(steps):
                 worker.submit(entry.path, step, priority=WARMING_PRIORITY)
             queued += len(steps)
