@@ -54,12 +54,24 @@ class SeedSeries:
     steps: np.ndarray  # causal steps, ascending
     weights: np.ndarray  # (len(steps), n_actions)
     stage_starts: tuple[int, ...]  # start step of each of its stages after the first
-    final_success: float | None
-    final_return: float | None
     # Evaluations: steps and, per progress metric ("success_rate", "mean_return"), values
     # (NaN where an evaluation lacks it).
     eval_steps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
     eval_values: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+    def final(self, metric: str) -> float | None:
+        """The metric's last evaluated value (None if it was never evaluated)."""
+        values = self.eval_values.get(metric, np.zeros(0))
+        finite = values[np.isfinite(values)]
+        return float(finite[-1]) if len(finite) else None
+
+    @property
+    def final_success(self) -> float | None:
+        return self.final("success_rate")
+
+    @property
+    def final_return(self) -> float | None:
+        return self.final("mean_return")
 
 
 @dataclass(frozen=True)
@@ -121,18 +133,9 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         steps=steps,
         weights=weights,
         stage_starts=tuple(stage.start_step for stage in stages[1:]),
-        final_success=_last(metrics, "success_rate"),
-        final_return=_last(metrics, "mean_return"),
         eval_steps=eval_steps,
         eval_values=eval_values,
     )
-
-
-def _last(metrics: Any, column: str) -> float | None:
-    if column not in getattr(metrics, "columns", ()):
-        return None
-    values = metrics[column].dropna()
-    return float(values.iloc[-1]) if len(values) else None
 
 
 def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> GroupTimeline:
@@ -144,9 +147,7 @@ def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> G
     shared = series[0].steps
     for one in series[1:]:
         shared = np.intersect1d(shared, one.steps)
-    per_seed = np.stack(
-        [one.weights[np.searchsorted(one.steps, shared)] for one in series]
-    ) if len(shared) else np.zeros((len(series), 0, series[0].weights.shape[1]))  # fmt: skip
+    per_seed = np.stack([one.weights[np.searchsorted(one.steps, shared)] for one in series])
     n_steps, n_actions = per_seed.shape[1:]
     flat = per_seed.reshape(len(series), n_steps * n_actions)
     mean, low, high = bootstrap_band(flat, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
@@ -194,13 +195,15 @@ def group_stages(
     series: Sequence[SeedSeries],
     action_names: Sequence[str],
     *,
+    timeline: GroupTimeline | None = None,
     tolerance: int | None = None,
     max_stages: int = 6,
 ) -> list[GroupStage]:
-    """Stages of the group's mean timeline and, for each change, how many seeds show it.
-    `tolerance` (env steps; default: two causal intervals, or a twentieth of the span if more)
-    is how far a seed's own boundary may lie from the group's."""
-    timeline = group_timeline(series)
+    """Stages of the group's mean timeline (`timeline`, computed here if not given) and, for
+    each change, how many seeds show it. `tolerance` (env steps; default: two causal intervals,
+    or a twentieth of the span if more) is how far a seed's own boundary may lie from the
+    group's."""
+    timeline = timeline or group_timeline(series)
     steps, mean = timeline.steps, timeline.mean
     if len(steps) == 0:
         return []

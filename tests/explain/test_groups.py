@@ -79,13 +79,24 @@ def test_the_band_holds_the_mean_and_narrows_with_agreeing_seeds(tmp_path):
 
 def test_the_median_seed_is_chosen_by_final_success_then_return(tmp_path):
     seeds = staged_seeds(tmp_path, [(8, 14, 10)] * 3)
+
+    def evaluated(one, run_id, success, mean_return):
+        """The seed with a last evaluation of this success rate and return."""
+        values = {
+            "success_rate": np.array([0.0, success]),
+            "mean_return": np.array([0.0, mean_return]),
+        }
+        return dataclasses.replace(
+            one, run_id=run_id, eval_steps=np.array([5000, 10_000]), eval_values=values
+        )
+
     ranked = [
-        dataclasses.replace(seeds[0], run_id="low", final_success=0.1, final_return=5.0),
-        dataclasses.replace(seeds[1], run_id="high", final_success=0.9, final_return=1.0),
-        dataclasses.replace(seeds[2], run_id="mid", final_success=0.5, final_return=0.0),
+        evaluated(seeds[0], "low", 0.1, 5.0),
+        evaluated(seeds[1], "high", 0.9, 1.0),
+        evaluated(seeds[2], "mid", 0.5, 0.0),
     ]
     assert median_seed(ranked).run_id == "mid"
-    tied = [dataclasses.replace(s, final_success=0.5) for s in ranked[:2]]
+    tied = [evaluated(s, s.run_id, 0.5, s.final_return) for s in ranked[:2]]
     # Equal success: return decides the order; of two seeds the lower one is the median.
     assert median_seed(tied).run_id == "high"
     with pytest.raises(ValueError, match="at least one run"):

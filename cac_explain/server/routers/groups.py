@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 from fastapi import APIRouter, HTTPException, Path
 
@@ -11,10 +11,13 @@ from cac_explain.server.deps import Registry
 from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
 from cac_explain.server.state import RunRegistry, ServedRun
 
+if TYPE_CHECKING:
+    from cac_explain.explain.groups import SeedSeries
+
 router = APIRouter(prefix="/api/groups", tags=["groups"])
 
 
-def _series(entry: ServedRun):
+def _series(entry: ServedRun) -> SeedSeries:
     """The group analysis's view of a served run, from its current snapshot."""
     import numpy as np
 
@@ -22,19 +25,12 @@ def _series(entry: ServedRun):
 
     snapshot = entry.snapshot
     evaluations = snapshot.eval_records
-
-    def last(metric: str) -> float | None:
-        values = [r[metric] for r in evaluations if r.get(metric) is not None]
-        return float(values[-1]) if values else None
-
     return SeedSeries(
         run_id=entry.id,
         seed=entry.run.seed,
         steps=snapshot.steps,
         weights=snapshot.weights,
         stage_starts=tuple(stage.start_step for stage in snapshot.stages[1:]),
-        final_success=last("success_rate"),
-        final_return=last("mean_return"),
         eval_steps=np.asarray([r["step"] for r in evaluations], dtype=np.int64),
         eval_values={
             metric: np.asarray(
@@ -45,8 +41,9 @@ def _series(entry: ServedRun):
     )
 
 
-def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun]]]:
-    """Every task and variant with two runs or more, its runs ordered by seed."""
+def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], list[SeedSeries]]]:
+    """Every task and variant with two runs or more: its summary, its runs ordered by seed and
+    their `SeedSeries`."""
     from cac_explain.compare.comparison import variant_labels
     from cac_explain.explain.groups import median_seed
 
@@ -60,7 +57,7 @@ def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun]]]:
         if len(runs) < 2:
             continue
         runs.sort(key=lambda e: (e.run.seed is None, e.run.seed or 0, e.id))
-        median = median_seed([_series(entry) for entry in runs])
+        series = [_series(entry) for entry in runs]
         group_id = hashlib.sha1(f"{task_id}\0{variant}".encode()).hexdigest()[:12]
         summary = GroupSummary(
             id=group_id,
@@ -68,15 +65,15 @@ def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun]]]:
             variant=variant,
             run_ids=[entry.id for entry in runs],
             seeds=[entry.run.seed for entry in runs],
-            median_run_id=median.run_id,
+            median_run_id=median_seed(series).run_id,
         )
-        found.append((summary, runs))
+        found.append((summary, runs, series))
     return found
 
 
 @router.get("", response_model=list[GroupSummary], summary="runs grouped over seeds")
 def list_groups(registry: Registry) -> list[GroupSummary]:
-    return [summary for summary, _ in groups(registry)]
+    return [summary for summary, _, _ in groups(registry)]
 
 
 @router.get(
@@ -91,11 +88,10 @@ def get_group(
 ) -> GroupView:
     from cac_explain.explain.groups import group_progress, group_stages, group_timeline
 
-    match = next(((s, runs) for s, runs in groups(registry) if s.id == group_id), None)
+    match = next((found for found in groups(registry) if found[0].id == group_id), None)
     if match is None:
         raise HTTPException(404, f"no group {group_id!r} on this server; see /api/groups")
-    summary, runs = match
-    series = [_series(entry) for entry in runs]
+    summary, runs, series = match
     names = runs[0].run.action_names
     timeline = group_timeline(series)
 
@@ -121,6 +117,6 @@ def get_group(
             entry.id: columns(weights)
             for entry, weights in zip(runs, timeline.per_seed, strict=True)
         },
-        stages=[stage.to_dict() for stage in group_stages(series, names)],
+        stages=[stage.to_dict() for stage in group_stages(series, names, timeline=timeline)],
         progress=progress,
     )
