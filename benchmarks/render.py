@@ -7,14 +7,20 @@ on what the policy learned) is copied to a temp directory with only its run.json
 checkpoint, so every figure is a cold one and the run itself is left untouched. Figures:
 
 - record: the deterministic 500-step rollout of the checkpoint (policy + physics), seconds;
-- render: replaying the recorded states off-screen and writing the JPEG frames, seconds and fps;
-  both with the full meshes (the renderer before `simplify_meshes`) and with the default
-  simplified ones, side by side in the same run, and the speed-up of record + render;
+- render: replaying the recorded states off-screen and writing the JPEG frames, seconds and fps,
+  three ways side by side in the same run: `today` (the renderer the issue measured: full
+  meshes, one process, built for each render), `simplified` (simplified meshes, otherwise the
+  same) and `server` (as `serve`'s render worker renders: simplified meshes, helper processes
+  drawing a share, the task's renderer kept between renders; its first pass also starts the
+  helpers and builds the renderers, and `server_cold_s` reports it), and the speed-up of
+  record + render;
 - frame_jpeg: one cached frame as JPEG bytes (what the server answers a slider move with), ms;
 - scene: viser server start, scene build (task + meshes), per-frame pose update, ms;
-- slider stop to first frame: a real `cac-explain serve`, the render requests of a 2 s drag
-  across 10 un-rendered checkpoints (`--drag-checkpoints`), then the seconds from the stop until
-  the first frame of the checkpoint stopped on is served.
+- slider stop to first frame: a real `cac-explain serve` (no cache warming), the render requests
+  of a 2 s drag across 10 un-rendered checkpoints (`--drag-checkpoints`), then the seconds from
+  the stop until the first frame of the checkpoint stopped on is served; twice: the first drag
+  right after the server starts (it imports torch and MuJoCo, starts its helpers, builds its
+  renderer), the second across 10 other un-rendered checkpoints once that one is shown.
 
 Last line of output: one JSON object with every figure.
 """
@@ -34,10 +40,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cac_explain.rendering import RolloutCache, SceneServer
+from cac_explain.rendering.drawing import KeptRenderers
+from cac_explain.rendering.helpers import RenderHelpers
 from cac_explain.rendering.offscreen import DEFAULT_MESH_CELLS
 
-# Today's renderer before mesh simplification, and the default now (offscreen.simplify_meshes).
-VARIANTS = {"full": None, "simplified": DEFAULT_MESH_CELLS}
+# variant: (mesh_cells, as the server renders: helper processes and kept renderers). `today` is
+# the renderer before mesh simplification, helpers and kept renderers.
+VARIANTS = {"today": (None, False), "simplified": (DEFAULT_MESH_CELLS, False)}
+VARIANTS["server"] = (DEFAULT_MESH_CELLS, True)
 
 
 def untrained_run(path: Path, checkpoints: int = 1) -> Path:
@@ -75,17 +85,17 @@ def copy_checkpoint(run: Path, step: int | None, destination: Path) -> tuple[Pat
     return destination, chosen
 
 
-def slider_stop_to_frame(run: Path, drag_seconds: float = 2.0) -> dict:
-    """A real `cac-explain serve` on `run` (no rollout rendered yet): the page's requests of a
-    drag across every checkpoint but the last (a render request per checkpoint passed, spread
-    over `drag_seconds`, as the slider sends them), then the time from the stop until the first
-    frame of the checkpoint stopped on can be fetched."""
+def slider_stop_to_frame(run: Path, drag_checkpoints: int, drag_seconds: float = 2.0) -> dict:
+    """A real `cac-explain serve` on `run` (no rollout rendered yet, no warming): two drags, each
+    across `drag_checkpoints` checkpoints (a render request per checkpoint passed, spread over
+    `drag_seconds`, as the slider sends them), each followed by the time from the stop until the
+    first frame of the checkpoint stopped on can be fetched."""
     import subprocess
     import urllib.error
     import urllib.request
 
     process = subprocess.Popen(
-        [sys.executable, "-m", "cac_explain", "serve", str(run), "--port", "0"],
+        [sys.executable, "-m", "cac_explain", "serve", str(run), "--port", "0", "--no-warm-cache"],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
@@ -107,19 +117,23 @@ def slider_stop_to_frame(run: Path, drag_seconds: float = 2.0) -> dict:
             run_id = json.loads(reply.read())[0]["id"]
         with urllib.request.urlopen(f"{url}/api/runs/{run_id}/checkpoints", timeout=30) as reply:
             steps = [point["step"] for point in json.loads(reply.read())]
-        walked = steps[:-1]
-        for step in walked:
-            call(f"/api/runs/{run_id}/scenes/{step}/render", "POST")
-            time.sleep(drag_seconds / len(walked))
-        stop = walked[-1]
-        stopped = time.perf_counter()
-        while call(f"/api/runs/{run_id}/scenes/{stop}/frames/0") != 200:
-            if time.perf_counter() - stopped > 300:
-                raise RuntimeError(f"no frame of checkpoint {stop} within 300 s")
-            time.sleep(0.05)
+        waits = []
+        for drag in range(2):
+            walked = steps[drag * drag_checkpoints : (drag + 1) * drag_checkpoints]
+            for step in walked:
+                call(f"/api/runs/{run_id}/scenes/{step}/render", "POST")
+                time.sleep(drag_seconds / len(walked))
+            stop = walked[-1]
+            stopped = time.perf_counter()
+            while call(f"/api/runs/{run_id}/scenes/{stop}/frames/0") != 200:
+                if time.perf_counter() - stopped > 300:
+                    raise RuntimeError(f"no frame of checkpoint {stop} within 300 s")
+                time.sleep(0.05)
+            waits.append(time.perf_counter() - stopped)
         return {
-            "checkpoints_dragged_across": len(walked),
-            "slider_stop_to_first_frame_s": round(time.perf_counter() - stopped, 3),
+            "checkpoints_dragged_across": drag_checkpoints,
+            "first_drag_stop_to_first_frame_s": round(waits[0], 3),
+            "slider_stop_to_first_frame_s": round(waits[1], 3),
         }
     finally:
         process.terminate()
@@ -154,10 +168,17 @@ def main() -> None:
         # Twice each, alternating, the faster kept: the first pass also pays one-time costs
         # (imports, the first env), which would otherwise count against the variant run first.
         timings: dict[str, tuple[float, float]] = {}
+        server_cold_s = None
+        helpers, renderers = RenderHelpers(), KeptRenderers()
         for attempt in range(2):
-            for variant, mesh_cells in VARIANTS.items():
+            for variant, (mesh_cells, as_server) in VARIANTS.items():
                 run, step = copy_checkpoint(source, args.step, temp_dir / f"{variant}-{attempt}")
-                cache = RolloutCache(run, mesh_cells=mesh_cells)
+                cache = RolloutCache(
+                    run,
+                    mesh_cells=mesh_cells,
+                    helpers=helpers if as_server else None,
+                    renderers=renderers if as_server else None,
+                )
                 started = time.perf_counter()
                 rollout = cache.record(step)
                 record_s = time.perf_counter() - started
@@ -165,17 +186,30 @@ def main() -> None:
                 cache.render(step, args.width, args.height)
                 render_s = time.perf_counter() - started
                 frames = rollout.length
+                if as_server and server_cold_s is None:
+                    server_cold_s = record_s + render_s
                 if variant not in timings or record_s + render_s < sum(timings[variant]):
                     timings[variant] = (record_s, render_s)
                 print(
                     f"{variant:>10}: record {record_s:5.2f} s, render {render_s:5.2f} s "
                     f"({frames / render_s:.1f} frames/s), total {record_s + render_s:5.2f} s"
                 )
-        print(f"{label}, checkpoint {step}: {frames} steps, {args.width}x{args.height}")
-        record_s, render_s = timings["simplified"]
+        helpers.close()
+        renderers.close()
+        print(
+            f"{label}, checkpoint {step}: {frames} steps, {args.width}x{args.height}, "
+            f"{helpers.processes} helper process(es)"
+        )
+        record_s, render_s = timings["server"]
         total = record_s + render_s
-        speedup = sum(timings["full"]) / total
-        print(f"record + render {speedup:.2f}x faster than with the full meshes (target >= 2x)")
+        today = sum(timings["today"])
+        speedup = today / total
+        simplified_speedup = today / sum(timings["simplified"])
+        print(
+            f"record + render {speedup:.2f}x faster than today's renderer (target >= 2x); "
+            f"simplified meshes alone {simplified_speedup:.2f}x; the server's first render, "
+            f"which starts its helpers and builds its renderer, {server_cold_s:.2f} s"
+        )
 
         reads = []
         for index in list(range(frames)) * 2:
@@ -211,17 +245,18 @@ def main() -> None:
         )
 
         if args.run is None:
-            drag_run = untrained_run(temp_dir / "drag", checkpoints=args.drag_checkpoints + 1)
+            drag_run = untrained_run(temp_dir / "drag", checkpoints=2 * args.drag_checkpoints)
         else:  # its checkpoints without their rendered rollouts
             drag_run = temp_dir / "drag"
             drag_run.mkdir()
             shutil.copy2(args.run / "run.json", drag_run / "run.json")
             shutil.copytree(args.run / "checkpoints", drag_run / "checkpoints")
-        drag = slider_stop_to_frame(drag_run)
+        drag = slider_stop_to_frame(drag_run, args.drag_checkpoints)
         print(
             f"slider drag across {drag['checkpoints_dragged_across']} un-rendered checkpoints: "
             f"first frame {drag['slider_stop_to_first_frame_s']:.2f} s after the stop "
-            f"(one record + render alone: {total:.2f} s)"
+            f"(one record + render alone: {total:.2f} s); the first drag after the server "
+            f"starts: {drag['first_drag_stop_to_first_frame_s']:.2f} s"
         )
 
     summary = {
@@ -237,9 +272,13 @@ def main() -> None:
         "render_s": round(render_s, 3),
         "render_fps": round(frames / render_s, 1),
         "record_and_render_s": round(total, 3),
-        "full_meshes_record_s": round(timings["full"][0], 3),
-        "full_meshes_render_s": round(timings["full"][1], 3),
-        "speedup_vs_full_meshes": round(speedup, 2),
+        "render_helpers": helpers.processes,
+        "server_cold_s": round(server_cold_s, 3),
+        "today_record_s": round(timings["today"][0], 3),
+        "today_render_s": round(timings["today"][1], 3),
+        "simplified_alone_s": round(sum(timings["simplified"]), 3),
+        "speedup_vs_today": round(speedup, 2),
+        "simplified_alone_speedup_vs_today": round(simplified_speedup, 2),
         **drag,
         "frame_jpeg_p50_ms": jpeg_p50,
         "frame_jpeg_p95_ms": jpeg_p95,

@@ -59,6 +59,7 @@ class JobQueue(Generic[Key]):
     `preempt`: `report` raises `Preempted` in a running job that a queued one outranks (a higher
     priority, or the same and asked for later); the job goes back to the queue with its place,
     its progress starts again, and what the runner stored before (a cache) stays stored.
+    `on_stop` runs in the worker thread as it stops (to free what belongs to that thread).
     """
 
     def __init__(
@@ -69,8 +70,10 @@ class JobQueue(Generic[Key]):
         niceness: int = 0,
         max_finished: int = 512,
         preempt: bool = False,
+        on_stop: Callable[[], None] | None = None,
     ) -> None:
         self._run = run
+        self._on_stop = on_stop
         self._preempt = preempt
         self._niceness = niceness
         self._max_finished = max_finished
@@ -196,7 +199,7 @@ class JobQueue(Generic[Key]):
             with self._condition:
                 job = self._next()
                 if job is None:
-                    return
+                    break
                 job.state, job.started = "running", time.time()
             try:
                 result = self._run(job)
@@ -215,6 +218,8 @@ class JobQueue(Generic[Key]):
                     job.state, job.finished, job.progress = "done", time.time(), 1.0
                     job.result = result
                     self._condition.notify_all()
+        if self._on_stop is not None:
+            self._on_stop()
 
     def _forget_old(self) -> None:
         finished = sorted(

@@ -121,3 +121,18 @@ def test_without_preempt_a_running_job_finishes_first(blocked_queue):
     gate.set()
     queue.wait("newer", timeout=10)
     assert ran == ["gate", "newer"]
+
+
+def test_on_stop_runs_in_the_worker_thread_after_its_last_job():
+    threads: dict[str, int] = {}
+
+    def run(job):
+        threads["job"] = threading.get_ident()
+
+    queue = JobQueue(
+        "test-jobs", run, on_stop=lambda: threads.setdefault("stop", threading.get_ident())
+    )
+    queue.wait(queue.submit("a").key, timeout=10)
+    assert "stop" not in threads
+    queue.close()
+    assert threads["stop"] == threads["job"]

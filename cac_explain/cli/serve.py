@@ -42,7 +42,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="do not render a few checkpoints of runs with nothing rendered in the background "
         "at start (by default, those at the detected stage changes, the last and the first)",
     )
+    parser.add_argument(
+        "--render-helpers",
+        type=_non_negative,
+        default=None,
+        metavar="N",
+        help="processes that draw a share of each scene render's frames beside the server "
+        "(default: one per core beyond the first, at most 3; 0: none)",
+    )
     parser.set_defaults(handler=run)
+
+
+def _non_negative(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
 
 
 def _error(message: str) -> int:
@@ -116,7 +131,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"warning: listening on {args.host}: others on the network can see these runs")
     # Open event streams would hold shutdown forever; after a second uvicorn cancels them.
     config = uvicorn.Config(
-        create_app(sources, host=args.host, warm_cache=args.warm_cache),
+        create_app(
+            sources,
+            host=args.host,
+            warm_cache=args.warm_cache,
+            render_helpers=args.render_helpers,
+        ),
         log_level="warning",
         timeout_graceful_shutdown=1,
     )

@@ -187,7 +187,7 @@ def _rendered_frames(cache: object, step: int, size: tuple[int, int]) -> tuple[R
 def _load_frame(frames_dir: Path, index: int) -> Image.Image:
     from PIL import Image
 
-    from cac_explain.rendering.cache import frame_name
+    from cac_explain.rendering.drawing import frame_name
 
     with Image.open(frames_dir / frame_name(index)) as image:
         return image.convert("RGB")
@@ -295,7 +295,7 @@ def export_rollout_rrd(
     steps = np.arange(rollout.length, dtype=np.int64)
 
     def build(recording: rr.RecordingStream) -> None:
-        from cac_explain.rendering.cache import frame_name
+        from cac_explain.rendering.drawing import frame_name
 
         log_run(recording, run)
         recording.log(

@@ -15,25 +15,35 @@ a reader (the server, another process) sees nothing or the complete piece. Temp 
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import os
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cac_explain.rendering.drawing import (
+    BLOCK_FRAMES,
+    CANCEL_FILE,
+    JPEG_QUALITY,
+    KeptRenderers,
+    cancel,
+    draw_blocks,
+    draw_frames,
+    frame_name,
+    missing_frames,
+    remove_markers,
+)
 from cac_explain.rendering.errors import (
     CorruptRolloutError,
     FrameIndexError,
     NoCheckpointError,
     NotRenderedError,
-    RenderingError,
     UnsafePathError,
 )
+from cac_explain.rendering.helpers import RenderHelpers, ShareRequest
 from cac_explain.rendering.offscreen import (
     DEFAULT_HEIGHT,
     DEFAULT_MESH_CELLS,
@@ -46,7 +56,8 @@ ROLLOUTS_DIR = "rollouts"
 FRAMES_INFO = "frames.json"
 THUMBNAIL = "thumbnail.jpg"
 THUMBNAIL_WIDTH = 160
-JPEG_QUALITY = 85
+# Helpers draw a block in well under a second; one that takes this long is stuck or gone.
+HELPER_TIMEOUT = 60.0
 
 ProgressCallback = Callable[[float], None]
 """Called with the fraction done, 0..1, as frames are rendered."""
@@ -58,7 +69,10 @@ class RolloutCache:
     Steps are checkpoint steps: a step without a checkpoint raises NoCheckpointError (a
     KeyError); `nearest_step` maps any step (a stage of the timeline) to its checkpoint.
     `mesh_cells` is the renderer's mesh simplification (`offscreen.simplify_meshes`; None draws
-    the full meshes).
+    the full meshes). `helpers` (`rendering.helpers.RenderHelpers`, shared between caches) draw
+    a share of every render's frames in other processes; None draws them all here.
+    `renderers` keeps each task's renderer between renders (`drawing.KeptRenderers`; only for a
+    cache used from the thread that owns them); None builds them for each render.
     """
 
     def __init__(
@@ -67,6 +81,8 @@ class RolloutCache:
         *,
         episode: int = 0,
         mesh_cells: int | None = DEFAULT_MESH_CELLS,
+        helpers: RenderHelpers | None = None,
+        renderers: KeptRenderers | None = None,
     ) -> None:
         from cac_explain.runs import open_run
 
@@ -76,6 +92,8 @@ class RolloutCache:
         self.run_path = Path(self.run.path).resolve()
         self.episode = episode
         self.mesh_cells = mesh_cells
+        self.helpers = helpers
+        self.renderers = renderers
 
     # ------------------------------------------------------------------------------ paths
 
@@ -172,8 +190,17 @@ class RolloutCache:
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
         try:
             started = time.perf_counter()
-            last_frame = _render_jpegs(
-                rollout, staging, width, height, camera, self.mesh_cells, progress
+            helper_frames = _render_jpegs(
+                rollout,
+                self.rollout_dir(step),
+                staging,
+                width,
+                height,
+                camera,
+                self.mesh_cells,
+                self.helpers,
+                self.renderers,
+                progress,
             )
             info = {
                 "n_frames": rollout.length,
@@ -184,14 +211,15 @@ class RolloutCache:
                 "checkpoint_step": rollout.checkpoint_step,
                 "episode": rollout.episode,
                 "seconds": round(time.perf_counter() - started, 3),
+                "frames_drawn_by_helpers": helper_frames,
                 "mujoco_gl": os.environ.get("MUJOCO_GL"),
             }
             (staging / FRAMES_INFO).write_text(json.dumps(info, indent=1) + "\n")
             _replace_dir(staging, target, keep_existing=True)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
-        if last_frame is not None and not self.thumbnail_path(step).exists():
-            self._write_thumbnail(step, last_frame)
+        if rollout.length and not self.thumbnail_path(step).exists():
+            self._write_thumbnail(step, target / frame_name(rollout.length - 1))
         return target
 
     def frame_jpeg(
@@ -290,10 +318,11 @@ class RolloutCache:
             return None
         return info if isinstance(info, dict) and isinstance(info.get("n_frames"), int) else None
 
-    def _write_thumbnail(self, step: int, frame: Any) -> None:
+    def _write_thumbnail(self, step: int, last_frame: Path) -> None:
         from PIL import Image
 
-        image = Image.fromarray(frame)
+        with Image.open(last_frame) as frame:
+            image = frame.convert("RGB")
         height = max(1, round(image.height * THUMBNAIL_WIDTH / image.width))
         image = image.resize((THUMBNAIL_WIDTH, height), Image.Resampling.LANCZOS)
         path = self.thumbnail_path(step)
@@ -307,99 +336,45 @@ class RolloutCache:
             raise
 
 
-def frame_name(index: int) -> str:
-    return f"{index:06d}.jpg"
-
-
 def _render_jpegs(
     rollout: Rollout,
+    rollout_dir: Path,
     directory: Path,
     width: int,
     height: int,
     camera: str | None,
     mesh_cells: int | None,
+    helpers: RenderHelpers | None,
+    renderers: KeptRenderers | None,
     progress: ProgressCallback | None,
-) -> Any:
-    """Replay every recorded state into a task reset with the rollout's seed and write its JPEG;
-    returns the last frame (an RGB array) or None for an empty rollout. Each frame's JPEG is
-    encoded and written on a second thread while the next one is drawn (Pillow releases the
-    GIL while it encodes)."""
-    import numpy as np
-
-    from cac_explain.envs import make
-
-    task = make(rollout.task_id, seed=rollout.reset_seed)
-    frame = np.empty((height, width, 3), dtype=np.uint8)
-    last_frame = None
-    try:
+) -> int:
+    """Replay every recorded state into a task reset with the rollout's seed and write its JPEG,
+    sharing the blocks of frames with `helpers` (`rendering.drawing`); returns how many frames
+    the helpers drew. An exception here (a preempted job) stops the helpers before it leaves."""
+    with contextlib.ExitStack() as stack:
+        if renderers is None:
+            renderers = stack.enter_context(contextlib.closing(KeptRenderers(keep=1)))
+        task, draw = renderers.get(rollout.task_id, width, height, camera, mesh_cells)
         task.reset(seed=rollout.reset_seed)
-        with (
-            _frame_source(task, width, height, camera, mesh_cells) as draw,
-            ThreadPoolExecutor(1, thread_name_prefix="cac-jpeg") as encoder,
-        ):
-            report_every = max(1, rollout.length // 100)
-            writing: Future[None] | None = None
-            for index in range(rollout.length):
-                task.set_physics_state(rollout.state(index))
-                draw(frame)
-                if writing is not None:
-                    writing.result()  # one frame in flight: its error surfaces here
-                writing = encoder.submit(_write_jpeg, frame.copy(), directory / frame_name(index))
-                if progress is not None and (index + 1) % report_every == 0:
-                    progress((index + 1) / rollout.length)
-            if writing is not None:
-                writing.result()
-            last_frame = frame.copy() if rollout.length else None
-    finally:
-        task.close()
+        shares = []
+        if helpers is not None and rollout.length > BLOCK_FRAMES:
+            request = ShareRequest(rollout_dir, directory, width, height, camera, mesh_cells)
+            shares = helpers.share(request)
+        try:
+            draw_blocks(rollout, task, draw, directory, progress=progress)
+        except BaseException:
+            cancel(directory)
+            if helpers is not None:
+                helpers.wait(shares, timeout=HELPER_TIMEOUT)
+            raise
+        helper_frames = 0 if helpers is None else helpers.wait(shares, HELPER_TIMEOUT)
+        cancel(directory)  # a helper still running after the timeout stops drawing here
+        draw_frames(rollout, task, draw, directory, missing_frames(directory, rollout.length))
+    (directory / CANCEL_FILE).unlink(missing_ok=True)
+    remove_markers(directory, rollout.length)
     if progress is not None:
         progress(1.0)
-    return last_frame
-
-
-def _write_jpeg(frame: Any, path: Path) -> None:
-    from PIL import Image
-
-    buffer = io.BytesIO()
-    Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
-    path.write_bytes(buffer.getvalue())
-
-
-@contextlib.contextmanager
-def _frame_source(
-    task: Any, width: int, height: int, camera: str | None, mesh_cells: int | None
-) -> Iterator[Callable[[Any], None]]:
-    """A function that draws the task's current state into an (height, width, 3) uint8 array:
-    the MuJoCo off-screen renderer, or for PyBullet (panda-gym) its CPU TinyRenderer from the
-    suite's camera. Other tasks have no scene to draw: a RenderingError that says so."""
-    if task.simulator == "mujoco":
-        from cac_explain.rendering.offscreen import FrameRenderer
-
-        with FrameRenderer(
-            task.model,
-            suite=task.suite,
-            width=width,
-            height=height,
-            camera=camera,
-            mesh_cells=mesh_cells,
-        ) as renderer:
-            yield lambda out: renderer.render(task.data, out=out)
-    elif task.simulator == "pybullet":
-        if camera is not None:
-            raise ValueError(
-                f"{task.task_id} runs on PyBullet: its frames use panda-gym's camera only "
-                f"(camera=None), not {camera!r}"
-            )
-
-        def draw(out: Any) -> None:
-            out[...] = task.render_frame(width, height)
-
-        yield draw
-    else:
-        raise RenderingError(
-            f"{task.task_id} has no physics scene to draw (it does not run on MuJoCo or "
-            "PyBullet): no frames"
-        )
+    return helper_frames
 
 
 def _replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:

@@ -5,7 +5,8 @@ llvmpipe already spreads one frame over the cores); it runs at a lower priority 
 that answers the page stays responsive, and the GL context lives in it, as it must. The newest
 request goes first: a slider dragged across ten checkpoints renders the one it stopped on next,
 pausing the render of one it passed (which runs again later, its recorded rollout kept), and
-warming jobs (priority < 0) wait until nobody is asking for anything.
+warming jobs (priority < 0) wait until nobody is asking for anything. Each render shares its
+frames with helper processes (`rendering.helpers`), one per core beyond the first by default.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from cac_explain.jobs import Job, JobQueue
+from cac_explain.rendering.drawing import KeptRenderers
 from cac_explain.rendering.errors import UnknownJobError
+from cac_explain.rendering.helpers import RenderHelpers
 from cac_explain.rendering.offscreen import DEFAULT_HEIGHT, DEFAULT_WIDTH
 
 WORKER_NICENESS = 10
@@ -47,11 +50,19 @@ class RenderWorker:
     """`submit` queues a record-and-render job and returns its id at once; `job_status` reports
     it. Jobs never raise into the caller: a failure is `state="failed"` with the error text. The
     same request submitted again returns the same id: a queued one moves to the front, a failed
-    one is retried."""
+    one is retried. `helpers`: helper processes drawing a share of each render's frames
+    (default: one per core beyond the first; 0: none)."""
 
-    def __init__(self, *, niceness: int = WORKER_NICENESS) -> None:
+    def __init__(self, *, niceness: int = WORKER_NICENESS, helpers: int | None = None) -> None:
+        self._helpers = RenderHelpers(helpers, niceness=niceness)
+        # Used by the queue's thread only, which owns their GL contexts and closes them.
+        self._renderers = KeptRenderers()
         self._queue: JobQueue[RenderRequest] = JobQueue(
-            "cac-render-worker", self._run, niceness=niceness, preempt=True
+            "cac-render-worker",
+            self._run,
+            niceness=niceness,
+            preempt=True,
+            on_stop=self._renderers.close,
         )
         self._requests: dict[str, RenderRequest] = {}
 
@@ -129,8 +140,9 @@ class RenderWorker:
         return self.job_status(job_id)
 
     def close(self, timeout: float = 10.0) -> None:
-        """Stop after the job in progress; queued jobs are cancelled."""
+        """Stop after the job in progress; queued jobs are cancelled; the helpers stop."""
         self._queue.close(timeout)
+        self._helpers.close()
 
     def __enter__(self) -> RenderWorker:
         return self
@@ -143,7 +155,12 @@ class RenderWorker:
         from cac_explain.rendering.cache import RolloutCache
 
         request = job.key
-        cache = RolloutCache(request.run_path, episode=request.episode)
+        cache = RolloutCache(
+            request.run_path,
+            episode=request.episode,
+            helpers=self._helpers,
+            renderers=self._renderers,
+        )
         self._queue.report(job, phase="recording")
         cache.get_or_record(
             request.step,

@@ -57,12 +57,14 @@ def create_app(
     poll_interval: float = 0.5,
     host: str = "127.0.0.1",
     warm_cache: bool = True,
+    render_helpers: int | None = None,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
     ``host`` is where the embedded Viser scene listens: the dashboard's own address.
     ``warm_cache``: render a few checkpoints of runs that have none rendered, in the background
-    (`SceneService.warm`).
+    (`SceneService.warm`). ``render_helpers``: processes drawing a share of each render's
+    frames (`rendering.helpers`; None: one per core beyond the first).
     """
 
     @asynccontextmanager
@@ -70,7 +72,7 @@ def create_app(
         # Opening runs reads their files: off the event loop, before the first request.
         registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
         app.state.registry = registry
-        app.state.scenes = SceneService(viser_host=host)
+        app.state.scenes = SceneService(viser_host=host, render_helpers=render_helpers)
         app.state.interventions = InterventionService()
         app.state.comparisons = ComparisonService()
         registry.start()

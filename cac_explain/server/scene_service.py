@@ -33,8 +33,9 @@ class RenderingUnavailable(Exception):
 class SceneService:
     """Rollout caches per run, one render worker, and the Viser scene (all made on first use)."""
 
-    def __init__(self, viser_host: str = "127.0.0.1") -> None:
+    def __init__(self, viser_host: str = "127.0.0.1", render_helpers: int | None = None) -> None:
         self.viser_host = viser_host
+        self.render_helpers = render_helpers
         self._lock = threading.Lock()
         self._caches: dict[Path, tuple[RolloutCache, threading.Lock]] = {}
         self._worker: RenderWorker | None = None
@@ -53,7 +54,7 @@ class SceneService:
             self._unavailable = f"scene rendering is not available here: {error}"
             raise RenderingUnavailable(self._unavailable) from error
         if self._worker is None:
-            self._worker = RenderWorker()
+            self._worker = RenderWorker(helpers=self.render_helpers)
 
     def worker(self) -> RenderWorker:
         with self._lock:
