@@ -54,6 +54,17 @@ FRAME_LOADED = """(checkpoint) => {
 }"""
 
 
+# Fetches every link matching a selector, one at a time; [href, status, bytes] for each.
+DOWNLOAD_ALL = """async (selector) => {
+  const results = [];
+  for (const link of document.querySelectorAll(selector)) {
+    const reply = await fetch(link.href);
+    results.push([link.getAttribute('href'), reply.status, (await reply.arrayBuffer()).byteLength]);
+  }
+  return results;
+}"""
+
+
 def _problems(page) -> list[str]:
     """What a page gets wrong from here on: uncaught errors, console errors, failed requests and
     answers of 400 or more."""
@@ -342,15 +353,26 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     """What a newcomer does on the shipped hammer runs (copies, so their renders stay out of the
     repository): drag the slider across many un-rendered checkpoints and stop; the frame of the
     checkpoint stopped on comes within about the time one render takes; toggle the progress
-    signals; switch runs while the scene loads. No console errors, no failed requests."""
+    signals; switch runs while the scene loads; download every item of the export menu and of
+    the compare card; open a run whose task has no scene. No console errors, no failed
+    requests."""
     import shutil
     import time
+
+    from cac_explain.training import Trainer, preset_config
 
     shipped = Path(__file__).resolve().parents[2] / "checkpoints"
     for run in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
         shutil.copytree(
             shipped / run, tmp_path / "runs" / run, ignore=shutil.ignore_patterns("rollouts")
         )
+    pendulum = preset_config(
+        "fast", task_id="gym/Pendulum-v1", algo="sac", total_steps=300, learning_starts=100,
+        causal_interval=100, causal_samples=100, eval_every=300, eval_episodes=1,
+        checkpoint_every=300, train_log_every=100, causal_bootstrap=5,
+        agent={"hidden_sizes": [16, 16], "batch_size": 16},
+    )  # fmt: skip
+    Trainer(pendulum, tmp_path / "runs" / "pendulum").run()
     server = start_server(tmp_path / "runs")
     runs = {run["name"]: run["id"] for run in server.get("/api/runs").json()}
     cac = runs["hammer-v3-cac-s0"]
@@ -380,7 +402,8 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     page.wait_for_function(FRAME_LOADED, arg=shown, timeout=180_000)
     stop_to_frame = time.monotonic() - stopped
     print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
-    assert stop_to_frame < 1.5 * one_render + 5, (stop_to_frame, one_render)
+    # About one render (measured here: 4.2 s against 3.5 s); the slack is the page's polling.
+    assert stop_to_frame < 1.2 * one_render + 2, (stop_to_frame, one_render)
 
     page.locator("#show-signals").check()
     page.wait_for_function(
@@ -393,4 +416,24 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         " && document.getElementById('scene-title').innerText.includes('checkpoint')"
     )
     page.wait_for_timeout(1000)
+
+    # Every download the page offers for this run, and the compare card's, answers with a file.
+    page.wait_for_function(
+        "() => document.querySelectorAll('#export-menu a[download]').length >= 13"
+        " && document.querySelectorAll('#compare-files a[download]').length >= 20"
+    )
+    downloads = page.evaluate(DOWNLOAD_ALL, "#export-menu a[download], #compare-files a[download]")
+    assert len(downloads) >= 33
+    empty = [(href, status, size) for href, status, size in downloads if status != 200 or not size]
+    assert not empty, empty
+
+    # A run whose task has no scene: the panel says why at once, and nothing fails.
+    page.select_option("#run-picker", runs["pendulum"])
+    page.wait_for_function(
+        "() => document.getElementById('scene-body').innerText.includes('no physics simulator')"
+    )
+    page.locator("#slider").focus()
+    page.keyboard.press("Home")
+    page.wait_for_timeout(1000)
+    assert "no physics simulator" in page.locator("#scene-body").inner_text()
     assert not problems, problems
