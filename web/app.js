@@ -48,7 +48,9 @@ const scene = new Scene($("scene-card"));
 const exportMenu = new ExportMenu($("export-menu"));
 const comparePanel = new ComparePanel($("compare-card"));
 const interventionPanel = new InterventionPanel($("intervention-card"));
-const groupPanel = new GroupPanel($("group-card"), (runId) => guard(selectRun(runId), "seed"));
+const groupPanel = new GroupPanel(
+  $("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed"),
+);
 
 function steps() {
   return state.timeline.steps;

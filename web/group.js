@@ -2,6 +2,8 @@
 // GET /api/groups), the group's mean weights with their bootstrap band, each seed's own line
 // (click its legend entry to show or hide it), the stages of the mean with the number of seeds
 // that show each change, success over seeds, and a seed picker that the rest of the page follows.
+// In the interventional check's card, the group's stage checks: the rank correlation of every
+// (seed, stage) pair stored in the runs and their mean with its bootstrap interval.
 
 import { getJSON } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
@@ -13,8 +15,12 @@ const REDRAW_MS = 10000;
 
 export class GroupPanel {
   // `onSeed(runId)` shows another seed's run (the page's own run picker does the same).
-  constructor(card, onSeed) {
+  constructor(card, checksBox, onSeed) {
     this.card = card;
+    this.checksBox = checksBox;
+    this.checksTitle = checksBox.querySelector("#intervention-group-title");
+    this.checksSentence = checksBox.querySelector("#intervention-group-sentence");
+    this.checksPlot = checksBox.querySelector("#intervention-group-plot");
     this.title = card.querySelector("#group-title");
     this.seedPicker = card.querySelector("#group-seed");
     this.plot = card.querySelector("#group-plot");
@@ -56,6 +62,7 @@ export class GroupPanel {
     this.labelOf = labelOf;
     const group = this.groupOf(runId);
     this.card.hidden = group === null;
+    this.checksBox.hidden = group === null;
     if (group === null) {
       this.shown = null;
       this.request++;
@@ -79,6 +86,7 @@ export class GroupPanel {
       `mean with its ${Math.round(view.level * 100)}% band`;
     await this.drawWeights(view);
     await this.drawProgress(view);
+    await this.drawChecks(view);
     this.stages.replaceChildren(...view.stages.map((stage) => {
       const item = document.createElement("li");
       item.textContent = stage.sentence;
@@ -124,6 +132,48 @@ export class GroupPanel {
       legend: { orientation: "h", y: -0.25 }, shapes: marks, annotations: labels,
     };
     return Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
+  }
+
+  drawChecks(view) {
+    const checks = view.checks;
+    this.checksTitle.textContent = `${view.group.variant}, ${view.group.run_ids.length} seeds` +
+      (checks.weights_applied === false ? " · weights recorded, not applied" : "");
+    if (checks.done === 0) {
+      this.checksSentence.textContent = `no stage checks stored in these runs (${checks.expected} ` +
+        "(seed, stage) pairs): `cac-explain stage-checks` runs and stores them";
+      this.checksPlot.hidden = true;
+      return Promise.resolve();
+    }
+    this.checksSentence.textContent = checks.sentence;
+    this.checksPlot.hidden = false;
+    const rated = checks.pairs.filter((pair) => pair.rho !== null);
+    const seeds = [...new Set(rated.map((pair) => pair.run_id))];
+    const traces = seeds.map((runId) => {
+      const pairs = rated.filter((pair) => pair.run_id === runId);
+      return {
+        x: pairs.map((pair) => `stage ${pair.stage}`), y: pairs.map((pair) => pair.rho),
+        mode: "markers", type: "scatter", name: `seed ${pairs[0].seed ?? "?"}`,
+        marker: { size: 9, color: dimensionColor(seeds.indexOf(runId)) },
+        hovertemplate: pairs.map((pair) =>
+          `seed ${pair.seed}, checkpoint ${pair.checkpoint}: ρ %{y:.2f}<extra></extra>`),
+      };
+    });
+    const shapes = [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 0, y1: 0, line: { color: "#7a8190", width: 1 } }];
+    if (checks.ci) {
+      shapes.push(
+        { type: "rect", xref: "paper", x0: 0, x1: 1, y0: checks.ci[0], y1: checks.ci[1],
+          fillcolor: bandColor("#1d2330", 0.1), line: { width: 0 } },
+        { type: "line", xref: "paper", x0: 0, x1: 1, y0: checks.mean_rho, y1: checks.mean_rho,
+          line: { color: "#1d2330", width: 2, dash: "dash" } },
+      );
+    }
+    const layout = {
+      font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
+      xaxis: { title: { text: "stage (its start's checkpoint, per seed)" }, gridcolor: "#eef0f3" },
+      yaxis: { title: { text: "Spearman ρ" }, range: [-1.1, 1.1], gridcolor: "#eef0f3", zeroline: false },
+      legend: { orientation: "h", y: -0.3 }, shapes,
+    };
+    return Plotly.react(this.checksPlot, traces, layout, PLOT_CONFIG);
   }
 
   drawProgress(view) {

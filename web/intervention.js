@@ -18,12 +18,19 @@ export class InterventionPanel {
     this.runId = null;
     this.step = null;
     this.poll = null;
+    // Until the user picks a number of episodes the server chooses: a check stored in the run
+    // at this checkpoint (a study's stage checks), else its default.
+    this.episodesChosen = false;
     this.button.addEventListener("click", () => this.start());
-    this.episodes.addEventListener("change", () => this.show(this.step, true));
+    this.episodes.addEventListener("change", () => {
+      this.episodesChosen = true;
+      this.show(this.step, true);
+    });
   }
 
   url() {
-    return `${runPath(this.runId)}/interventions?step=${this.step}&episodes=${this.episodes.value}`;
+    const episodes = this.episodesChosen ? `&episodes=${this.episodes.value}` : "";
+    return `${runPath(this.runId)}/interventions?step=${this.step}${episodes}`;
   }
 
   selectRun(runId) {
@@ -69,6 +76,7 @@ export class InterventionPanel {
       return;
     }
     if (asked !== this.url()) return; // the slider moved on meanwhile
+    if (!this.episodesChosen) this.episodes.value = String(job.episodes);
     if (job.state === "not_started" || job.state === "cancelled") {
       this.status.textContent = "not checked yet: each dimension is perturbed in paired episodes (tens of seconds)";
       this.button.disabled = false;
@@ -88,16 +96,17 @@ export class InterventionPanel {
       this.status.textContent = `the check failed: ${job.error}`;
       return;
     }
-    this.draw(job.result);
+    this.draw(job.result, job.detail);
   }
 
-  draw(result) {
+  draw(result, detail) {
     const names = result.action_names;
     const rho = result.spearman_rho === null ? "undefined (constant weights or effects)"
       : `${formatNumber(result.spearman_rho, 2)} (exact p ${formatNumber(result.spearman_p, 2)})`;
     const stage = result.timeline_step === null ? "no causal interval yet"
       : `weights of step ${formatStep(result.timeline_step)}${result.weights_applied ? "" : " (recorded, not applied)"}`;
-    this.status.textContent = `Spearman ρ(weight, |Δ return|) = ${rho} · ${stage} · ${result.settings.episodes} episodes, ${formatNumber(result.seconds, 2)} s`;
+    const stored = detail === "stored in the run" ? " (stored in the run)" : "";
+    this.status.textContent = `Spearman ρ(weight, |Δ return|) = ${rho} · ${stage} · ${result.settings.episodes} episodes, ${formatNumber(result.seconds, 2)} s${stored}`;
     this.plot.hidden = false;
     const colors = names.map((_, i) => dimensionColor(i));
     const traces = [{

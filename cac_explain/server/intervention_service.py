@@ -3,7 +3,8 @@ on a `cac_explain.jobs.JobQueue`; results are kept in memory for the server's li
 
 A check rolls out the checkpoint's policy ``episodes x (1 + action dims)`` times (tens of seconds
 for a Meta-World checkpoint), far longer than a request should wait, so a request starts a job
-and the page polls it. The check asked for last runs first.
+and the page polls it. The check asked for last runs first. A check stored in the run
+(`explain.stage_checks`, as `cac-explain stage-checks` leaves them) is answered as done at once.
 """
 
 from __future__ import annotations
@@ -30,11 +31,16 @@ class InterventionService:
         self._queue: JobQueue[CheckKey] = JobQueue("intervention", self._run)
 
     def get(self, key: CheckKey) -> dict[str, Any] | None:
-        """The job's fields (state, progress, detail, error, result, ahead), None if never asked."""
-        return self._queue.snapshot(key)
+        """The job's fields (state, progress, detail, error, result, ahead), None if never asked
+        and not stored in the run."""
+        return self._queue.snapshot(key) or _stored(key)
 
     def submit(self, key: CheckKey) -> dict[str, Any]:
-        """The job for ``key``, started if it is new or failed before (asking again retries)."""
+        """The job for ``key``, started if it is new or failed before (asking again retries);
+        a check stored in the run is not run again."""
+        stored = _stored(key)
+        if stored is not None:
+            return stored
         self._queue.submit(key)
         found = self._queue.snapshot(key)
         assert found is not None
@@ -65,3 +71,19 @@ class InterventionService:
         """Stop after the current check; queued ones are cancelled (a running check cannot be
         stopped part-way, and its daemon thread does not hold a stopping server)."""
         self._queue.close(timeout=0.5)
+
+
+def _stored(key: CheckKey) -> dict[str, Any] | None:
+    from cac_explain.explain.stage_checks import stored_check
+
+    record = stored_check(
+        key.run_path,
+        key.step,
+        episodes=key.episodes,
+        noise_scale=key.noise_scale,
+        seed=key.seed,
+        max_steps=key.max_episode_steps,
+    )
+    if record is None:
+        return None
+    return {"state": "done", "progress": 1.0, "detail": "stored in the run", "result": record}

@@ -356,6 +356,31 @@ class Band(BaseModel):
     high: list[float]
 
 
+class StagePairCheck(BaseModel):
+    run_id: str
+    seed: int | None
+    stage: int = Field(description="index into the group's stages")
+    checkpoint: int
+    rho: float | None = Field(description="Spearman rho, weights vs |effect on return|")
+    p_value: float | None
+    weights_applied: bool | None
+
+
+class StageChecks(BaseModel):
+    """The interventional checks stored in the group's runs at the start of each stage
+    (`cac-explain stage-checks`), aggregated over (seed, stage) pairs."""
+
+    pairs: list[StagePairCheck]
+    expected: int = Field(description="(seed, stage) pairs the group has")
+    done: int
+    mean_rho: float | None
+    ci: list[float] | None = Field(description="percentile bootstrap interval over the pairs")
+    positive: int = Field(description="pairs with rho > 0")
+    confidence: float
+    weights_applied: bool | None
+    sentence: str
+
+
 class GroupView(BaseModel):
     """The group's timeline: mean weights over seeds with a bootstrap band (seeds resampled) at
     the causal steps every seed has, each seed's weights, stages, and the progress metrics."""
@@ -370,3 +395,4 @@ class GroupView(BaseModel):
     per_seed: dict[str, dict[str, list[float]]] = Field(description="run id -> action -> weights")
     stages: list[GroupStage]
     progress: dict[str, Band] = Field(description="success_rate and mean_return over seeds")
+    checks: StageChecks

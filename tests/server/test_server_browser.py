@@ -348,6 +348,40 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     assert not problems, problems
 
 
+def test_the_check_card_shows_a_groups_stage_checks_and_a_stored_check(
+    page, start_server, tmp_path
+):
+    """Two seeds with checks stored at every stage start: the check card says what they add up
+    to over (seed, stage) pairs and plots each pair; at a checked checkpoint the stored check is
+    shown at once, with its number of episodes."""
+    from support.runs import checked_study
+
+    checked = checked_study(tmp_path / "study")
+    server = start_server(tmp_path / "study")
+    problems = _problems(page)
+    step = checked["hammer-cac-s0"][1]
+    page.goto(f"{server.url}/#run=hammer-cac-s0&step={step}")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_function(
+        "() => document.getElementById('intervention-group-plot').data?.length > 0"
+    )
+    sentence = page.locator("#intervention-group-sentence").inner_text()
+    assert "Spearman rho" in sentence and "(seed, stage) pairs" in sentence
+    points = page.evaluate(
+        "() => document.getElementById('intervention-group-plot').data"
+        ".reduce((n, t) => n + t.y.length, 0)"
+    )
+    (group,) = server.get("/api/groups").json()
+    checks = server.get(f"/api/groups/{group['id']}").json()["checks"]
+    assert points == sum(pair["rho"] is not None for pair in checks["pairs"])  # one dot a pair
+    page.wait_for_function(
+        "() => document.getElementById('intervention-status').innerText"
+        ".includes('stored in the run')"
+    )
+    assert page.locator("#intervention-episodes").input_value() == "10"
+    assert not problems, problems
+
+
 @pytest.mark.slow
 def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     """What a newcomer does on the shipped hammer runs (copies, so their renders stay out of the

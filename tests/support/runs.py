@@ -158,10 +158,12 @@ def staged_seed_run(
     seed: int = 0,
     lengths: Sequence[int] = (8, 14, 10),
     interval: int = 5000,
+    policy_every: int | None = None,
 ) -> Path:
     """One seed of a hammer group: Fig. 1's three stages (`HAMMER_STAGE_WEIGHTS`, `lengths`
     intervals each) with noise of sd 0.05, an evaluation every second interval whose success
-    rate and return climb with the run."""
+    rate and return climb with the run; with `policy_every`, an untrained policy checkpoint
+    every that many intervals."""
     rows = staged_weights(HAMMER_STAGE_WEIGHTS, lengths, noise=0.05, seed=seed)
     with RunBuilder(path, algo=algo, seed=seed, config={"causal_interval": interval}) as run:
         for i, weights in enumerate(rows):
@@ -171,4 +173,33 @@ def staged_seed_run(
                 run.evaluation(
                     (i + 1) * interval, mean_return=100 * progress, success_rate=progress
                 )
+            if policy_every is not None and i % policy_every == policy_every - 1:
+                run.policy((i + 1) * interval, seed=seed * 1000 + i)
     return Path(path)
+
+
+def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, list[int]]:
+    """`seeds` seeds of a staged hammer group (`staged_seed_run` with a checkpoint every second
+    interval), each with a real interventional check stored at every stage start under the name
+    `cac-explain stage-checks` gives it (its episodes cut to 5 steps, to keep tests short);
+    returns run name -> the checkpoints checked."""
+    from cac_explain.explain.groups import group_stages, seed_series
+    from cac_explain.explain.intervention import intervention_check
+    from cac_explain.explain.stage_checks import STAGE_CHECK_EPISODES, save_check, stage_checkpoints
+    from cac_explain.runs import open_run
+
+    runs = [
+        open_run(staged_seed_run(Path(folder) / f"hammer-cac-s{seed}", seed=seed, policy_every=2))
+        for seed in range(seeds)
+    ]
+    stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
+    checked = {}
+    for run in runs:
+        steps = [step for step in stage_checkpoints(run, stages) if step is not None]
+        for step in steps:
+            result = intervention_check(
+                run, step, episodes=STAGE_CHECK_EPISODES, max_episode_steps=5
+            )
+            save_check(run.path, result)
+        checked[run.path.name] = steps
+    return checked

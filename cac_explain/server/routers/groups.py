@@ -87,6 +87,7 @@ def get_group(
     group_id: Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")],
 ) -> GroupView:
     from cac_explain.explain.groups import group_progress, group_stages, group_timeline
+    from cac_explain.explain.stage_checks import aggregate, stage_pairs
 
     match = next((found for found in groups(registry) if found[0].id == group_id), None)
     if match is None:
@@ -98,6 +99,8 @@ def get_group(
     def columns(matrix) -> dict[str, list[float]]:
         return {name: matrix[:, i].tolist() for i, name in enumerate(names)}
 
+    stages = group_stages(series, names, timeline=timeline)
+    wanted, done = stage_pairs([(entry.id, entry.run) for entry in runs], stages)
     progress = {}
     for metric in ("success_rate", "mean_return"):
         steps, mean, low, high = group_progress(series, metric)
@@ -117,6 +120,7 @@ def get_group(
             entry.id: columns(weights)
             for entry, weights in zip(runs, timeline.per_seed, strict=True)
         },
-        stages=[stage.to_dict() for stage in group_stages(series, names, timeline=timeline)],
+        stages=[stage.to_dict() for stage in stages],
         progress=progress,
+        checks=aggregate(done, len(wanted)).to_dict(),
     )

@@ -1,0 +1,284 @@
+"""Do the weights say which dimensions matter? The interventional check at every stage, over seeds.
+
+One `intervention_check` says, for one checkpoint, whether the stage's weights rank the action
+dimensions as perturbing them changes the return (Spearman's rho between the weights and
+|effect on return|). With 4 dimensions one rho is nearly noise (the smallest two-sided p is
+1/12), so a group (the runs of one task and variant, one per seed) is checked at the start of
+every stage its mean timeline has (`groups.group_stages`), in every seed, and the rhos of those
+(seed, stage) pairs are aggregated: their mean with a percentile bootstrap interval over pairs,
+and the share of pairs with rho > 0.
+
+Each check is stored in its run (`<run>/checks/`, one JSON file per checkpoint and settings, written
+atomically), so a study ships with its checks and a server shows them without running them again.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from cac_explain.explain.groups import GroupStage
+    from cac_explain.explain.intervention import InterventionResult
+    from cac_explain.runs import Run
+
+CHECKS_DIR = "checks"
+# The settings of a stage check: the dashboard's defaults (`cac-explain intervene`'s too).
+STAGE_CHECK_EPISODES = 10
+STAGE_CHECK_NOISE_SCALE = 1.0
+STAGE_CHECK_SEED = 0
+AGGREGATE_RESAMPLES = 2000
+AGGREGATE_CONFIDENCE = 0.95
+
+
+def check_name(
+    step: int, episodes: int, noise_scale: float, seed: int, max_steps: int | None
+) -> str:
+    """The file name of a stored check: its checkpoint and every setting that changes it."""
+    limit = "" if max_steps is None else f"-max{max_steps}"
+    return f"intervention-{step:09d}-ep{episodes}-ns{noise_scale:g}-seed{seed}{limit}.json"
+
+
+def save_check(
+    run_path: str | os.PathLike[str], result: InterventionResult, max_steps: int | None = None
+) -> Path:
+    """Store a check in its run (atomically: a reader sees the whole file or none);
+    `max_steps` is the episode cut it was asked for (None: the task's own limit)."""
+    settings = result.settings
+    directory = Path(run_path) / CHECKS_DIR
+    directory.mkdir(exist_ok=True)
+    name = check_name(
+        result.step, settings["episodes"], settings["noise_scale"], settings["seed"], max_steps
+    )
+    record = result.to_record()
+    record.pop("run_path", None)  # a run can move; the check belongs to the folder it is in
+    handle, temp = tempfile.mkstemp(prefix=f".{name}.tmp-", dir=directory)
+    try:
+        with os.fdopen(handle, "w") as file:
+            json.dump(record, file)
+            file.write("\n")
+        os.replace(temp, directory / name)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+    return directory / name
+
+
+def stored_check(
+    run_path: str | os.PathLike[str],
+    step: int,
+    *,
+    episodes: int = STAGE_CHECK_EPISODES,
+    noise_scale: float = STAGE_CHECK_NOISE_SCALE,
+    seed: int = STAGE_CHECK_SEED,
+    max_steps: int | None = None,
+) -> dict[str, Any] | None:
+    """The stored check of `step` with these settings, or None (also for a torn or foreign
+    file: the check is simply run again)."""
+    path = Path(run_path) / CHECKS_DIR / check_name(step, episodes, noise_scale, seed, max_steps)
+    try:
+        record = json.loads(path.read_text())
+    except (FileNotFoundError, NotADirectoryError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("step") != step:
+        return None
+    return record
+
+
+def stage_checkpoints(run: Run, stages: Sequence[GroupStage]) -> list[int | None]:
+    """For each stage, the checkpoint whose check asks about that stage's weights: the first
+    checkpoint after the stage's first causal step (the check reads the timeline record at or
+    before its step) and not after the stage's end; None where the stage holds none."""
+    checkpoints = sorted(int(step) for step, _ in run.checkpoints)
+    timeline_steps = sorted(int(record["step"]) for record in run.records("timeline"))
+    chosen: list[int | None] = []
+    for stage in stages:
+        first_record = next((s for s in timeline_steps if s > stage.start_step), None)
+        if first_record is None:
+            chosen.append(None)
+            continue
+        inside = [s for s in checkpoints if first_record <= s <= stage.end_step]
+        chosen.append(inside[0] if inside else None)
+    return chosen
+
+
+@dataclass(frozen=True)
+class StagePair:
+    """One (seed, stage) pair: the check of that seed's checkpoint at that stage's start."""
+
+    run_id: str
+    seed: int | None
+    stage: int  # index into the group's stages
+    checkpoint: int
+    rho: float | None  # None: weights or effects constant, no rank correlation
+    p_value: float | None
+    weights_applied: bool | None = None  # CAC applies them; SAC and TD3 only record them
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "run_id": self.run_id,
+            "seed": self.seed,
+            "stage": self.stage,
+            "checkpoint": self.checkpoint,
+            "rho": self.rho,
+            "p_value": self.p_value,
+            "weights_applied": self.weights_applied,
+        }
+
+
+@dataclass(frozen=True)
+class StageCheckAggregate:
+    """The rank correlations of a group's (seed, stage) pairs, aggregated."""
+
+    pairs: list[StagePair]
+    expected: int  # pairs the group has (seeds x stages with a checkpoint)
+    mean_rho: float | None
+    ci: tuple[float, float] | None  # percentile bootstrap over the pairs with a rho
+    positive: int  # pairs with rho > 0
+    confidence: float
+    weights_applied: bool | None
+
+    @property
+    def with_rho(self) -> list[StagePair]:
+        return [pair for pair in self.pairs if pair.rho is not None]
+
+    def sentence(self) -> str:
+        done = len(self.pairs)
+        if self.mean_rho is None or self.ci is None:
+            return f"{done} of {self.expected} (seed, stage) checks done; no rank correlation yet"
+        low, high = self.ci
+        rated = len(self.with_rho)
+        reading = (
+            "the weights rank dimensions as perturbing them matters"
+            if low > 0
+            else "no evidence that the weights rank dimensions by their effect"
+            if high > 0
+            else "the weights rank dimensions against their effect"
+        )
+        undefined = done - rated
+        missing = "" if undefined == 0 else f", {undefined} without a rank correlation"
+        partial = "" if done == self.expected else f" ({done} of {self.expected} checks done)"
+        return (
+            f"Spearman rho between weights and |effect on return|: mean {self.mean_rho:+.2f}, "
+            f"{round(100 * self.confidence)}% CI [{low:+.2f}, {high:+.2f}] over {rated} "
+            f"(seed, stage) pairs, {self.positive} of them positive{missing}{partial}: {reading}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "pairs": [pair.to_dict() for pair in self.pairs],
+            "expected": self.expected,
+            "done": len(self.pairs),
+            "mean_rho": self.mean_rho,
+            "ci": None if self.ci is None else list(self.ci),
+            "positive": self.positive,
+            "confidence": self.confidence,
+            "weights_applied": self.weights_applied,
+            "sentence": self.sentence(),
+        }
+
+
+def aggregate(
+    pairs: Sequence[StagePair],
+    expected: int,
+    *,
+    resamples: int = AGGREGATE_RESAMPLES,
+    confidence: float = AGGREGATE_CONFIDENCE,
+    seed: int = 0,
+) -> StageCheckAggregate:
+    """Mean rho over the pairs with a rho and its percentile bootstrap interval (pairs
+    resampled with replacement; one pair gives a zero-width interval). `weights_applied` is
+    the pairs' own when they agree."""
+    rhos = np.asarray([pair.rho for pair in pairs if pair.rho is not None], dtype=float)
+    applied = {pair.weights_applied for pair in pairs}
+    mean = ci = None
+    if len(rhos):
+        mean = float(rhos.mean())
+        draws = np.random.default_rng(seed).integers(0, len(rhos), (resamples, len(rhos)))
+        means = rhos[draws].mean(axis=1)
+        tail = (1 - confidence) / 2
+        ci = (float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
+    return StageCheckAggregate(
+        pairs=list(pairs),
+        expected=expected,
+        mean_rho=mean,
+        ci=ci,
+        positive=int((rhos > 0).sum()),
+        confidence=confidence,
+        weights_applied=applied.pop() if len(applied) == 1 else None,
+    )
+
+
+def pair_of(record: dict[str, Any], run_id: str, seed: int | None, stage: int) -> StagePair:
+    """A stored check's (seed, stage) pair."""
+
+    def finite(value: Any) -> float | None:
+        return None if value is None or not math.isfinite(float(value)) else float(value)
+
+    return StagePair(
+        run_id=run_id,
+        seed=seed,
+        stage=stage,
+        checkpoint=int(record["step"]),
+        rho=finite(record.get("spearman_rho")),
+        p_value=finite(record.get("spearman_p")),
+        weights_applied=record.get("weights_applied"),
+    )
+
+
+def stage_pairs(
+    runs: Sequence[tuple[str, Run]], stages: Sequence[GroupStage]
+) -> tuple[list[tuple[str, Run, int, int]], list[StagePair]]:
+    """Every (seed, stage) of a group as (run id, run, stage index, checkpoint), and the pairs
+    whose check is stored already."""
+    wanted, done = [], []
+    for run_id, run in runs:
+        for stage, checkpoint in enumerate(stage_checkpoints(run, stages)):
+            if checkpoint is None:
+                continue
+            wanted.append((run_id, run, stage, checkpoint))
+            record = stored_check(run.path, checkpoint)
+            if record is not None:
+                done.append(pair_of(record, run_id, run.seed, stage))
+    return wanted, done
+
+
+def check_group(
+    runs: Sequence[tuple[str, Run]],
+    stages: Sequence[GroupStage],
+    *,
+    max_episode_steps: int | None = None,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> StageCheckAggregate:
+    """Run (and store) every missing check of the group's (seed, stage) pairs, then aggregate.
+    `progress(done, total, what)` is told before each check. `max_episode_steps` cuts the
+    episodes short (tests); such checks are stored under their own name."""
+    from cac_explain.explain.intervention import intervention_check
+
+    wanted, _ = stage_pairs(runs, stages)
+    pairs: list[StagePair] = []
+    for index, (run_id, run, stage, checkpoint) in enumerate(wanted):
+        record = stored_check(run.path, checkpoint, max_steps=max_episode_steps)
+        if record is None:
+            if progress is not None:
+                progress(index, len(wanted), f"{run_id} checkpoint {checkpoint} (stage {stage})")
+            result = intervention_check(
+                run,
+                checkpoint,
+                episodes=STAGE_CHECK_EPISODES,
+                noise_scale=STAGE_CHECK_NOISE_SCALE,
+                seed=STAGE_CHECK_SEED,
+                max_episode_steps=max_episode_steps,
+            )
+            save_check(run.path, result, max_episode_steps)
+            record = result.to_record()
+        pairs.append(pair_of(record, run_id, run.seed, stage))
+    return aggregate(pairs, len(wanted))

@@ -1,0 +1,130 @@
+"""The interventional check at every stage over seeds: which checkpoints, stored checks, the
+aggregate over (seed, stage) pairs, and the CLI, on real runs and real rollouts."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from support.runs import staged_seed_run
+
+from cac_explain.explain.groups import group_stages, seed_series
+from cac_explain.explain.stage_checks import (
+    CHECKS_DIR,
+    StagePair,
+    aggregate,
+    check_group,
+    stage_checkpoints,
+    stage_pairs,
+    stored_check,
+)
+from cac_explain.runs import open_run
+
+SHORT = 5  # env steps per check episode: real rollouts, kept short
+
+
+@pytest.fixture(scope="module")
+def group(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    runs = []
+    for seed in range(2):
+        path = staged_seed_run(folder / f"hammer-cac-s{seed}", seed=seed, policy_every=2)
+        runs.append((path.name, open_run(path)))
+    series = [seed_series(run, run_id) for run_id, run in runs]
+    stages = group_stages(series, runs[0][1].action_names)
+    return folder, runs, stages
+
+
+def pair(rho, stage=0, run_id="a"):
+    return StagePair(run_id, 0, stage, 1000, rho, None, True)
+
+
+def test_each_stage_is_checked_at_its_first_checkpoint_with_that_stages_weights(group):
+    _, runs, stages = group
+    assert len(stages) == 3
+    run = runs[0][1]
+    chosen = stage_checkpoints(run, stages)
+    timeline = [record["step"] for record in run.records("timeline")]
+    checkpoints = [step for step, _ in run.checkpoints]
+    for stage, checkpoint in zip(stages, chosen, strict=True):
+        first_record = min(s for s in timeline if s > stage.start_step)
+        assert checkpoint == min(s for s in checkpoints if s >= first_record)
+        assert checkpoint <= stage.end_step
+
+
+def test_a_stage_without_a_checkpoint_is_skipped(tmp_path):
+    path = staged_seed_run(tmp_path / "one", policy_every=100)  # no checkpoint at all
+    run = open_run(path)
+    stages = group_stages([seed_series(run)], run.action_names)
+    assert stage_checkpoints(run, stages) == [None] * len(stages)
+    assert stage_pairs([("one", run)], stages) == ([], [])
+
+
+def test_checks_are_run_stored_and_not_run_again(group):
+    folder, runs, stages = group
+    first = check_group(runs, stages, max_episode_steps=SHORT)
+    assert first.expected == 6 and len(first.pairs) == 6
+    assert {p.run_id for p in first.pairs} == {"hammer-cac-s0", "hammer-cac-s1"}
+    assert first.weights_applied is True
+    stored = sorted((folder / "hammer-cac-s0" / CHECKS_DIR).iterdir())
+    assert len(stored) == 3 and all(p.name.endswith(f"-max{SHORT}.json") for p in stored)
+    record = json.loads(stored[0].read_text())
+    assert record["settings"]["max_episode_steps"] == SHORT and "run_path" not in record
+    stamps = {p: p.stat().st_mtime_ns for p in stored}
+    again = check_group(runs, stages, max_episode_steps=SHORT)
+    assert again.pairs == first.pairs
+    assert {p: p.stat().st_mtime_ns for p in stored} == stamps
+
+
+def test_a_torn_or_other_check_is_not_taken_as_stored(group):
+    folder, runs, stages = group
+    run_path = folder / "hammer-cac-s1"
+    checkpoint = stage_checkpoints(runs[1][1], stages)[0]
+    assert stored_check(run_path, checkpoint, max_steps=SHORT) is not None
+    assert stored_check(run_path, checkpoint) is None  # other settings: full episodes
+    assert stored_check(run_path, checkpoint, episodes=3, max_steps=SHORT) is None
+    path = next((run_path / CHECKS_DIR).glob(f"intervention-{checkpoint:09d}-*"))
+    path.write_text(path.read_text()[:50])
+    assert stored_check(run_path, checkpoint, max_steps=SHORT) is None
+
+
+def test_the_aggregate_is_the_mean_rho_with_a_bootstrap_interval_over_pairs():
+    result = aggregate([pair(0.8), pair(0.4, 1), pair(1.0, 2), pair(None, 3)], 5)
+    assert result.mean_rho == pytest.approx(2.2 / 3)
+    low, high = result.ci
+    assert 0.4 <= low < result.mean_rho < high <= 1.0
+    assert result.positive == 3 and len(result.with_rho) == 3
+    sentence = result.sentence()
+    assert "over 3 (seed, stage) pairs, 3 of them positive, 1 without a rank" in sentence
+    assert "(4 of 5 checks done)" in sentence
+    assert sentence.endswith("the weights rank dimensions as perturbing them matters")
+
+
+def test_an_interval_across_zero_is_no_evidence_and_one_pair_has_zero_width():
+    mixed = aggregate([pair(0.8), pair(-0.6, 1), pair(0.2, 2), pair(-0.4, 3)], 4)
+    assert mixed.ci[0] < 0 < mixed.ci[1]
+    assert "no evidence" in mixed.sentence()
+    against = aggregate([pair(-0.8), pair(-0.4, 1)], 2)
+    assert against.sentence().endswith("against their effect")
+    one = aggregate([pair(0.5)], 1)
+    assert one.ci == (0.5, 0.5)
+    none = aggregate([], 3)
+    assert none.mean_rho is None and none.ci is None
+    assert none.sentence() == "0 of 3 (seed, stage) checks done; no rank correlation yet"
+
+
+def test_the_cli_checks_every_group_and_prints_the_aggregate(group):
+    folder, _, _ = group
+    command = [sys.executable, "-m", "cac_explain", "stage-checks", str(folder)]
+    reply = subprocess.run(
+        [*command, "--max-steps", str(SHORT), "--json"], capture_output=True, text=True
+    )
+    assert reply.returncode == 0, reply.stderr
+    (result,) = json.loads(reply.stdout)
+    assert result["variant"] == "cac" and result["aggregate"]["done"] == 6
+    assert len(result["stages"]) == 3
+    text = subprocess.run([*command, "--max-steps", str(SHORT)], capture_output=True, text=True)
+    assert "(seed, stage) pairs" in text.stdout or "no rank correlation" in text.stdout
+    assert "checking" not in text.stderr  # every check was stored: none ran again
+    missing = subprocess.run([*command[:-1], str(folder / "nope")], capture_output=True, text=True)
+    assert missing.returncode == 2 and "does not exist" in missing.stderr

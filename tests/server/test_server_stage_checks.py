@@ -1,0 +1,46 @@
+"""Stage checks stored in a group's runs, served by a real `cac-explain serve`: the group view's
+aggregate, and each check answered as done without running it again."""
+
+import pytest
+from support.runs import checked_study
+from support.server import Server
+
+from cac_explain.explain.stage_checks import STAGE_CHECK_EPISODES
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    checked = checked_study(folder)
+    with Server(folder) as server:
+        yield server, checked
+
+
+def test_the_group_view_aggregates_the_stored_stage_checks(study):
+    server, checked = study
+    (group,) = server.get("/api/groups").json()
+    checks = server.get(f"/api/groups/{group['id']}").json()["checks"]
+    assert checks["expected"] == checks["done"] == 6
+    assert {(p["run_id"], p["checkpoint"]) for p in checks["pairs"]} == {
+        (run_id, step) for run_id, steps in checked.items() for step in steps
+    }
+    assert checks["weights_applied"] is True
+    assert "(seed, stage)" in checks["sentence"]
+
+
+def test_a_stored_check_is_answered_as_done_without_running(study):
+    server, checked = study
+    step = checked["hammer-cac-s0"][1]
+    path = f"/api/runs/hammer-cac-s0/interventions?step={step}"
+    reply = server.get(path).json()
+    assert reply["state"] == "done" and reply["episodes"] == STAGE_CHECK_EPISODES
+    assert reply["result"]["step"] == step and reply["result"]["settings"]["episodes"] == 10
+    started = server.post(path).json()
+    assert started["state"] == "done" and started["result"] == reply["result"]
+    # Other settings are another check: not started until asked for.
+    assert server.get(f"{path}&episodes=5").json()["state"] == "not_started"
+    # A checkpoint with nothing stored keeps the page's default number of episodes.
+    others = [c["step"] for c in server.get("/api/runs/hammer-cac-s0/checkpoints").json()]
+    other = next(s for s in others if s not in checked["hammer-cac-s0"])
+    bare = server.get(f"/api/runs/hammer-cac-s0/interventions?step={other}").json()
+    assert bare["state"] == "not_started" and bare["episodes"] == 5
