@@ -1,9 +1,14 @@
 """Copy a (possibly still training) run into a compact, shippable run directory.
 
 Keeps run.json and every complete record, and `--checkpoints` policy checkpoints spread evenly
-over training (the first and the newest always), cast to `--dtype`. Resume states (optimisers,
-replay buffer) are left behind: a shipped run is for reading and explaining, not for resuming.
+over training (the first and the newest always), cast to `--dtype`, and the stored checks
+(`checks/`, as `cac-explain stage-checks` writes them). Resume states (optimisers, replay buffer)
+are left behind: a shipped run is for reading and explaining, not for resuming. With `--command`
+(the exact command that trained it) a README.md is written: the command, the settings, the
+machine and wall time (from run.json and the training records), the evaluations and what is
+shipped.
 Usage: python scripts/ship_run.py SOURCE_RUN DEST_DIR [--checkpoints 25] [--dtype float16]
+       [--command "cac-explain sweep ..."]
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from cac_explain.runs import STREAMS, open_run
+from cac_explain.explain.stage_checks import CHECKS_DIR
+from cac_explain.runs import STREAMS, Run, open_run
 from cac_explain.runs.checkpoints import load_tensors, save_tensors
 from cac_explain.runs.layout import RUN_FILE, policy_path, stream_path
 
@@ -29,12 +35,65 @@ def spread(steps: list[int], count: int) -> list[int]:
     return sorted({min(steps, key=lambda s, w=w: abs(s - w)) for w in wanted})
 
 
+def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
+    """The shipped run's README: what was trained, how, where, how long, how it did."""
+    config = run.config
+    agent = config.get("agent") or {}
+    train = run.records("train")
+    evaluations = run.records("eval")
+    last_step = run.checkpoints[-1][0]
+    machine = (json.loads((run.path / RUN_FILE).read_text()).get("machine")) or {}
+    wall = max((r.get("wall_seconds") or 0.0 for r in train), default=0.0)
+    rates = [r["steps_per_s"] for r in train if r.get("updates")]
+    success = [r.get("success_rate") for r in evaluations]
+    returns = [r.get("mean_return") for r in evaluations]
+    final = evaluations[-1] if evaluations else {}
+    best = max(
+        (r for r in evaluations if r.get("success_rate") is not None),
+        key=lambda r: r["success_rate"],
+        default=None,
+    )
+    hidden = " x ".join(str(h) for h in agent.get("hidden_sizes", []))
+    lines = [
+        f"# {run.path.name}",
+        "",
+        f"{run.algo.upper()} on `{run.task_id}`, seed {run.seed}, {last_step:,} environment "
+        f"steps (of {config.get('total_steps', 0):,} planned).",
+        "",
+        f"- Command: `{command}`",
+        f"- Preset `{config.get('preset')}`: networks {hidden}, batch {agent.get('batch_size')}, "
+        f"N_c = {config.get('causal_samples')}, I = {config.get('causal_interval')}, learning "
+        f"starts {config.get('learning_starts')}, causal prior `{config.get('causal_prior')}`. "
+        "Every value is in `run.json`.",
+        f"- Machine: {machine.get('cpu', 'not recorded')}, {machine.get('logical_cpus', '?')} "
+        f"logical CPUs, {machine.get('platform', '')}; wall time {wall / 3600:.2f} h of "
+        f"training (median {np.median(rates) if rates else float('nan'):.0f} env steps/s).",
+        f"- Evaluation: every {config.get('eval_every'):,} steps, "
+        f"{config.get('eval_episodes')} deterministic episodes from fixed seeds. Final success "
+        f"rate {final.get('success_rate')} at {final.get('step', 0):,} steps (mean return "
+        f"{final.get('mean_return', float('nan')):.1f})"
+        + (
+            f"; best {best['success_rate']} at {best['step']:,} steps." if best is not None else "."
+        ),
+        f"- Evaluations: {len(success)}; mean return over them "
+        f"{np.nanmean([r for r in returns if r is not None]) if returns else float('nan'):.1f}.",
+        f"- Shipped: `run.json`, the timeline ({len(run.records('timeline'))} intervals), "
+        f"evaluations and training scalars up to {last_step:,} steps, {n_checkpoints} "
+        f"policy-only checkpoints ({dtype} safetensors)"
+        + (", the stored stage checks (`checks/`)" if (run.path / CHECKS_DIR).is_dir() else "")
+        + ". No replay buffer, no optimiser state: it cannot be resumed.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("source", type=Path)
     parser.add_argument("dest", type=Path)
     parser.add_argument("--checkpoints", type=int, default=25)
     parser.add_argument("--dtype", choices=("float16", "float32"), default="float16")
+    parser.add_argument("--command", help="the command that trained the run (for its README)")
     args = parser.parse_args()
 
     run = open_run(args.source, strict=True)
@@ -57,6 +116,11 @@ def main() -> None:
         tensors, metadata = load_tensors(policy_path(args.source, step))
         header = {**metadata, "dtype": args.dtype}
         save_tensors(policy_path(args.dest, step), tensors, header, dtype)
+    if (args.source / CHECKS_DIR).is_dir():
+        shutil.copytree(args.source / CHECKS_DIR, args.dest / CHECKS_DIR)
+    if args.command:
+        readme = describe(open_run(args.dest, strict=True), args.command, args.dtype, len(kept))
+        (args.dest / "README.md").write_text(readme)
     size = sum(f.stat().st_size for f in args.dest.rglob("*") if f.is_file())
     print(
         json.dumps(
