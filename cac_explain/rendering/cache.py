@@ -21,6 +21,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from cac_explain.rendering.drawing import (
     frame_name,
     missing_frames,
     remove_markers,
+    unfinished_blocks,
 )
 from cac_explain.rendering.errors import (
     CorruptRolloutError,
@@ -56,8 +58,8 @@ ROLLOUTS_DIR = "rollouts"
 FRAMES_INFO = "frames.json"
 THUMBNAIL = "thumbnail.jpg"
 THUMBNAIL_WIDTH = 160
-# Helpers draw a block in well under a second; one that takes this long is stuck or gone.
-HELPER_TIMEOUT = 60.0
+# Helpers draw a block in well under a second; one that takes this long over it is stuck.
+HELPER_TIMEOUT = 30.0
 
 ProgressCallback = Callable[[float], None]
 """Called with the fraction done, 0..1, as frames are rendered."""
@@ -217,7 +219,7 @@ class RolloutCache:
             (staging / FRAMES_INFO).write_text(json.dumps(info, indent=1) + "\n")
             _replace_dir(staging, target, keep_existing=True)
         finally:
-            shutil.rmtree(staging, ignore_errors=True)
+            _discard_dir(staging)
         if rollout.length and not self.thumbnail_path(step).exists():
             self._write_thumbnail(step, target / frame_name(rollout.length - 1))
         return target
@@ -361,20 +363,47 @@ def _render_jpegs(
             request = ShareRequest(rollout_dir, directory, width, height, camera, mesh_cells)
             shares = helpers.share(request)
         try:
-            draw_blocks(rollout, task, draw, directory, progress=progress)
-        except BaseException:
+            drawn_here = draw_blocks(rollout, task, draw, directory, progress=progress)
+        finally:
+            # Every block is claimed (or the render is abandoned): no drawer starts another,
+            # and the blocks helpers claimed are waited for, a helper still starting is not.
             cancel(directory)
+            _wait_for_claimed(directory, rollout.length, shares)
             if helpers is not None:
-                helpers.wait(shares, timeout=HELPER_TIMEOUT)
-            raise
-        helper_frames = 0 if helpers is None else helpers.wait(shares, HELPER_TIMEOUT)
-        cancel(directory)  # a helper still running after the timeout stops drawing here
-        draw_frames(rollout, task, draw, directory, missing_frames(directory, rollout.length))
+                helpers.settle(shares)
+        missing = missing_frames(directory, rollout.length)
+        draw_frames(rollout, task, draw, directory, missing)
     (directory / CANCEL_FILE).unlink(missing_ok=True)
     remove_markers(directory, rollout.length)
     if progress is not None:
         progress(1.0)
-    return helper_frames
+    return rollout.length - drawn_here - len(missing)
+
+
+def _wait_for_claimed(directory: Path, n_frames: int, shares: list[Future[int]]) -> None:
+    """Until every claimed block is drawn, every helper has ended, or HELPER_TIMEOUT passed
+    (a block left unfinished is then drawn by the caller)."""
+    deadline = time.monotonic() + HELPER_TIMEOUT
+    while (
+        shares
+        and unfinished_blocks(directory, n_frames)
+        and not all(share.done() for share in shares)
+        and time.monotonic() < deadline
+    ):
+        time.sleep(0.005)
+
+
+def _discard_dir(directory: Path) -> None:
+    """Remove a staging directory, renamed first: a helper process that still holds its path
+    can then write nothing more into it while it is being deleted."""
+    if not directory.exists():
+        return
+    trash = directory.with_name(f"{directory.name}-discarded")
+    try:
+        os.rename(directory, trash)
+    except OSError:
+        trash = directory
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 def _replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:

@@ -6,8 +6,13 @@ the helper processes of `rendering.helpers`) takes the next block by creating it
 the staging directory with `O_EXCL`: each block is drawn once, by whoever gets there first, and a
 helper that starts late (spawning, building its task) simply takes fewer blocks. Mesa's llvmpipe
 transforms vertices on one thread per context, so one process leaves most of a second core idle;
-two processes draw a hammer-v3 rollout about 1.75x as fast. A `CANCEL_FILE` in the directory
-stops every drawer at its next block.
+two processes draw a hammer-v3 rollout about 1.75x as fast.
+
+Ending: the asking process drops a `CANCEL_FILE` when it has claimed the last block (or is
+abandoning the render). A drawer checks it before each claim and again right after one, giving
+the claim back if it is there, so after the cancel file exists no block is started; the asker
+then waits only for blocks claimed before it (`unfinished_blocks`), never for a helper still
+starting up. A frame's JPEG appears under its name only when complete (written, then renamed).
 """
 
 from __future__ import annotations
@@ -54,6 +59,17 @@ def remove_markers(directory: Path, n_frames: int) -> None:
         (directory / claim_name(block)).unlink(missing_ok=True)
 
 
+def unfinished_blocks(directory: Path, n_frames: int) -> list[int]:
+    """Blocks someone has claimed whose frames are not all there yet."""
+    unfinished = []
+    for block in range(n_blocks(n_frames)):
+        if (directory / claim_name(block)).exists():
+            frames = range(block * BLOCK_FRAMES, min((block + 1) * BLOCK_FRAMES, n_frames))
+            if not all((directory / frame_name(index)).is_file() for index in frames):
+                unfinished.append(block)
+    return unfinished
+
+
 def missing_frames(directory: Path, n_frames: int) -> list[int]:
     """Frames with no JPEG in `directory` (blocks a failed helper claimed but did not finish)."""
     return [index for index in range(n_frames) if not (directory / frame_name(index)).is_file()]
@@ -69,16 +85,21 @@ def draw_blocks(
 ) -> int:
     """Draw every unclaimed block of `rollout`'s frames into `directory`, claiming each first;
     returns the number of frames drawn here. `progress` gets the share of blocks claimed by
-    anyone so far (all drawers claim in ascending order). Stops early at a CANCEL_FILE; a
-    directory that disappeared (the render was abandoned) ends it with FileNotFoundError."""
+    anyone so far (all drawers claim in ascending order). Stops at a CANCEL_FILE (a block
+    claimed as it appeared is given back); a directory that disappeared (the render was
+    abandoned or finished) ends it with FileNotFoundError."""
     blocks = n_blocks(rollout.length)
     drawn = 0
+    cancelled = directory / CANCEL_FILE
     with _JpegWriter() as writer:
         for block in range(blocks):
-            if (directory / CANCEL_FILE).exists():
+            if cancelled.exists():
                 break
             if not _claim(directory, block):
                 continue
+            if cancelled.exists():
+                (directory / claim_name(block)).unlink(missing_ok=True)
+                break
             start = block * BLOCK_FRAMES
             for index in range(start, min(start + BLOCK_FRAMES, rollout.length)):
                 writer.write(_draw_state(rollout, task, draw, index), directory / frame_name(index))
@@ -168,11 +189,14 @@ class KeptRenderers:
 
 
 def write_jpeg(frame: Any, path: Path) -> None:
+    """Encode and write a frame; the file appears under its name only when complete."""
     from PIL import Image
 
     buffer = io.BytesIO()
     Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
-    path.write_bytes(buffer.getvalue())
+    temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    temp.write_bytes(buffer.getvalue())
+    os.replace(temp, path)
 
 
 def _claim(directory: Path, block: int) -> bool:

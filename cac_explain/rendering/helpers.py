@@ -78,20 +78,15 @@ class RenderHelpers:
                     self._discard()
             return []
 
-    def wait(self, shares: list[Future[int]], timeout: float) -> int:
-        """Wait for the helpers' shares; returns the frames they drew. A helper that failed or
-        did not finish in time counts for nothing (the caller draws what it left); a pool whose
-        helper died is replaced on the next `share`."""
-        drawn = 0
+    def settle(self, shares: list[Future[int]]) -> None:
+        """Look at the shares that have finished: a pool whose helper died is replaced on the
+        next `share`. Unfinished shares are left to end by themselves (they find the render's
+        directory cancelled or gone)."""
         for future in shares:
-            try:
-                drawn += future.result(timeout=timeout)
-            except BrokenProcessPool:
+            if future.done() and isinstance(future.exception(), BrokenProcessPool):
                 with self._lock:
                     self._discard()
-            except Exception:  # a failing or stuck helper: the caller redraws its blocks
-                continue
-        return drawn
+                return
 
     def close(self) -> None:
         with self._lock:

@@ -15,6 +15,7 @@ from cac_explain.rendering import RolloutCache
 from cac_explain.rendering.cache import FRAMES_INFO
 from cac_explain.rendering.drawing import (
     BLOCK_FRAMES,
+    CANCEL_FILE,
     KeptRenderers,
     claim_name,
     draw_blocks,
@@ -22,6 +23,7 @@ from cac_explain.rendering.drawing import (
     frame_name,
     frame_source,
     missing_frames,
+    unfinished_blocks,
 )
 from cac_explain.rendering.helpers import RenderHelpers
 
@@ -70,14 +72,28 @@ def render_with(run, helpers, step, renderers=None):
     return info, frames, hidden
 
 
-def test_a_helper_draws_a_share_and_the_frames_are_the_same_bytes(run, helpers, frames_alone):
-    # The first render starts the helper (spawn, imports, its task): it may take few blocks.
-    # The second reuses its renderer for another rollout of another reset seed.
-    for step in CHECKPOINT_STEPS:
+def render_until_shared(run, helpers, frames_alone, attempts=8):
+    """Render the checkpoints in turn until a helper has drawn a share (a helper that is still
+    starting takes none: the asking process does not wait for it); every render's frames must
+    be the same bytes as when drawn alone. Returns each render's helper frame count."""
+    shares = []
+    for attempt in range(attempts):
+        step = CHECKPOINT_STEPS[attempt % len(CHECKPOINT_STEPS)]
         info, frames, hidden = render_with(run, helpers, step)
         assert frames == frames_alone[step]
         assert hidden == []  # no claim or cancel markers left in the finished frames
-    assert 0 < info["frames_drawn_by_helpers"] < FRAMES
+        shares.append(info["frames_drawn_by_helpers"])
+        if shares[-1] > 0:
+            break
+    return shares
+
+
+def test_a_helper_draws_a_share_and_the_frames_are_the_same_bytes(run, helpers, frames_alone):
+    # A helper's renderer is reused for rollouts of other reset seeds: still the same bytes.
+    shares = render_until_shared(run, helpers, frames_alone)
+    assert 0 < shares[-1] < FRAMES, shares
+    shares = render_until_shared(run, helpers, frames_alone)
+    assert 0 < shares[-1] < FRAMES, shares
 
 
 def test_blocks_claimed_by_a_drawer_that_died_are_found_and_drawn(run, tmp_path):
@@ -98,23 +114,36 @@ def test_blocks_claimed_by_a_drawer_that_died_are_found_and_drawn(run, tmp_path)
     assert (tmp_path / frame_name(rollout.length - 1)).stat().st_size > 0
 
 
+def test_after_the_cancel_file_no_block_is_started_and_claims_in_progress_are_seen(run, tmp_path):
+    cache = RolloutCache(run)
+    rollout = cache.get(CHECKPOINT_STEPS[0])
+    (tmp_path / claim_name(2)).touch()  # claimed by a drawer still at work
+    assert unfinished_blocks(tmp_path, rollout.length) == [2]
+    (tmp_path / CANCEL_FILE).touch()
+    task = make(rollout.task_id, seed=rollout.reset_seed)
+    task.reset(seed=rollout.reset_seed)
+    with frame_source(task, WIDTH, HEIGHT, None, 20) as draw:
+        assert draw_blocks(rollout, task, draw, tmp_path) == 0
+        draw_frames(rollout, task, draw, tmp_path, range(20, 30))
+    task.close()
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == [
+        CANCEL_FILE,
+        claim_name(2),
+    ]  # no claim taken after the cancel, no half-written frame left
+    assert unfinished_blocks(tmp_path, rollout.length) == []
+
+
 def test_a_killed_helper_loses_no_frame_and_is_replaced(run, frames_alone):
     with RenderHelpers(1) as pool:
-        render_with(run, pool, CHECKPOINT_STEPS[0])  # the helper is up
+        render_with(run, pool, CHECKPOINT_STEPS[0])  # the helper is started
         for child in multiprocessing.active_children():
             os.kill(child.pid, signal.SIGKILL)
             child.join(10)
-        info, frames, _ = render_with(run, pool, CHECKPOINT_STEPS[1])
+        _, frames, _ = render_with(run, pool, CHECKPOINT_STEPS[1])
         assert frames == frames_alone[CHECKPOINT_STEPS[1]]
         # The pool noticed the death and starts a new helper, which (once it is up, a render or
         # two later) takes its share again.
-        shares = []
-        for _ in range(5):
-            info, frames, _ = render_with(run, pool, CHECKPOINT_STEPS[0])
-            assert frames == frames_alone[CHECKPOINT_STEPS[0]]
-            shares.append(info["frames_drawn_by_helpers"])
-            if shares[-1] > 0:
-                break
+        shares = render_until_shared(run, pool, frames_alone)
         assert shares[-1] > 0, shares
 
 
