@@ -7,20 +7,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+from support.runs import tiny_pendulum_config
+
 from cac_explain.runs import open_run
 from cac_explain.runs.checkpoints import load_tensors
-from cac_explain.training import Trainer, preset_config
+from cac_explain.training import Trainer
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "ship_run.py"
 
 
 def test_a_shipped_run_reads_as_the_run_it_came_from_without_its_resume_state(tmp_path):
-    config = preset_config(
-        "fast", task_id="gym/Pendulum-v1", algo="cac", total_steps=400, learning_starts=100,
-        causal_interval=100, causal_samples=100, eval_every=200, eval_episodes=1,
-        checkpoint_every=100, train_log_every=100, causal_bootstrap=5,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
+    config = tiny_pendulum_config("cac", 400, eval_every=200, checkpoint_every=100)
     source = tmp_path / "source"
     Trainer(config, source).run()
     (source / "checks").mkdir()

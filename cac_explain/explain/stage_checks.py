@@ -48,15 +48,21 @@ def check_name(
 
 
 def save_check(
-    run_path: str | os.PathLike[str], result: InterventionResult, max_steps: int | None = None
+    run_path: str | os.PathLike[str],
+    result: InterventionResult,
+    max_episode_steps: int | None = None,
 ) -> Path:
     """Store a check in its run (atomically: a reader sees the whole file or none);
-    `max_steps` is the episode cut it was asked for (None: the task's own limit)."""
+    `max_episode_steps` is the episode cut it was asked for (None: the task's own limit)."""
     settings = result.settings
     directory = Path(run_path) / CHECKS_DIR
     directory.mkdir(exist_ok=True)
     name = check_name(
-        result.step, settings["episodes"], settings["noise_scale"], settings["seed"], max_steps
+        result.step,
+        settings["episodes"],
+        settings["noise_scale"],
+        settings["seed"],
+        max_episode_steps,
     )
     record = result.to_record()
     record.pop("run_path", None)  # a run can move; the check belongs to the folder it is in
@@ -79,11 +85,12 @@ def stored_check(
     episodes: int = STAGE_CHECK_EPISODES,
     noise_scale: float = STAGE_CHECK_NOISE_SCALE,
     seed: int = STAGE_CHECK_SEED,
-    max_steps: int | None = None,
+    max_episode_steps: int | None = None,
 ) -> dict[str, Any] | None:
     """The stored check of `step` with these settings, or None (also for a torn or foreign
     file: the check is simply run again)."""
-    path = Path(run_path) / CHECKS_DIR / check_name(step, episodes, noise_scale, seed, max_steps)
+    name = check_name(step, episodes, noise_scale, seed, max_episode_steps)
+    path = Path(run_path) / CHECKS_DIR / name
     try:
         record = json.loads(path.read_text())
     except (FileNotFoundError, NotADirectoryError, ValueError):
@@ -266,7 +273,7 @@ def check_group(
     wanted, _ = stage_pairs(runs, stages)
     pairs: list[StagePair] = []
     for index, (run_id, run, stage, checkpoint) in enumerate(wanted):
-        record = stored_check(run.path, checkpoint, max_steps=max_episode_steps)
+        record = stored_check(run.path, checkpoint, max_episode_steps=max_episode_steps)
         if record is None:
             if progress is not None:
                 progress(index, len(wanted), f"{run_id} checkpoint {checkpoint} (stage {stage})")

@@ -25,6 +25,15 @@ class CheckKey:
     max_episode_steps: int | None
     seed: int
 
+    def settings(self) -> dict[str, Any]:
+        """The check's settings, as `intervention_check` and `stored_check` take them."""
+        return {
+            "episodes": self.episodes,
+            "noise_scale": self.noise_scale,
+            "seed": self.seed,
+            "max_episode_steps": self.max_episode_steps,
+        }
+
 
 class InterventionService:
     def __init__(self) -> None:
@@ -54,15 +63,7 @@ class InterventionService:
         def progress(done: int, total: int) -> None:
             self._queue.report(job, progress=done / total, detail=f"{done} of {total} rollouts")
 
-        result = intervention_check(
-            key.run_path,
-            key.step,
-            episodes=key.episodes,
-            noise_scale=key.noise_scale,
-            seed=key.seed,
-            max_episode_steps=key.max_episode_steps,
-            progress=progress,
-        )
+        result = intervention_check(key.run_path, key.step, progress=progress, **key.settings())
         record = result.to_record()
         record.pop("run_path", None)  # the page knows the run by id, not by path
         return record
@@ -76,14 +77,7 @@ class InterventionService:
 def _stored(key: CheckKey) -> dict[str, Any] | None:
     from cac_explain.explain.stage_checks import stored_check
 
-    record = stored_check(
-        key.run_path,
-        key.step,
-        episodes=key.episodes,
-        noise_scale=key.noise_scale,
-        seed=key.seed,
-        max_steps=key.max_episode_steps,
-    )
+    record = stored_check(key.run_path, key.step, **key.settings())
     if record is None:
         return None
     return {"state": "done", "progress": 1.0, "detail": "stored in the run", "result": record}

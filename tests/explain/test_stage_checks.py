@@ -80,12 +80,12 @@ def test_a_torn_or_other_check_is_not_taken_as_stored(group):
     folder, runs, stages = group
     run_path = folder / "hammer-cac-s1"
     checkpoint = stage_checkpoints(runs[1][1], stages)[0]
-    assert stored_check(run_path, checkpoint, max_steps=SHORT) is not None
+    assert stored_check(run_path, checkpoint, max_episode_steps=SHORT) is not None
     assert stored_check(run_path, checkpoint) is None  # other settings: full episodes
-    assert stored_check(run_path, checkpoint, episodes=3, max_steps=SHORT) is None
+    assert stored_check(run_path, checkpoint, episodes=3, max_episode_steps=SHORT) is None
     path = next((run_path / CHECKS_DIR).glob(f"intervention-{checkpoint:09d}-*"))
     path.write_text(path.read_text()[:50])
-    assert stored_check(run_path, checkpoint, max_steps=SHORT) is None
+    assert stored_check(run_path, checkpoint, max_episode_steps=SHORT) is None
 
 
 def test_the_aggregate_is_the_mean_rho_with_a_bootstrap_interval_over_pairs():

@@ -393,20 +393,16 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     import shutil
     import time
 
-    from cac_explain.training import Trainer, preset_config
+    from support.runs import tiny_pendulum_config
+
+    from cac_explain.training import Trainer
 
     shipped = Path(__file__).resolve().parents[2] / "checkpoints"
     for run in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
         shutil.copytree(
             shipped / run, tmp_path / "runs" / run, ignore=shutil.ignore_patterns("rollouts")
         )
-    pendulum = preset_config(
-        "fast", task_id="gym/Pendulum-v1", algo="sac", total_steps=300, learning_starts=100,
-        causal_interval=100, causal_samples=100, eval_every=300, eval_episodes=1,
-        checkpoint_every=300, train_log_every=100, causal_bootstrap=5,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
-    Trainer(pendulum, tmp_path / "runs" / "pendulum").run()
+    Trainer(tiny_pendulum_config(), tmp_path / "runs" / "pendulum").run()
     server = start_server(tmp_path / "runs")
     runs = {run["name"]: run["id"] for run in server.get("/api/runs").json()}
     cac = runs["hammer-v3-cac-s0"]

@@ -3,17 +3,13 @@ per checkpoint that can only fail."""
 
 from __future__ import annotations
 
-from cac_explain.training import Trainer, preset_config
+from support.runs import tiny_pendulum_config
+
+from cac_explain.training import Trainer
 
 
 def test_a_task_without_a_simulator_has_no_scene_and_says_why(tmp_path, start_server):
-    config = preset_config(
-        "fast", task_id="gym/Pendulum-v1", algo="sac", total_steps=300, learning_starts=100,
-        causal_interval=100, causal_samples=100, eval_every=300, eval_episodes=1,
-        checkpoint_every=300, train_log_every=100, causal_bootstrap=5,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
-    Trainer(config, tmp_path / "pendulum").run()
+    Trainer(tiny_pendulum_config(), tmp_path / "pendulum").run()
     server = start_server(tmp_path / "pendulum")
     scene = server.get("/api/runs/pendulum/scenes/300").json()
     assert scene["available"] is False

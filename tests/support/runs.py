@@ -203,3 +203,19 @@ def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, l
             save_check(run.path, result)
         checked[run.path.name] = steps
     return checked
+
+
+def tiny_pendulum_config(algo: str = "sac", total_steps: int = 300, **overrides: Any):
+    """A real training config small enough for a test: gym/Pendulum-v1 (a task with no physics
+    scene), the fast preset at 16 x 16, a causal interval every 100 steps, an evaluation and a
+    checkpoint at the end."""
+    from cac_explain.training import preset_config
+
+    settings: dict[str, Any] = {
+        "total_steps": total_steps, "learning_starts": 100, "causal_interval": 100,
+        "causal_samples": 100, "eval_every": total_steps, "eval_episodes": 1,
+        "checkpoint_every": total_steps, "train_log_every": 100, "causal_bootstrap": 5,
+        "agent": {"hidden_sizes": [16, 16], "batch_size": 16},
+    }  # fmt: skip
+    settings.update(overrides)
+    return preset_config("fast", task_id="gym/Pendulum-v1", algo=algo, **settings)
