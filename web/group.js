@@ -7,11 +7,12 @@
 
 import { getJSON } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
-import { bandColor, dimensionColor } from "./format.js";
+import { bandColor, dimensionColor, formatStep } from "./format.js";
 
 const MARGIN = { l: 52, r: 12, t: 12, b: 40 };
 // While seeds train, the card is redrawn at most this often (each redraw recomputes the bands).
 const REDRAW_MS = 10000;
+const SEED_SYMBOLS = ["circle", "square", "diamond", "triangle-up", "x", "star", "cross", "pentagon"];
 
 export class GroupPanel {
   // `onSeed(runId)` shows another seed's run (the page's own run picker does the same).
@@ -148,12 +149,17 @@ export class GroupPanel {
     this.checksPlot.hidden = false;
     const rated = checks.pairs.filter((pair) => pair.rho !== null);
     const seeds = [...new Set(rated.map((pair) => pair.run_id))];
-    const traces = seeds.map((runId) => {
+    // Seeds by marker shape in one ink: the page's colours already stand for action dimensions.
+    const label = (index) => {
+      const stage = view.stages[index];
+      return `stage ${index} · ${formatStep(stage.start_step)}-${formatStep(stage.end_step)}`;
+    };
+    const traces = seeds.map((runId, s) => {
       const pairs = rated.filter((pair) => pair.run_id === runId);
       return {
-        x: pairs.map((pair) => `stage ${pair.stage}`), y: pairs.map((pair) => pair.rho),
+        x: pairs.map((pair) => label(pair.stage)), y: pairs.map((pair) => pair.rho),
         mode: "markers", type: "scatter", name: `seed ${pairs[0].seed ?? "?"}`,
-        marker: { size: 9, color: dimensionColor(seeds.indexOf(runId)) },
+        marker: { size: 9, color: "#1d2330", symbol: SEED_SYMBOLS[s % SEED_SYMBOLS.length] },
         hovertemplate: pairs.map((pair) =>
           `seed ${pair.seed}, checkpoint ${pair.checkpoint}: ρ %{y:.2f}<extra></extra>`),
       };
@@ -169,9 +175,9 @@ export class GroupPanel {
     }
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
-      xaxis: { title: { text: "stage (its start's checkpoint, per seed)" }, gridcolor: "#eef0f3" },
+      xaxis: { gridcolor: "#eef0f3", categoryorder: "array", categoryarray: view.stages.map((_, i) => label(i)) },
       yaxis: { title: { text: "Spearman ρ" }, range: [-1.1, 1.1], gridcolor: "#eef0f3", zeroline: false },
-      legend: { orientation: "h", y: -0.3 }, shapes,
+      legend: { orientation: "h", y: 1.15 }, shapes,
     };
     return Plotly.react(this.checksPlot, traces, layout, PLOT_CONFIG);
   }

@@ -129,8 +129,8 @@ export class InterventionPanel {
     const layout = {
       font: FONT, margin: { l: 50, r: 60, t: 10, b: 40 }, barmode: "group", showlegend: true,
       legend: { orientation: "h", y: 1.15 },
-      yaxis: { title: { text: "causal weight" }, range: [-weightTop * (1 - share) / share, weightTop], zeroline: true },
-      yaxis2: { title: { text: "Δ return when perturbed" }, overlaying: "y", side: "right", zeroline: true, range: [low * 1.1, high * 1.1 || 1] },
+      yaxis: { title: { text: "causal weight" }, range: [-weightTop * (1 - share) / share, weightTop], zeroline: true, automargin: true },
+      yaxis2: { title: { text: "Δ return when perturbed" }, overlaying: "y", side: "right", zeroline: true, range: [low * 1.1, high * 1.1 || 1], automargin: true },
     };
     Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
   }
