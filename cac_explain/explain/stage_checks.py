@@ -160,6 +160,11 @@ class StageCheckAggregate:
     def sentence(self) -> str:
         done = len(self.pairs)
         if self.mean_rho is None or self.ci is None:
+            if done and done == self.expected:
+                return (
+                    f"{done} of {self.expected} (seed, stage) checks done; none has a rank "
+                    "correlation (constant weights or effects)"
+                )
             return f"{done} of {self.expected} (seed, stage) checks done; no rank correlation yet"
         low, high = self.ci
         rated = len(self.with_rho)

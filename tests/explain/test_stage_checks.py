@@ -111,6 +111,8 @@ def test_an_interval_across_zero_is_no_evidence_and_one_pair_has_zero_width():
     none = aggregate([], 3)
     assert none.mean_rho is None and none.ci is None
     assert none.sentence() == "0 of 3 (seed, stage) checks done; no rank correlation yet"
+    constant = aggregate([pair(None), pair(None, 1)], 2)
+    assert constant.sentence().endswith("none has a rank correlation (constant weights or effects)")
 
 
 def test_the_cli_checks_every_group_and_prints_the_aggregate(group):
