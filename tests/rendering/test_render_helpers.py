@@ -72,7 +72,7 @@ def render_with(run, helpers, step, renderers=None):
     return info, frames, hidden
 
 
-def render_until_shared(run, helpers, frames_alone, attempts=8):
+def render_until_shared(run, helpers, frames_alone, attempts=20):
     """Render the checkpoints in turn until a helper has drawn a share (a helper that is still
     starting takes none: the asking process does not wait for it); every render's frames must
     be the same bytes as when drawn alone. Returns each render's helper frame count."""
