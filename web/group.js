@@ -5,7 +5,7 @@
 // In the interventional check's card, the group's stage checks: the rank correlation of every
 // (seed, stage) pair stored in the runs and their mean with its bootstrap interval.
 
-import { getJSON } from "./api.js";
+import { getJSON, runPath } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor, formatStep } from "./format.js";
 
@@ -63,10 +63,10 @@ export class GroupPanel {
     this.labelOf = labelOf;
     const group = this.groupOf(runId);
     this.card.hidden = group === null;
-    this.checksBox.hidden = group === null;
     if (group === null) {
       this.shown = null;
-      this.request++;
+      const request = ++this.request;
+      await this.showRunChecks(runId, request);
       return;
     }
     this.seedPicker.replaceChildren(...group.run_ids.map((id, i) => {
@@ -87,7 +87,9 @@ export class GroupPanel {
       `mean with its ${Math.round(view.level * 100)}% band`;
     await this.drawWeights(view);
     await this.drawProgress(view);
-    await this.drawChecks(view);
+    this.checksBox.hidden = false;
+    await this.drawChecks(view.checks, view.stages,
+      `${view.group.variant}, ${view.group.run_ids.length} seeds`);
     this.stages.replaceChildren(...view.stages.map((stage) => {
       const item = document.createElement("li");
       item.textContent = stage.sentence;
@@ -135,9 +137,17 @@ export class GroupPanel {
     return Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
   }
 
-  drawChecks(view) {
-    const checks = view.checks;
-    this.checksTitle.textContent = `${view.group.variant}, ${view.group.run_ids.length} seeds` +
+  // A run in no group: its own stage checks, when some are stored in it (one seed's stages).
+  async showRunChecks(runId, request) {
+    this.checksBox.hidden = true;
+    const own = await getJSON(`${runPath(runId)}/interventions/stages`);
+    if (request !== this.request || own.checks.done === 0) return;
+    this.checksBox.hidden = false;
+    await this.drawChecks(own.checks, own.stages, "this run's stages, one seed");
+  }
+
+  drawChecks(checks, stages, title) {
+    this.checksTitle.textContent = title +
       (checks.weights_applied === false ? " · weights recorded, not applied" : "");
     if (checks.done === 0) {
       this.checksSentence.textContent = `no stage checks stored in these runs (${checks.expected} ` +
@@ -151,7 +161,7 @@ export class GroupPanel {
     const seeds = [...new Set(rated.map((pair) => pair.run_id))];
     // Seeds by marker shape in one ink: the page's colours already stand for action dimensions.
     const label = (index) => {
-      const stage = view.stages[index];
+      const stage = stages[index];
       return `stage ${index} · ${formatStep(stage.start_step)}-${formatStep(stage.end_step)}`;
     };
     const traces = seeds.map((runId, s) => {
@@ -175,7 +185,7 @@ export class GroupPanel {
     }
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
-      xaxis: { gridcolor: "#eef0f3", categoryorder: "array", categoryarray: view.stages.map((_, i) => label(i)) },
+      xaxis: { gridcolor: "#eef0f3", categoryorder: "array", categoryarray: stages.map((_, i) => label(i)) },
       yaxis: { title: { text: "Spearman ρ" }, range: [-1.1, 1.1], gridcolor: "#eef0f3", zeroline: false },
       legend: { orientation: "h", y: 1.15 }, shapes,
     };

@@ -78,7 +78,7 @@ def _check(
     import sys
 
     from cac_explain.explain.groups import group_stages, seed_series
-    from cac_explain.explain.stage_checks import check_group
+    from cac_explain.explain.stage_checks import CheckedRun, check_group
 
     series = [seed_series(run, run_id) for run_id, run in runs if len(run.timeline)]
     if not series:
@@ -90,7 +90,8 @@ def _check(
         if not quiet:
             print(f"  [{done + 1}/{total}] checking {what}", file=sys.stderr, flush=True)
 
-    aggregate = check_group(with_timeline, stages, max_episode_steps=max_steps, progress=progress)
+    checked = [CheckedRun.of(run, run_id) for run_id, run in with_timeline]
+    aggregate = check_group(checked, stages, max_episode_steps=max_steps, progress=progress)
     return {
         "task_id": task_id,
         "variant": variant,

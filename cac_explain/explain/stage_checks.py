@@ -100,12 +100,34 @@ def stored_check(
     return record
 
 
-def stage_checkpoints(run: Run, stages: Sequence[GroupStage]) -> list[int | None]:
+@dataclass(frozen=True)
+class CheckedRun:
+    """What choosing and finding a run's stage checks needs: arrays and a path, so a server
+    builds it from a snapshot without touching a `Run` that its watcher refreshes."""
+
+    run_id: str
+    seed: int | None
+    path: Path
+    checkpoint_steps: tuple[int, ...]
+    timeline_steps: tuple[int, ...]
+
+    @classmethod
+    def of(cls, run: Run, run_id: str | None = None) -> CheckedRun:
+        return cls(
+            run_id=run_id or run.path.name,
+            seed=run.seed,
+            path=Path(run.path),
+            checkpoint_steps=tuple(int(step) for step, _ in run.checkpoints),
+            timeline_steps=tuple(int(record["step"]) for record in run.records("timeline")),
+        )
+
+
+def stage_checkpoints(run: CheckedRun, stages: Sequence[GroupStage]) -> list[int | None]:
     """For each stage, the checkpoint whose check asks about that stage's weights: the first
     checkpoint after the stage's first causal step (the check reads the timeline record at or
     before its step) and not after the stage's end; None where the stage holds none."""
-    checkpoints = sorted(int(step) for step, _ in run.checkpoints)
-    timeline_steps = sorted(int(record["step"]) for record in run.records("timeline"))
+    checkpoints = sorted(run.checkpoint_steps)
+    timeline_steps = sorted(run.timeline_steps)
     chosen: list[int | None] = []
     for stage in stages:
         first_record = next((s for s in timeline_steps if s > stage.start_step), None)
@@ -247,24 +269,24 @@ def pair_of(record: dict[str, Any], run_id: str, seed: int | None, stage: int) -
 
 
 def stage_pairs(
-    runs: Sequence[tuple[str, Run]], stages: Sequence[GroupStage]
-) -> tuple[list[tuple[str, Run, int, int]], list[StagePair]]:
-    """Every (seed, stage) of a group as (run id, run, stage index, checkpoint), and the pairs
-    whose check is stored already."""
+    runs: Sequence[CheckedRun], stages: Sequence[GroupStage]
+) -> tuple[list[tuple[CheckedRun, int, int]], list[StagePair]]:
+    """Every (seed, stage) of a group as (run, stage index, checkpoint), and the pairs whose
+    check is stored already."""
     wanted, done = [], []
-    for run_id, run in runs:
+    for run in runs:
         for stage, checkpoint in enumerate(stage_checkpoints(run, stages)):
             if checkpoint is None:
                 continue
-            wanted.append((run_id, run, stage, checkpoint))
+            wanted.append((run, stage, checkpoint))
             record = stored_check(run.path, checkpoint)
             if record is not None:
-                done.append(pair_of(record, run_id, run.seed, stage))
+                done.append(pair_of(record, run.run_id, run.seed, stage))
     return wanted, done
 
 
 def check_group(
-    runs: Sequence[tuple[str, Run]],
+    runs: Sequence[CheckedRun],
     stages: Sequence[GroupStage],
     *,
     max_episode_steps: int | None = None,
@@ -277,13 +299,14 @@ def check_group(
 
     wanted, _ = stage_pairs(runs, stages)
     pairs: list[StagePair] = []
-    for index, (run_id, run, stage, checkpoint) in enumerate(wanted):
+    for index, (run, stage, checkpoint) in enumerate(wanted):
         record = stored_check(run.path, checkpoint, max_episode_steps=max_episode_steps)
         if record is None:
             if progress is not None:
-                progress(index, len(wanted), f"{run_id} checkpoint {checkpoint} (stage {stage})")
+                what = f"{run.run_id} checkpoint {checkpoint} (stage {stage})"
+                progress(index, len(wanted), what)
             result = intervention_check(
-                run,
+                run.path,
                 checkpoint,
                 episodes=STAGE_CHECK_EPISODES,
                 noise_scale=STAGE_CHECK_NOISE_SCALE,
@@ -292,5 +315,5 @@ def check_group(
             )
             save_check(run.path, result, max_episode_steps)
             record = result.to_record()
-        pairs.append(pair_of(record, run_id, run.seed, stage))
+        pairs.append(pair_of(record, run.run_id, run.seed, stage))
     return aggregate(pairs, len(wanted))

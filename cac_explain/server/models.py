@@ -381,6 +381,14 @@ class StageChecks(BaseModel):
     sentence: str
 
 
+class RunStageChecks(BaseModel):
+    """A run's own stages (as a group of one) and the checks stored at their starts."""
+
+    run_id: str
+    stages: list[GroupStage]
+    checks: StageChecks
+
+
 class GroupView(BaseModel):
     """The group's timeline: mean weights over seeds with a bootstrap band (seeds resampled) at
     the causal steps every seed has, each seed's weights, stages, and the progress metrics."""

@@ -16,13 +16,17 @@ import threading
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
 from cac_explain.runs.layout import RUN_FILE, held_flock_inodes, writer_lock_held
 from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
+
+if TYPE_CHECKING:
+    from cac_explain.explain.groups import SeedSeries
+    from cac_explain.explain.stage_checks import CheckedRun
 
 log = logging.getLogger(__name__)
 
@@ -391,3 +395,41 @@ class RunRegistry:
             self._poll_task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._poll_task
+
+
+def checked_run(entry: ServedRun) -> CheckedRun:
+    """The stage checks' view of a served run, from its current snapshot."""
+    from cac_explain.explain.stage_checks import CheckedRun
+
+    snapshot = entry.snapshot
+    return CheckedRun(
+        run_id=entry.id,
+        seed=entry.run.seed,
+        path=Path(entry.path),
+        checkpoint_steps=tuple(int(step) for step in snapshot.checkpoint_steps),
+        timeline_steps=tuple(int(step) for step in snapshot.steps),
+    )
+
+
+def seed_series_of(entry: ServedRun) -> SeedSeries:
+    """The group analysis's view of a served run, from its current snapshot."""
+    import numpy as np
+
+    from cac_explain.explain.groups import PROGRESS_METRICS, SeedSeries
+
+    snapshot = entry.snapshot
+    evaluations = snapshot.eval_records
+    return SeedSeries(
+        run_id=entry.id,
+        seed=entry.run.seed,
+        steps=snapshot.steps,
+        weights=snapshot.weights,
+        stage_starts=tuple(stage.start_step for stage in snapshot.stages[1:]),
+        eval_steps=np.asarray([r["step"] for r in evaluations], dtype=np.int64),
+        eval_values={
+            metric: np.asarray(
+                [np.nan if r.get(metric) is None else r[metric] for r in evaluations], float
+            )
+            for metric in PROGRESS_METRICS
+        },
+    )

@@ -11,6 +11,7 @@ from support.runs import staged_seed_run
 from cac_explain.explain.groups import group_stages, seed_series
 from cac_explain.explain.stage_checks import (
     CHECKS_DIR,
+    CheckedRun,
     StagePair,
     aggregate,
     check_group,
@@ -29,10 +30,9 @@ def group(tmp_path_factory):
     runs = []
     for seed in range(2):
         path = staged_seed_run(folder / f"hammer-cac-s{seed}", seed=seed, policy_every=2)
-        runs.append((path.name, open_run(path)))
-    series = [seed_series(run, run_id) for run_id, run in runs]
-    stages = group_stages(series, runs[0][1].action_names)
-    return folder, runs, stages
+        runs.append(open_run(path))
+    stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
+    return folder, [CheckedRun.of(run) for run in runs], stages
 
 
 def pair(rho, stage=0, run_id="a"):
@@ -42,10 +42,9 @@ def pair(rho, stage=0, run_id="a"):
 def test_each_stage_is_checked_at_its_first_checkpoint_with_that_stages_weights(group):
     _, runs, stages = group
     assert len(stages) == 3
-    run = runs[0][1]
+    run = runs[0]
     chosen = stage_checkpoints(run, stages)
-    timeline = [record["step"] for record in run.records("timeline")]
-    checkpoints = [step for step, _ in run.checkpoints]
+    timeline, checkpoints = run.timeline_steps, run.checkpoint_steps
     for stage, checkpoint in zip(stages, chosen, strict=True):
         first_record = min(s for s in timeline if s > stage.start_step)
         assert checkpoint == min(s for s in checkpoints if s >= first_record)
@@ -56,8 +55,8 @@ def test_a_stage_without_a_checkpoint_is_skipped(tmp_path):
     path = staged_seed_run(tmp_path / "one", policy_every=100)  # no checkpoint at all
     run = open_run(path)
     stages = group_stages([seed_series(run)], run.action_names)
-    assert stage_checkpoints(run, stages) == [None] * len(stages)
-    assert stage_pairs([("one", run)], stages) == ([], [])
+    assert stage_checkpoints(CheckedRun.of(run), stages) == [None] * len(stages)
+    assert stage_pairs([CheckedRun.of(run)], stages) == ([], [])
 
 
 def test_checks_are_run_stored_and_not_run_again(group):
@@ -79,7 +78,7 @@ def test_checks_are_run_stored_and_not_run_again(group):
 def test_a_torn_or_other_check_is_not_taken_as_stored(group):
     folder, runs, stages = group
     run_path = folder / "hammer-cac-s1"
-    checkpoint = stage_checkpoints(runs[1][1], stages)[0]
+    checkpoint = stage_checkpoints(runs[1], stages)[0]
     assert stored_check(run_path, checkpoint, max_episode_steps=SHORT) is not None
     assert stored_check(run_path, checkpoint) is None  # other settings: full episodes
     assert stored_check(run_path, checkpoint, episodes=3, max_episode_steps=SHORT) is None

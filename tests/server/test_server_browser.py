@@ -434,6 +434,11 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
     # About one render (measured here: 4.2 s against 3.5 s); the slack is the page's polling.
     assert stop_to_frame < 1.2 * one_render + 2, (stop_to_frame, one_render)
+    # The shipped runs carry their stage checks: the check card shows the run's own.
+    page.wait_for_function(
+        "() => document.getElementById('intervention-group-plot').data?.length > 0"
+    )
+    assert "(seed, stage) pairs" in page.locator("#intervention-group-sentence").inner_text()
 
     page.locator("#show-signals").check()
     page.wait_for_function(

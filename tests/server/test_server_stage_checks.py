@@ -44,3 +44,16 @@ def test_a_stored_check_is_answered_as_done_without_running(study):
     other = next(s for s in others if s not in checked["hammer-cac-s0"])
     bare = server.get(f"/api/runs/hammer-cac-s0/interventions?step={other}").json()
     assert bare["state"] == "not_started" and bare["episodes"] == 5
+
+
+def test_a_lone_run_serves_its_own_stage_checks(tmp_path):
+    checked = checked_study(tmp_path / "one", seeds=1)
+    with Server(tmp_path / "one") as server:
+        assert server.get("/api/groups").json() == []  # one seed is no group ...
+        own = server.get("/api/runs/hammer-cac-s0/interventions/stages").json()
+        # ... but its stages and the checks stored at their starts are served for it alone.
+        assert own["run_id"] == "hammer-cac-s0" and len(own["stages"]) == 3
+        checks = own["checks"]
+        assert checks["done"] == checks["expected"] == len(checked["hammer-cac-s0"])
+        assert {pair["checkpoint"] for pair in checks["pairs"]} == set(checked["hammer-cac-s0"])
+        assert server.get("/api/runs/nope/interventions/stages").status == 404

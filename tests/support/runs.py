@@ -185,7 +185,12 @@ def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, l
     returns run name -> the checkpoints checked."""
     from cac_explain.explain.groups import group_stages, seed_series
     from cac_explain.explain.intervention import intervention_check
-    from cac_explain.explain.stage_checks import STAGE_CHECK_EPISODES, save_check, stage_checkpoints
+    from cac_explain.explain.stage_checks import (
+        STAGE_CHECK_EPISODES,
+        CheckedRun,
+        save_check,
+        stage_checkpoints,
+    )
     from cac_explain.runs import open_run
 
     runs = [
@@ -195,7 +200,7 @@ def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, l
     stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
     checked = {}
     for run in runs:
-        steps = [step for step in stage_checkpoints(run, stages) if step is not None]
+        steps = [s for s in stage_checkpoints(CheckedRun.of(run), stages) if s is not None]
         for step in steps:
             result = intervention_check(
                 run, step, episodes=STAGE_CHECK_EPISODES, max_episode_steps=5

@@ -9,36 +9,12 @@ from fastapi import APIRouter, HTTPException, Path
 
 from cac_explain.server.deps import Registry
 from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
-from cac_explain.server.state import RunRegistry, ServedRun
+from cac_explain.server.state import RunRegistry, ServedRun, checked_run, seed_series_of
 
 if TYPE_CHECKING:
     from cac_explain.explain.groups import SeedSeries
 
 router = APIRouter(prefix="/api/groups", tags=["groups"])
-
-
-def _series(entry: ServedRun) -> SeedSeries:
-    """The group analysis's view of a served run, from its current snapshot."""
-    import numpy as np
-
-    from cac_explain.explain.groups import PROGRESS_METRICS, SeedSeries
-
-    snapshot = entry.snapshot
-    evaluations = snapshot.eval_records
-    return SeedSeries(
-        run_id=entry.id,
-        seed=entry.run.seed,
-        steps=snapshot.steps,
-        weights=snapshot.weights,
-        stage_starts=tuple(stage.start_step for stage in snapshot.stages[1:]),
-        eval_steps=np.asarray([r["step"] for r in evaluations], dtype=np.int64),
-        eval_values={
-            metric: np.asarray(
-                [np.nan if r.get(metric) is None else r[metric] for r in evaluations], float
-            )
-            for metric in PROGRESS_METRICS
-        },
-    )
 
 
 def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], list[SeedSeries]]]:
@@ -57,7 +33,7 @@ def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], l
         if len(runs) < 2:
             continue
         runs.sort(key=lambda e: (e.run.seed is None, e.run.seed or 0, e.id))
-        series = [_series(entry) for entry in runs]
+        series = [seed_series_of(entry) for entry in runs]
         group_id = hashlib.sha1(f"{task_id}\0{variant}".encode()).hexdigest()[:12]
         summary = GroupSummary(
             id=group_id,
@@ -100,7 +76,7 @@ def get_group(
         return {name: matrix[:, i].tolist() for i, name in enumerate(names)}
 
     stages = group_stages(series, names, timeline=timeline)
-    wanted, done = stage_pairs([(entry.id, entry.run) for entry in runs], stages)
+    wanted, done = stage_pairs([checked_run(entry) for entry in runs], stages)
     progress = {}
     for metric in ("success_rate", "mean_return"):
         steps, mean, low, high = group_progress(series, metric)
