@@ -134,9 +134,12 @@ def test_after_the_cancel_file_no_block_is_started_and_claims_in_progress_are_se
 
 
 def test_a_killed_helper_loses_no_frame_and_is_replaced(run, frames_alone):
+    others = {child.pid for child in multiprocessing.active_children()}
     with RenderHelpers(1) as pool:
         render_with(run, pool, CHECKPOINT_STEPS[0])  # the helper is started
-        for child in multiprocessing.active_children():
+        started = [c for c in multiprocessing.active_children() if c.pid not in others]
+        assert len(started) == 1
+        for child in started:
             os.kill(child.pid, signal.SIGKILL)
             child.join(10)
         _, frames, _ = render_with(run, pool, CHECKPOINT_STEPS[1])
