@@ -273,16 +273,25 @@ def stage_pairs(
 ) -> tuple[list[tuple[CheckedRun, int, int]], list[StagePair]]:
     """Every (seed, stage) of a group as (run, stage index, checkpoint), and the pairs whose
     check is stored already."""
-    wanted, done = [], []
-    for run in runs:
-        for stage, checkpoint in enumerate(stage_checkpoints(run, stages)):
-            if checkpoint is None:
-                continue
-            wanted.append((run, stage, checkpoint))
-            record = stored_check(run.path, checkpoint)
-            if record is not None:
-                done.append(pair_of(record, run.run_id, run.seed, stage))
+    wanted = group_checkpoints(runs, stages)
+    done = []
+    for run, stage, checkpoint in wanted:
+        record = stored_check(run.path, checkpoint)
+        if record is not None:
+            done.append(pair_of(record, run.run_id, run.seed, stage))
     return wanted, done
+
+
+def group_checkpoints(
+    runs: Sequence[CheckedRun], stages: Sequence[GroupStage]
+) -> list[tuple[CheckedRun, int, int]]:
+    """Every (seed, stage) of a group that has a checkpoint: (run, stage index, checkpoint)."""
+    return [
+        (run, stage, checkpoint)
+        for run in runs
+        for stage, checkpoint in enumerate(stage_checkpoints(run, stages))
+        if checkpoint is not None
+    ]
 
 
 def check_group(
@@ -297,7 +306,7 @@ def check_group(
     episodes short (tests); such checks are stored under their own name."""
     from cac_explain.explain.intervention import intervention_check
 
-    wanted, _ = stage_pairs(runs, stages)
+    wanted = group_checkpoints(runs, stages)
     pairs: list[StagePair] = []
     for index, (run, stage, checkpoint) in enumerate(wanted):
         record = stored_check(run.path, checkpoint, max_episode_steps=max_episode_steps)

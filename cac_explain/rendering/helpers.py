@@ -26,8 +26,6 @@ from cac_explain.rendering.drawing import KeptRenderers, draw_blocks
 
 # More helpers than this stop paying off: llvmpipe already rasterises on every core.
 MAX_DEFAULT_HELPERS = 3
-# Renderers a helper keeps (each holds a task, its model and a GL context).
-_KEPT_RENDERERS = 4
 
 
 def default_helper_count() -> int:
@@ -147,7 +145,7 @@ def _draw_share(request: ShareRequest) -> int:
     rollout = Rollout.from_files(request.rollout_dir)
     first = _renderers is None
     if _renderers is None:
-        _renderers = KeptRenderers(_KEPT_RENDERERS)
+        _renderers = KeptRenderers()
     task, draw = _renderers.get(
         rollout.task_id, request.width, request.height, request.camera, request.mesh_cells
     )
