@@ -8,11 +8,12 @@ model/algorithm.py: 3 hidden layers, ELU then ReLU, log std clamped into [-20, 2
 update, actor, temperature and target critics every 2nd), so it does the same algorithmic work
 per update as ours. Both sample from the same replay buffer of Meta-World hammer's sizes
 (39 observations, 4 actions). Ours runs as training runs it (bf16 autocast with fp32 Q heads
-where the hardware has bf16, else fp32), in fp32, compiled (`compile_losses`), and either with
-bf16 Q heads (native bf16: the cost of the fp32 heads) or with bf16 forced (no native bf16: what
-emulated bf16 would cost). Variants run in interleaved rounds so that load from other processes
-on the shared cores hits all of them alike; each figure is the median over rounds. Then the parts
-of one env step, and the trainer end to end against a plain CleanRL-style loop.
+where the hardware has bf16, else fp32), compiled (`compile_losses`), and either in fp32 and with
+bf16 Q heads (native bf16: the gain of bf16, the cost of the fp32 heads) or with bf16 forced (no
+native bf16: what emulated bf16 would cost). Variants run in interleaved rounds, each round
+starting at the next variant, so that load from other processes on the shared cores and a
+variant's place in the order hit all of them alike; each figure is the median over rounds.
+Then the parts of one env step, and the trainer end to end against a plain CleanRL-style loop.
 Last line of output: one JSON object with every figure.
 """
 
@@ -163,18 +164,17 @@ def updates_per_second(update: Callable[[], None], seconds: float) -> float:
 
 
 def our_variants(hidden: int, batch_size: int) -> dict[str, CausalSAC]:
-    """Our agent as training runs it ("ours": bf16 where the hardware has it, else fp32), in
-    fp32, compiled, and: with native bf16, with bf16 Q heads (the cost of the fp32 heads);
+    """Our agent as training runs it ("ours": bf16 where the hardware has it, else fp32),
+    compiled, and: with native bf16, in fp32 and with bf16 Q heads (the cost of the fp32 heads);
     without, with bf16 forced (what emulated bf16 would cost)."""
     base = SACConfig(hidden_sizes=(hidden,) * DEPTH, batch_size=batch_size)
-    configs = {
-        "ours": base,
-        "ours_fp32": dataclasses.replace(base, bf16=False),
-        "ours_compiled": dataclasses.replace(base, compile_losses=True),
-    }
+    configs = {"ours": base, "ours_compiled": dataclasses.replace(base, compile_losses=True)}
     if NATIVE_BF16:
+        configs["ours_fp32"] = dataclasses.replace(base, bf16=False)
         configs["ours_bf16_q_head_bf16"] = dataclasses.replace(base, critic_head_fp32=False)
     else:
+        # "ours" already runs fp32 here (a bf16 request falls back to it), so an "ours_fp32"
+        # would time the same computation twice.
         configs["ours_bf16_emulated"] = base
     agents = {name: CausalSAC(OBS_DIM, ACT_DIM, config, seed=0) for name, config in configs.items()}
     if not NATIVE_BF16:
@@ -205,9 +205,12 @@ def update_throughput(args: argparse.Namespace) -> dict:
                 update()
             updates_per_second(update, args.warmup)
         rounds: dict[str, list[float]] = {name: [] for name in variants}
-        for _ in range(args.rounds):
-            for name, update in variants.items():
-                rounds[name].append(updates_per_second(update, args.seconds))
+        names = list(variants)
+        for index in range(args.rounds):
+            # Each round starts at the next variant: a place in the order that runs faster or
+            # slower (measured: up to 8 % between two copies of one agent) then hits all alike.
+            for name in names[index % len(names) :] + names[: index % len(names)]:
+                rounds[name].append(updates_per_second(variants[name], args.seconds))
         medians = {name: statistics.median(rates) for name, rates in rounds.items()}
         row = {f"{name}_updates_per_s": round(rate, 2) for name, rate in medians.items()}
         for name in medians:
@@ -238,8 +241,8 @@ def step_breakdown(args: argparse.Namespace) -> dict:
 
     fast = preset_config("fast", task_id="metaworld/hammer-v3").agent_config()
     rng = np.random.default_rng(0)
+    # Both with the fixed configuration of seed 0 (the trainer's default task variation).
     suite_env = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE["hammer-v3-goal-observable"](seed=0)
-    suite_env._freeze_rand_vec = False
     task = make("metaworld/hammer-v3", seed=0, max_episode_steps=200)
     agent = CausalSAC(OBS_DIM, ACT_DIM, fast, seed=0)
     replay = filled_replay(transitions=2000)
@@ -288,8 +291,8 @@ def reference_loop_steps_per_s(steps: int, starts: int, hidden: int, batch_size:
     once updates run."""
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
+    # One configuration for every episode, the suite's default and our trainer's `fixed`.
     env = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE["hammer-v3-goal-observable"](seed=0)
-    env._freeze_rand_vec = False  # a new object and goal each episode, as our trainer
     agent = ReferenceSAC(hidden)
     rng = np.random.default_rng(0)
     buffer = {
@@ -354,6 +357,7 @@ def end_to_end(args: argparse.Namespace) -> dict:
                 task_id="metaworld/hammer-v3",
                 algo=algo,
                 total_steps=steps,
+                random_steps=starts,
                 learning_starts=starts,
                 causal_interval=interval,
                 causal_samples=interval,

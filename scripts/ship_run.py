@@ -62,9 +62,11 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         "",
         f"- Command: `{command}`",
         f"- Preset `{config.get('preset')}`: networks {hidden}, batch {agent.get('batch_size')}, "
-        f"N_c = {config.get('causal_samples')}, I = {config.get('causal_interval')}, learning "
-        f"starts {config.get('learning_starts')}, causal prior `{config.get('causal_prior')}`. "
-        "Every value is in `run.json`.",
+        f"N_c = {config.get('causal_samples')}, I = {config.get('causal_interval')}, "
+        f"{config.get('random_steps', config.get('learning_starts'))} random steps, updates "
+        f"once the replay holds more than {config.get('learning_starts')} transitions, task "
+        f"variation `{config.get('task_variation', 'per-episode')}`, causal prior "
+        f"`{config.get('causal_prior')}`. Every value is in `run.json`.",
         f"- Machine: {machine.get('cpu', 'not recorded')}, {machine.get('logical_cpus', '?')} "
         f"logical CPUs, {machine.get('platform', '')}; wall time {wall / 3600:.2f} h of "
         f"training (median {np.median(rates) if rates else float('nan'):.0f} env steps/s).",

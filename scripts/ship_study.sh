@@ -3,17 +3,27 @@
 # policy-only fp16 checkpoints and its README (scripts/ship_run.py), then the interventional
 # check of every seed at every stage start stored in the runs (cac-explain stage-checks), then
 # the size of what is shipped (the issue allows 60 MB for the study in all).
-# Usage: scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR]
+# Usage: scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR] [RUN_GLOB]   (RUN_GLOB: e.g. "*-s0")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sweep=${1:-sweeps/hammer-study}
 dest=${2:-checkpoints/hammer-study}
-command="scripts/hammer_study.sh (cac-explain sweep --tasks metaworld/hammer-v3 --algos cac,sac \
---preset fast --seeds 3 --steps 1000000 --out sweeps/hammer-study --cpus-per-trial 1)"
+pattern=${3:-*}
 mkdir -p "$dest"
-for run in "$sweep"/*/; do
+for run in "$sweep"/$pattern/; do
     [ -f "$run/run.json" ] || continue
-    .venv/bin/python scripts/ship_run.py "$run" "$dest/$(basename "$run")" --command "$command"
+    name=$(basename "$run")
+    algo=$(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["algo"])' \
+        "$run/run.json")
+    seed=$(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["seed"])' \
+        "$run/run.json")
+    steps=$(.venv/bin/python -c \
+        'import json, sys; print(json.load(open(sys.argv[1]))["config"]["total_steps"])' \
+        "$run/run.json")
+    command="cac-explain train metaworld/hammer-v3 --algo $algo --seed $seed --preset fast \
+--steps $steps --torch-threads 1 --resume --run $sweep/$name (scripts/hammer_study.sh: CAC and \
+SAC of one seed side by side)"
+    .venv/bin/python scripts/ship_run.py "$run" "$dest/$name" --command "$command"
 done
 .venv/bin/cac-explain stage-checks "$dest"
 du -sh "$dest"

@@ -67,3 +67,17 @@ def test_shipped_runs_are_compact():
     assert sum(f.stat().st_size for f in shipped_files) <= 60 * 2**20
     for run in RUNS.values():
         assert not (run / "resume").exists()  # no optimiser state or replay buffer in the repo
+
+
+def test_a_run_from_before_the_task_variation_replays_its_per_episode_draws(shipped):
+    from cac_explain.envs.seeding import episode_seed
+    from cac_explain.rendering import record_rollout
+
+    _, run = shipped
+    assert "task_variation" not in run.config  # trained before the field: opens as per-episode
+    step = run.checkpoints[0][0]
+    first, second = (record_rollout(run.path, step, episode=e, max_steps=2) for e in (0, 1))
+    seed = episode_seed(run.seed, 0, evaluation=True)
+    task = make(run.task_id, seed=seed, task_variation="per-episode")
+    np.testing.assert_array_equal(first.observations[0], task.reset(seed=seed)[0])
+    assert not np.array_equal(first.observations[0], second.observations[0])

@@ -70,15 +70,21 @@ def _int_list(text: str) -> list[int]:
         ) from None
 
 
-def _add_field_option(group, name: str, default: Any, help: str, choices, note: str) -> None:
+def _add_field_option(
+    group, name: str, default: Any, help: str, choices, note: str, annotation: str = ""
+) -> None:
     flags = [_option(name), *_ALIASES.get(name, [])]
     text = f"{help} ({note})".replace("%", "%%")
     if isinstance(default, bool):
         group.add_argument(*flags, dest=name, action=argparse.BooleanOptionalAction, help=text)
     elif isinstance(default, tuple):
         group.add_argument(*flags, dest=name, type=_int_list, metavar="W,W,...", help=text)
+    elif default is None:
+        # An optional field: its annotation ("int | None", "float | None") names the type.
+        kind = int if annotation.partition("|")[0].strip() == "int" else float
+        group.add_argument(*flags, dest=name, type=kind, choices=choices, help=text)
     else:
-        kind = float if isinstance(default, float) or default is None else type(default)
+        kind = float if isinstance(default, float) else type(default)
         group.add_argument(*flags, dest=name, type=kind, choices=choices, help=text)
 
 
@@ -122,7 +128,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if f.name == "causal_method":
             choices = LazyChoices("cac_explain.causal", "METHODS")
         note = _preset_note(f.name, agent=False)
-        _add_field_option(run_group, f.name, f.default, f.metadata["help"], choices, note)
+        _add_field_option(
+            run_group, f.name, f.default, f.metadata["help"], choices, note, str(f.type)
+        )
 
     agent_group = parser.add_argument_group("agent (SACConfig for cac and sac, TD3Config for td3)")
     sac_help, td3_help = field_help(SACConfig), field_help(TD3Config)

@@ -10,6 +10,7 @@ See docs/tasks.md for the id scheme and the observation layouts.
 from cac_explain.envs.base import (
     REWARD_COMPONENTS_KEY,
     SUCCESS_KEY,
+    TASK_VARIATIONS,
     PhysicsState,
     Task,
     TaskSpec,
@@ -18,19 +19,24 @@ from cac_explain.envs.registry import (
     UnknownTaskError,
     list_tasks,
     make,
+    make_for_run,
     run_episode_steps,
+    run_task_variation,
     task_spec,
 )
 
 __all__ = [
     "REWARD_COMPONENTS_KEY",
     "SUCCESS_KEY",
+    "TASK_VARIATIONS",
     "PhysicsState",
     "Task",
     "TaskSpec",
     "UnknownTaskError",
     "list_tasks",
     "make",
+    "make_for_run",
     "run_episode_steps",
+    "run_task_variation",
     "task_spec",
 ]

@@ -20,6 +20,11 @@ SUCCESS_KEY = "success"
 REWARD_COMPONENTS_KEY = "reward_components"
 """`info[REWARD_COMPONENTS_KEY]` maps each reward term the suite reports to a float (maybe none)."""
 
+TASK_VARIATIONS = ("fixed", "per-episode")
+"""How a task's initial configuration (objects, goal) varies between episodes, for suites with a
+frozen-configuration mode (Meta-World): `fixed`, one configuration drawn from the seed the task is
+made with; `per-episode`, a new one at every seeded reset. Other suites draw theirs every reset."""
+
 
 @dataclass(frozen=True)
 class TaskSpec:

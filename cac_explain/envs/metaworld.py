@@ -9,6 +9,7 @@ import numpy as np
 from cac_explain.envs.base import (
     REWARD_COMPONENTS_KEY,
     SUCCESS_KEY,
+    TASK_VARIATIONS,
     PhysicsState,
     Task,
     use_headless_gl,
@@ -75,22 +76,33 @@ def task_ids() -> list[str]:
 
 
 class MetaWorldTask(Task):
-    """One Meta-World v3 task; object and goal positions are re-drawn (seeded) at each reset.
+    """One Meta-World v3 task under a task variation (`TASK_VARIATIONS`).
 
-    The suite's goal-observable classes freeze one configuration at construction. Training (as in
-    the paper's code) re-draws it per episode, so the freeze is lifted and the draw is routed
-    through the env's own seeded `np_random` instead of NumPy's global RNG.
+    `fixed`: the object and goal configuration is drawn once from `seed` at construction and kept
+    for every episode. This is what the suite's goal-observable classes do
+    (`metaworld/env_dict.py`, `_create_observable_goal_envs`: reset once under
+    `np.random.seed(seed)`, then `_freeze_rand_vec = True`) and what the ACE code trains on
+    (ACE `envs/metaworld_env.py` builds that class with `seed=seed` and never unfreezes it).
+    `per-episode`: a new configuration at every reset, drawn from the env's own seeded
+    `np_random` (metaworld's `seeded_rand_vec`) so that a seeded reset reproduces it; what this
+    project's runs trained on before the variation was recorded.
     """
 
-    def __init__(self, name: str, *, sparse: bool, seed: int | None, render: bool) -> None:
+    def __init__(
+        self, name: str, *, sparse: bool, seed: int | None, render: bool, variation: str
+    ) -> None:
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
 
+        if variation not in TASK_VARIATIONS:
+            raise ValueError(f"task_variation must be one of {TASK_VARIATIONS}, got {variation!r}")
         if render:
             use_headless_gl()
         env_cls = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE[f"{name}-goal-observable"]
         self._env = env_cls(seed=seed, render_mode="rgb_array" if render else None)
-        self._env._freeze_rand_vec = False
-        self._env.seeded_rand_vec = True
+        self.variation = variation
+        if variation == "per-episode":
+            self._env._freeze_rand_vec = False
+            self._env.seeded_rand_vec = True
         if render:
             self._env.mujoco_renderer.camera_id = self._env.model.camera(RENDER_CAMERA).id
         self._sparse = sparse
@@ -171,10 +183,14 @@ class MetaWorldTask(Task):
         self._env.close()
 
 
-def make(name: str, *, seed: int | None, render: bool) -> MetaWorldTask:
+def make(
+    name: str, *, seed: int | None, render: bool, task_variation: str = "fixed"
+) -> MetaWorldTask:
     """`name` is a task id without the suite prefix, e.g. `hammer-v3` or `hammer-v3-sparse`."""
     sparse = name.endswith(SPARSE_SUFFIX)
     base_name = name.removesuffix(SPARSE_SUFFIX)
     if base_name not in TASK_NAMES:
         raise KeyError(base_name)
-    return MetaWorldTask(base_name, sparse=sparse, seed=seed, render=render)
+    return MetaWorldTask(
+        base_name, sparse=sparse, seed=seed, render=render, variation=task_variation
+    )

@@ -7,7 +7,8 @@ import importlib
 from collections.abc import Mapping
 from typing import Any
 
-from cac_explain.envs.base import Task, TaskSpec
+from cac_explain.envs.base import TASK_VARIATIONS, Task, TaskSpec
+from cac_explain.envs.seeding import episode_seed
 
 # Suite prefix -> module with `make(name, seed=, render=)` and `task_ids()`. Imported on demand, so
 # that one suite's import cost (or absence) never touches the others.
@@ -38,23 +39,33 @@ class UnknownTaskError(KeyError):
         return self.message
 
 
+# Suites whose `make` takes a `task_variation` (the others re-draw every reset and ignore it).
+_VARIATION_SUITES = ("metaworld",)
+
+
 def make(
     task_id: str,
     *,
     seed: int | None = None,
     render: bool = False,
     max_episode_steps: int | None = None,
+    task_variation: str = "fixed",
 ) -> Task:
     """Build a task: `seed` seeds its first reset and action space, `render` enables rgb_array,
-    `max_episode_steps` replaces the suite's episode limit (None keeps it)."""
+    `max_episode_steps` replaces the suite's episode limit (None keeps it). On Meta-World,
+    `task_variation="fixed"` (the suite's own default) draws one configuration from `seed` and
+    keeps it for every episode; `"per-episode"` draws a new one at each seeded reset."""
     suite, _, name = task_id.partition("/")
     if suite not in SUITE_MODULES or not name:
         raise _unknown(task_id)
     if max_episode_steps is not None and max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+    if task_variation not in TASK_VARIATIONS:
+        raise ValueError(f"task_variation must be one of {TASK_VARIATIONS}, got {task_variation!r}")
     module = importlib.import_module(SUITE_MODULES[suite])
+    options = {"task_variation": task_variation} if suite in _VARIATION_SUITES else {}
     try:
-        task = module.make(name, seed=seed, render=render)
+        task = module.make(name, seed=seed, render=render, **options)
     except KeyError as error:
         if isinstance(error, UnknownTaskError):
             raise
@@ -75,6 +86,39 @@ def run_episode_steps(task_id: str, config: Mapping[str, Any]) -> int | None:
     if task_id.partition("/")[0] != "metaworld":
         return None
     return int(config.get("metaworld_episode_steps") or METAWORLD_SUITE_EPISODE_STEPS)
+
+
+# What runs that stored no `task_variation` trained with.
+LEGACY_TASK_VARIATION = "per-episode"
+
+
+def run_task_variation(config: Mapping[str, Any]) -> str:
+    """The task variation a run's `config` (run.json) trains with."""
+    return str(config.get("task_variation") or LEGACY_TASK_VARIATION)
+
+
+def make_for_run(
+    task_id: str, config: Mapping[str, Any], *, evaluation: bool = False, render: bool = False
+) -> Task:
+    """The task a run with `config` (run.json) trains on, or evaluates on with `evaluation`: its
+    episode limit and task variation. Trainer, renderer and interventional check all build it
+    here, so they replay the same episodes.
+
+    Under `fixed` the training and evaluation tasks are one configuration, drawn from the run's
+    seed (ACE `envs/metaworld_env.py`: the goal-observable class built with `seed=seed`, also the
+    env ACE evaluates on). Under `per-episode` every reset is seeded, and the task is built with
+    the seed of the run's first training or evaluation episode, as the trainer always did.
+    """
+    run_seed = int(config.get("seed") or 0)
+    variation = run_task_variation(config)
+    seed = run_seed if variation == "fixed" else episode_seed(run_seed, 0, evaluation=evaluation)
+    return make(
+        task_id,
+        seed=seed,
+        render=render,
+        max_episode_steps=run_episode_steps(task_id, config),
+        task_variation=variation,
+    )
 
 
 def list_tasks() -> list[TaskSpec]:

@@ -117,7 +117,7 @@ def intervention_check(
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.compare.comparison import bootstrap_band
-    from cac_explain.envs import make, run_episode_steps
+    from cac_explain.envs import make_for_run
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.rendering.rollout import checkpoint_step_of
     from cac_explain.runs import open_run
@@ -139,11 +139,7 @@ def intervention_check(
     exploration_noise = float((run.config.get("agent") or {}).get("exploration_noise", 0.1))
     run_seed = int(run.seed or 0)
 
-    task = make(
-        run.task_id,
-        seed=episode_seed(run_seed, 0, evaluation=True),
-        max_episode_steps=run_episode_steps(run.task_id, run.config),
-    )
+    task = make_for_run(run.task_id, {"seed": run_seed, **run.config}, evaluation=True)
     try:
         limit = max_episode_steps or task.max_episode_steps
         if limit is None:

@@ -257,7 +257,7 @@ def record_rollout(
     `RolloutCache.nearest_step`). The episode runs until the task ends it or `max_steps`.
     """
     from cac_explain.agents import Policy
-    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make, run_episode_steps
+    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make_for_run
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.runs import open_run
 
@@ -268,11 +268,7 @@ def record_rollout(
     tensors, metadata = run.load_policy_tensors(step)
     policy = Policy.from_state_dict(tensors, metadata["policy"])
     reset_seed = episode_seed(run.seed, episode, evaluation=True)
-    task = make(
-        run.task_id,
-        seed=reset_seed,
-        max_episode_steps=run_episode_steps(run.task_id, run.config),
-    )
+    task = make_for_run(run.task_id, {"seed": run.seed, **run.config}, evaluation=True)
     try:
         observation, _ = task.reset(seed=reset_seed)
         limit = task.max_episode_steps if max_steps is None else max_steps

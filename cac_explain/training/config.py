@@ -12,6 +12,8 @@ from typing import Any
 
 from cac_explain.agents import ALGOS
 from cac_explain.agents.config import LEGACY_SAC_FIELDS, AgentConfig, SACConfig, TD3Config
+from cac_explain.envs.base import TASK_VARIATIONS
+from cac_explain.envs.registry import LEGACY_TASK_VARIATION, METAWORLD_SUITE_EPISODE_STEPS
 
 # sink: the reward is declared a sink (prior knowledge): its row regresses r_t on every varying
 #   column. r_t is computed after s_t and a_t, so it cannot cause them (the time order that
@@ -40,8 +42,23 @@ class TrainConfig:
     total_steps: int = _field(1_000_000, "env steps of the run (ACE: num_steps 1000001)")
     seed: int = _field(0, "seeds the networks, the replay sampling and every episode")
     preset: str = "paper"
-    learning_starts: int = _field(
-        5000, "uniform random actions before the first update (ACE default_config: start_steps)"
+    random_steps: int = _field(
+        10_000,
+        "env steps of uniform random actions before the policy acts (ACE main_causal.py: "
+        "start_steps 10000, overriding default_config.py's 5000)",
+    )
+    learning_starts: int | None = _field(
+        None,
+        "gradient updates follow every env step once the replay holds more than this many "
+        "transitions; unset: the batch size (ACE main_causal.py: `len(memory) > batch_size`), "
+        "so updates run on the random warm-up data before the policy acts",
+    )
+    task_variation: str = _field(
+        "fixed",
+        "Meta-World tasks (others record it and ignore it): fixed, one object/goal configuration "
+        "drawn from the seed and kept for every episode, also for evaluation (ACE "
+        "envs/metaworld_env.py); per-episode, a new configuration at every reset",
+        TASK_VARIATIONS,
     )
     updates_per_step: int = _field(1, "gradient updates per env step (Table 1)")
     replay_capacity: int = _field(1_000_000, "replay buffer size (ACE: replay_size)")
@@ -99,10 +116,12 @@ class TrainConfig:
                      "metaworld_episode_steps"):  # fmt: skip
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.eval_episodes < 0 or self.learning_starts < 0 or self.causal_bootstrap < 0:
-            raise ValueError(
-                "eval_episodes, learning_starts and causal_bootstrap must not be negative"
-            )
+        if self.learning_starts is None:
+            batch_size = _agent_config(self.algo, self.agent).batch_size
+            object.__setattr__(self, "learning_starts", batch_size)
+        for name in ("eval_episodes", "learning_starts", "random_steps", "causal_bootstrap"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0 < self.causal_ci_level < 1:
             raise ValueError(f"causal_ci_level must lie in (0, 1), got {self.causal_ci_level}")
         from cac_explain.causal import METHODS
@@ -127,10 +146,18 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> TrainConfig:
         """From `to_dict()` (run.json). Fields a run written before they existed lacks take the
-        values it trained with: Meta-World's 500-step episodes, no bootstrap, the pre-ACE agent
-        fields."""
+        values it trained with: Meta-World's 500-step episodes, no bootstrap, a configuration
+        re-drawn every episode, as many random steps as steps before the first update, the
+        pre-ACE agent fields."""
         known = {f.name for f in dataclasses.fields(cls)}
-        values = {"metaworld_episode_steps": 500, "causal_bootstrap": 0, **values}
+        values = {
+            "metaworld_episode_steps": METAWORLD_SUITE_EPISODE_STEPS,
+            "causal_bootstrap": 0,
+            "task_variation": LEGACY_TASK_VARIATION,
+            **values,
+        }
+        if "random_steps" not in values and "learning_starts" in values:
+            values["random_steps"] = values["learning_starts"]
         algo = values.get("algo", "cac")
         agent_class = TD3Config if algo == "td3" else SACConfig
         values["agent"] = agent_class.from_dict(values.get("agent") or {})
@@ -151,6 +178,14 @@ def _agent_config(algo: str, agent: AgentConfig | dict[str, Any] | None) -> Agen
     return config_class(**{**config_class().to_dict(), **overrides})
 
 
+# The earlier single warm-up value (random actions and no update for 5000 steps), Meta-World's
+# own 500-step episodes and a configuration re-drawn every episode.
+_LEGACY_TRAIN = {
+    "metaworld_episode_steps": METAWORLD_SUITE_EPISODE_STEPS,
+    "random_steps": 5000,
+    "learning_starts": 5000,
+    "task_variation": "per-episode",
+}
 _FAST_SAC = {"hidden_sizes": [256, 256, 256], "batch_size": 256}
 _FAST_TD3 = {"hidden_sizes": [256, 256], "batch_size": 256}
 
@@ -158,7 +193,8 @@ _FAST_TD3 = {"hidden_sizes": [256, 256], "batch_size": 256}
 # SAC) or "td3"; everything else keeps the paper's value (the dataclass defaults).
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Table 1 exactly (hidden 512, batch 512, lr 3e-4, gamma 0.99, tau 0.005, 1 update per step,
-    # value target interval 2, N_c = I = 5000); the ACE code where Table 1 is silent.
+    # value target interval 2, N_c = I = 5000); the ACE code where Table 1 is silent (10000
+    # random steps, updates from one batch on, one Meta-World configuration per seed).
     "paper": {"train": {}, "sac": {}, "td3": {}},
     # For a 2-core CPU: `paper` at half width and batch (the update is per-op-overhead bound at
     # 256 and runs about twice as fast). Nothing else differs.
@@ -167,12 +203,12 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # 2 ReLU layers, alpha from 0.1, actor every update, tanh-squashed log std in [-5, 2], bf16 Q
     # heads; Meta-World's own 500-step episodes), kept so those results can be re-run.
     "pytorch-sac": {
-        "train": {"metaworld_episode_steps": 500},
+        "train": _LEGACY_TRAIN,
         "sac": LEGACY_SAC_FIELDS,
         "td3": {"critic_head_fp32": False},
     },
     "pytorch-sac-fast": {
-        "train": {"metaworld_episode_steps": 500},
+        "train": _LEGACY_TRAIN,
         "sac": {**LEGACY_SAC_FIELDS, "hidden_sizes": [256, 256], "batch_size": 256},
         "td3": {**_FAST_TD3, "critic_head_fp32": False},
     },

@@ -2,9 +2,12 @@
 checkpoint; resumable from the newest checkpoint of its run directory.
 
 Steps are counted in environment steps. With `s` steps done:
+* for the first `random_steps` steps the actions are uniform random, the policy's after;
 * every `causal_interval` steps the N_c newest transitions give new causal weights (CAC applies
   them from the next update on; SAC and TD3 only record them);
-* after `learning_starts` steps, `updates_per_step` gradient updates follow each env step;
+* once the replay holds more than `learning_starts` transitions, `updates_per_step` gradient
+  updates follow each env step (by default from one batch on, well inside the random warm-up,
+  as in ACE's main_causal.py);
 * every `eval_every` steps, `eval_episodes` deterministic episodes;
 * every `checkpoint_every` steps (and at the end), a policy checkpoint and a resume state.
 
@@ -28,7 +31,7 @@ import torch
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal import ColumnLayout, causal_weights
 from cac_explain.causal.uncertainty import bootstrap_causal_weights, grouped_effects
-from cac_explain.envs import SUCCESS_KEY, make, run_episode_steps
+from cac_explain.envs import SUCCESS_KEY, make_for_run
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
 from cac_explain.training.config import TrainConfig
@@ -74,15 +77,8 @@ class Trainer:
         self.device = resolve_device(config.device)
         if config.torch_threads and self.device.type == "cpu":
             torch.set_num_threads(config.torch_threads)
-        episode_steps = run_episode_steps(config.task_id, config.to_dict())
-        self.task = make(
-            config.task_id, seed=episode_seed(config.seed, 0), max_episode_steps=episode_steps
-        )
-        self.eval_task = make(
-            config.task_id,
-            seed=episode_seed(config.seed, 0, evaluation=True),
-            max_episode_steps=episode_steps,
-        )
+        self.task = make_for_run(config.task_id, config.to_dict())
+        self.eval_task = make_for_run(config.task_id, config.to_dict(), evaluation=True)
         obs_dim = self.task.observation_space.shape[0]
         act_dim = self.task.action_space.shape[0]
         self.layout = ColumnLayout(obs_dim, act_dim)
@@ -193,10 +189,10 @@ class Trainer:
         self._episode_return, self._episode_success = 0.0, False
 
     def _collect(self) -> None:
-        """One environment step: a uniform random action before `learning_starts`, the
+        """One environment step: a uniform random action for the first `random_steps`, the
         policy's sample after; the transition goes into the replay buffer, whose newest N_c
         rows are the local buffer D_c."""
-        if self.step < self.config.learning_starts:
+        if self.step < self.config.random_steps:
             action = self.rng.uniform(-1.0, 1.0, self.layout.n_actions).astype(np.float32)
         else:
             action = self.agent.act(self._observation)

@@ -65,13 +65,34 @@ def test_same_seed_same_rollout_other_seed_other_rollout() -> None:
     assert not np.array_equal(first_obs[0], other_obs[0])
 
 
-def test_reset_with_seed_reproduces_and_resets_redraw_positions() -> None:
-    task = make("metaworld/hammer-v3", seed=3)
+def test_fixed_variation_keeps_the_seeds_configuration_for_every_episode() -> None:
+    from metaworld.env_dict import ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE
+
+    task = make("metaworld/hammer-v3", seed=0)
+    first, _ = task.reset()
+    for reset_seed in (None, 5, 2**30):
+        again, _ = task.reset(seed=reset_seed)
+        np.testing.assert_array_equal(first, again)
+    other, _ = make("metaworld/hammer-v3", seed=1).reset()
+    assert not np.array_equal(first[4:7], other[4:7]), "seed 1 draws another hammer start"
+    # The suite's own goal-observable class, as the ACE code builds it, starts there too.
+    suite_env = ALL_V3_ENVIRONMENTS_GOAL_OBSERVABLE["hammer-v3-goal-observable"](seed=0)
+    for _ in range(2):
+        np.testing.assert_array_equal(first, suite_env.reset()[0].astype(np.float32))
+
+
+def test_per_episode_variation_redraws_and_a_seeded_reset_reproduces() -> None:
+    task = make("metaworld/hammer-v3", seed=3, task_variation="per-episode")
     first, _ = task.reset()
     second, _ = task.reset()
     assert not np.array_equal(first, second), "object positions are re-drawn every episode"
     reseeded, _ = task.reset(seed=3)
     np.testing.assert_array_equal(first, reseeded)
+
+
+def test_an_unknown_task_variation_is_refused() -> None:
+    with pytest.raises(ValueError, match="task_variation must be one of"):
+        make("metaworld/hammer-v3", task_variation="sometimes")
 
 
 def test_restoring_a_recorded_state_reproduces_observation_and_future() -> None:

@@ -188,7 +188,8 @@ def test_a_short_training_run_on_a_panda_task(tmp_path: Path) -> None:
 
     config = preset_config(
         "paper", task_id="panda/PandaPickAndPlaceDense-v3", algo="cac", total_steps=300,
-        learning_starts=100, causal_interval=150, causal_samples=150, eval_every=300,
+        learning_starts=100, random_steps=100, causal_interval=150, causal_samples=150,
+        eval_every=300,
         eval_episodes=1, checkpoint_every=300, train_log_every=100,
         agent={"hidden_sizes": [32, 32], "batch_size": 32},
     )  # fmt: skip

@@ -24,6 +24,7 @@ FRAMES = 10  # rollouts cut short: rendering, not the episode, is what is under 
 def run(tmp_path_factory):
     config = preset_config(
         "paper", task_id="metaworld/reach-v3", algo="cac", total_steps=200, learning_starts=50,
+        random_steps=50,
         causal_interval=50, causal_samples=50, eval_every=100, eval_episodes=1,
         checkpoint_every=100, train_log_every=50,
         agent={"hidden_sizes": [16, 16], "batch_size": 16},

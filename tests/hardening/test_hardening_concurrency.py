@@ -25,6 +25,7 @@ TRAINER = textwrap.dedent(
 
     config = preset_config(
         "paper", task_id="gym/Pendulum-v1", algo="cac", total_steps=2000, learning_starts=100,
+        random_steps=100,
         causal_interval=100, causal_samples=100, eval_every=200, eval_episodes=1,
         checkpoint_every=200, train_log_every=50,
         agent={"hidden_sizes": [32, 32], "batch_size": 32},

@@ -46,7 +46,8 @@ SESSION_TIMEOUT = 180.0
 def train_args(run_dir: Path, steps: int, *extra: str) -> list[str]:
     return [
         "train", "gym/Pendulum-v1", "--run", str(run_dir), "--steps", str(steps),
-        "--learning-starts", "100", "--causal-interval", str(INTERVAL), "--causal-samples", "100",
+        "--learning-starts", "100", "--random-steps", "100", "--causal-interval", str(INTERVAL),
+        "--causal-samples", "100",
         "--eval-every", str(EVAL_EVERY), "--eval-episodes", "1",
         "--checkpoint-every", str(CHECKPOINT_EVERY), "--train-log-every", str(LOG_EVERY),
         "--hidden", "32,32", "--batch-size", "32", "--no-progress", *extra,

@@ -12,8 +12,10 @@ CHECKPOINT_STEPS = (1000, 2000)
 SHORT = 30  # frames per recorded test rollout
 
 
-def write_run(path, checkpoint_steps=CHECKPOINT_STEPS):
-    config = {"agent": SMALL_AGENT.to_dict()}
+def write_run(path, checkpoint_steps=CHECKPOINT_STEPS, **config_fields):
+    """`config_fields` are run.json config fields beside the agent (none: a run written before
+    the task variation was recorded, so it replays per-episode)."""
+    config = {"agent": SMALL_AGENT.to_dict(), **config_fields}
     with RunBuilder(path, task_id=TASK_ID, config=config, seed=RUN_SEED) as run:
         for index, step in enumerate(checkpoint_steps):
             run.policy(step, seed=index)

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from rendering_runs import CHECKPOINT_STEPS, RUN_SEED, SHORT, TASK_ID
+from rendering_runs import CHECKPOINT_STEPS, RUN_SEED, SHORT, TASK_ID, write_run
 
 from cac_explain.envs import make
 from cac_explain.rendering import (
@@ -37,15 +37,23 @@ def test_rollout_has_every_per_step_array(rollout):
     assert rollout.states["goal"].shape == (SHORT, 3)
 
 
-def test_rollout_starts_from_the_runs_first_evaluation_episode(hammer_run, rollout):
+def test_rollout_of_a_run_without_a_task_variation_redraws_per_episode(hammer_run, rollout):
     seed = episode_seed(RUN_SEED, 0, evaluation=True)
     assert rollout.reset_seed == seed and rollout.run_seed == RUN_SEED
-    task = make(TASK_ID, seed=seed)
+    task = make(TASK_ID, seed=seed, task_variation="per-episode")
     observation, _ = task.reset(seed=seed)
     np.testing.assert_array_equal(rollout.observations[0], observation)
     other = record_rollout(hammer_run, STEP, episode=1, max_steps=2)
     assert other.reset_seed == episode_seed(RUN_SEED, 1, evaluation=True)
     assert not np.array_equal(other.observations[0], observation)
+
+
+def test_rollout_of_a_fixed_run_starts_in_the_configuration_of_its_seed(tmp_path):
+    path = write_run(tmp_path / "fixed", task_variation="fixed")
+    first, second = (record_rollout(path, STEP, episode=e, max_steps=2) for e in (0, 1))
+    observation, _ = make(TASK_ID, seed=RUN_SEED).reset()
+    np.testing.assert_array_equal(first.observations[0], observation)
+    np.testing.assert_array_equal(second.observations[0], observation)
 
 
 def test_same_checkpoint_gives_the_same_rollout(hammer_run, rollout):
@@ -58,7 +66,8 @@ def test_same_checkpoint_gives_the_same_rollout(hammer_run, rollout):
 
 
 def test_restoring_a_recorded_state_reproduces_its_observation(rollout):
-    task = make(TASK_ID, seed=rollout.reset_seed)
+    # The reward also reads the episode's initial configuration: reset into the run's own.
+    task = make(TASK_ID, seed=rollout.reset_seed, task_variation="per-episode")
     task.reset(seed=rollout.reset_seed)
     for index in (SHORT - 1, 0, SHORT // 2):  # out of order: nothing carries over between frames
         np.testing.assert_array_equal(

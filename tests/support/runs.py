@@ -40,6 +40,7 @@ def short_config(total_steps: int = RUN_STEPS):
         algo="cac",
         total_steps=total_steps,
         learning_starts=100,
+        random_steps=100,
         causal_interval=100,
         causal_samples=100,
         eval_every=200,
@@ -217,7 +218,8 @@ def tiny_pendulum_config(algo: str = "sac", total_steps: int = 300, **overrides:
     from cac_explain.training import preset_config
 
     settings: dict[str, Any] = {
-        "total_steps": total_steps, "learning_starts": 100, "causal_interval": 100,
+        "total_steps": total_steps, "learning_starts": 100, "random_steps": 100,
+        "causal_interval": 100,
         "causal_samples": 100, "eval_every": total_steps, "eval_episodes": 1,
         "checkpoint_every": total_steps, "train_log_every": 100, "causal_bootstrap": 5,
         "agent": {"hidden_sizes": [16, 16], "batch_size": 16},

@@ -13,6 +13,7 @@ from cac_explain.runs.layout import LOCK_FILE, resume_markers
 # Networks and intervals small enough that a trial trains in seconds on one core.
 TINY_SETS = [
     "learning_starts=100",
+    "random_steps=100",
     "causal_interval=100",
     "causal_samples=100",
     "eval_every=150",

@@ -42,7 +42,11 @@ def test_fast_differs_from_paper_only_in_width_and_batch():
     paper = preset_config("paper", task_id="metaworld/hammer-v3").to_dict()
     fast = preset_config("fast", task_id="metaworld/hammer-v3").to_dict()
     differing = {k for k in paper if paper[k] != fast[k]}
-    assert differing == {"preset", "agent"}
+    # learning_starts follows the batch: updates begin once the replay holds more than one batch.
+    assert differing == {"preset", "agent", "learning_starts"}
+    assert (paper["learning_starts"], fast["learning_starts"]) == (512, 256)
+    assert paper["random_steps"] == fast["random_steps"] == 10_000
+    assert paper["task_variation"] == fast["task_variation"] == "fixed"
     agent_differing = {k for k in paper["agent"] if paper["agent"][k] != fast["agent"][k]}
     assert agent_differing == {"hidden_sizes", "batch_size"}
     assert fast["agent"]["hidden_sizes"] == [256, 256, 256]
@@ -60,16 +64,34 @@ def test_pytorch_sac_presets_store_the_legacy_values():
 def test_run_json_written_before_the_new_fields_opens_with_its_old_values():
     old = {
         "task_id": "metaworld/hammer-v3", "algo": "cac", "preset": "fast",
+        "learning_starts": 10_000,
         "agent": {"hidden_sizes": [256, 256], "batch_size": 256, "initial_alpha": 0.1,
                   "log_std_min": -5.0, "log_std_max": 2.0, "target_update_interval": 2},
     }  # fmt: skip
     config = TrainConfig.from_dict(old)
     assert config.metaworld_episode_steps == 500
+    assert config.task_variation == "per-episode"
+    assert config.random_steps == config.learning_starts == 10_000
     assert config.agent_config() == SACConfig(
         **{**LEGACY_SAC_FIELDS, "hidden_sizes": (256, 256), "batch_size": 256}
     )
     td3 = TrainConfig.from_dict({"task_id": "gym/Pendulum-v1", "algo": "td3", "agent": {}})
     assert td3.agent_config() == TD3Config(critic_head_fp32=False)
+
+
+def test_pytorch_sac_presets_keep_the_single_warm_up_and_the_per_episode_draw():
+    for preset in ("pytorch-sac", "pytorch-sac-fast"):
+        config = preset_config(preset, task_id="metaworld/hammer-v3")
+        assert config.random_steps == config.learning_starts == 5000
+        assert config.task_variation == "per-episode"
+
+
+def test_learning_starts_follows_the_batch_unless_set():
+    config = preset_config("paper", task_id="gym/Pendulum-v1", agent={"batch_size": 64})
+    assert config.learning_starts == 64
+    assert preset_config("paper", task_id="gym/Pendulum-v1", learning_starts=7).learning_starts == 7
+    with pytest.raises(ValueError, match="random_steps must not be negative"):
+        preset_config("paper", task_id="gym/Pendulum-v1", random_steps=-1)
 
 
 def test_the_agent_field_is_typed():
@@ -97,6 +119,12 @@ def test_train_help_comes_from_the_dataclasses():
         assert preset in text
     assert "paper: 200 | fast: 200 | pytorch-sac: 500 | pytorch-sac-fast: 500" in text
     assert "paper: 1.0 | fast: 1.0 | pytorch-sac: 0.1 | pytorch-sac-fast: 0.1" in text
+    assert "paper: 10000 | fast: 10000 | pytorch-sac: 5000 | pytorch-sac-fast: 5000" in text
+    assert (
+        "paper: fixed | fast: fixed | pytorch-sac: per-episode | pytorch-sac-fast: per-episode"
+        in text
+    )
+    assert "paper: unset | fast: unset | pytorch-sac: 5000" in text  # learning_starts
 
 
 def test_train_command_stores_the_ace_values(tmp_path):

@@ -23,6 +23,7 @@ def tiny_config(task_id="gym/Pendulum-v1", algo="cac", **overrides):
         algo=algo,
         total_steps=600,
         learning_starts=100,
+        random_steps=100,
         causal_interval=200,
         causal_samples=200,
         eval_every=300,
@@ -52,6 +53,27 @@ def test_short_cac_run_writes_every_record_kind(tmp_path):
     assert [step for step, _ in run.checkpoints] == [300, 600]
 
 
+def test_a_fast_hammer_run_fixes_its_configuration_and_updates_during_the_warm_up(tmp_path):
+    from cac_explain.envs import make_for_run
+
+    config = preset_config(
+        "fast", task_id="metaworld/hammer-v3", total_steps=400, causal_interval=200,
+        causal_samples=200, eval_every=400, eval_episodes=1, checkpoint_every=400,
+        train_log_every=100, agent={"hidden_sizes": [16, 16, 16], "batch_size": 32},
+    )  # fmt: skip
+    Trainer(config, tmp_path / "run").run()
+    run = open_run(tmp_path / "run")
+    assert run.config["task_variation"] == "fixed" and run.config["random_steps"] == 10_000
+    assert run.config["learning_starts"] == 32
+    # Every step so far is a random-action step, and the updates already run (ACE's warm-up).
+    assert run.train_scalars["updates"].tolist() == [100 - 32, 200 - 32, 300 - 32, 400 - 32]
+    training = make_for_run(run.task_id, run.config)
+    evaluation = make_for_run(run.task_id, run.config, evaluation=True)
+    start, _ = training.reset(seed=11)
+    np.testing.assert_array_equal(start, evaluation.reset(seed=2**30)[0])
+    np.testing.assert_array_equal(start, training.reset(seed=12)[0])
+
+
 def test_checkpoints_load_and_act_in_the_task(tmp_path):
     Trainer(tiny_config(total_steps=300), tmp_path / "run").run()
     run = open_run(tmp_path / "run")
@@ -76,7 +98,7 @@ def test_baselines_record_but_do_not_apply_causal_weights(tmp_path, algo):
 def test_metaworld_run_names_its_dimensions(tmp_path):
     config = tiny_config(
         "metaworld/reach-v3", total_steps=200, causal_interval=100, causal_samples=100,
-        eval_every=200, checkpoint_every=200, learning_starts=50,
+        eval_every=200, checkpoint_every=200, learning_starts=50, random_steps=50,
     )  # fmt: skip
     Trainer(config, tmp_path / "reach").run()
     run = open_run(tmp_path / "reach")
@@ -102,8 +124,9 @@ def test_resume_of_a_finished_run_extends_it(tmp_path):
 def train_command(run_dir, *extra):
     return [
         sys.executable, "-m", "cac_explain", "train", "gym/Pendulum-v1", "--run", str(run_dir),
-        "--steps", "1500", "--learning-starts", "100", "--causal-interval", "100",
-        "--causal-samples", "100", "--eval-every", "500", "--eval-episodes", "1",
+        "--steps", "1500", "--learning-starts", "100", "--random-steps", "100",
+        "--causal-interval", "100", "--causal-samples", "100", "--eval-every", "500",
+        "--eval-episodes", "1",
         "--checkpoint-every", "300", "--train-log-every", "100", "--hidden", "32,32",
         "--batch-size", "32", "--no-progress", *extra,
     ]  # fmt: skip
