@@ -42,7 +42,9 @@ def pair_steps_per_s(folder: Path, steps: int, from_step: int, compiled: bool) -
             "--run", str(folder / algo),
             *(["--compile-losses"] if compiled else []),
         ]  # fmt: skip
-        processes[algo] = subprocess.Popen(command, stdout=subprocess.DEVNULL)
+        # The resolved configuration goes to stderr: kept in a log beside the run.
+        log = (folder / f"{algo}.log").open("w")
+        processes[algo] = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
     figures = {}
     for algo, process in processes.items():
         if process.wait() != 0:
