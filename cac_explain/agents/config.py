@@ -102,6 +102,28 @@ class SACConfig:
         "10-25 s of compiling at the first updates, then the same numbers to float tolerance. "
         "Measured on a 2-core AVX2 CPU in fp32: no faster (the update is matmul-bound there)",
     )
+    dormancy_reset: bool = _field(
+        False,
+        "ACE's gradient-dormancy reset (ACE main_causal.py: reset='reset', on by default there; "
+        "not in the CAC paper): at the scheduled updates, the share of the actor's neurons whose "
+        "weight gradient is under dormancy_threshold x their layer's mean sets a factor "
+        "f = clip(1 - share, 0.2, 0.9), and actor, critics and target critics are each blended "
+        "f x network + (1 - f) x a fresh orthogonal init; actor and critic optimizer states "
+        "are cleared (ACE model/algorithm.py, model/dormant_utils.py)",
+    )
+    dormancy_reset_interval: int = _field(
+        100_000,
+        "updates between dormancy resets, counted from update 0 (ACE: reset_interval 100000); "
+        "a multiple of policy_update_interval, so the measure reads that update's actor step",
+    )
+    dormancy_reset_after: int = _field(
+        5000, "no dormancy reset at or before this update index (ACE: `updates > 5000`)"
+    )
+    dormancy_threshold: float = _field(
+        0.05,
+        "a neuron is dormant when its weight-gradient norm is under this share of its layer's "
+        "mean (ACE: cal_dormant_grad(percentage=0.05))",
+    )
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -188,9 +210,22 @@ def _validate(config: SACConfig | TD3Config) -> None:
         choices = f.metadata["choices"]
         if choices and getattr(config, f.name) not in choices:
             raise ValueError(f"{f.name} must be one of {choices}, got {getattr(config, f.name)!r}")
-    for name in ("batch_size", "policy_update_interval", "target_update_interval", "policy_delay"):
+    for name in ("batch_size", "policy_update_interval", "target_update_interval", "policy_delay",
+                 "dormancy_reset_interval"):  # fmt: skip
         if hasattr(config, name) and getattr(config, name) <= 0:
             raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
+    if isinstance(config, SACConfig):
+        if config.dormancy_reset_interval % config.policy_update_interval:
+            raise ValueError(
+                "dormancy_reset_interval must be a multiple of policy_update_interval (the "
+                "dormant share reads the gradients of that update's actor step), got "
+                f"{config.dormancy_reset_interval} and {config.policy_update_interval}"
+            )
+        if not 0 < config.dormancy_threshold < 1 or config.dormancy_reset_after < 0:
+            raise ValueError(
+                "dormancy_threshold must lie in (0, 1) and dormancy_reset_after be >= 0, got "
+                f"{config.dormancy_threshold} and {config.dormancy_reset_after}"
+            )
 
 
 def _json_dict(config: SACConfig | TD3Config) -> dict[str, Any]:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from cac_explain.agents import dormancy
 from cac_explain.agents.base import (
     make_adam,
     make_generator,
@@ -132,6 +133,14 @@ class CausalSAC:
             "entropy_per_dim": torch.full((self.act_dim,), float("nan"), device=self.device),
             "log_std_per_dim": torch.full((self.act_dim,), float("nan"), device=self.device),
         }
+        # The newest dormancy reset's measure and factor (NaN before the first), in every
+        # update's scalars while the reset is on.
+        self._dormancy_diagnostics: dict[str, float] = {
+            "dormant_share_actor": math.nan,
+            "dormant_share_critic": math.nan,
+            "dormancy_factor": math.nan,
+            "dormancy_resets": 0,
+        }
 
     # ----------------------------------------------------------------------------- interface
     def set_causal_weights(self, weights: np.ndarray) -> None:
@@ -214,6 +223,13 @@ class CausalSAC:
 
         if update_index % cfg.target_update_interval == 0:
             polyak_update_(self._critic_target_params, self._critic_params, cfg.tau)
+        # Last in the update, as in ACE's model/algorithm.py (its `updates` is our update_index).
+        if (
+            cfg.dormancy_reset
+            and update_index % cfg.dormancy_reset_interval == 0
+            and update_index > cfg.dormancy_reset_after
+        ):
+            self.dormancy_reset()
         self.num_updates += 1
 
         diagnostics = self._policy_diagnostics
@@ -229,7 +245,33 @@ class CausalSAC:
         )
         per_dim = torch.stack([diagnostics["entropy_per_dim"], diagnostics["log_std_per_dim"]])
         values["entropy_per_dim"], values["log_std_per_dim"] = per_dim.tolist()
+        if cfg.dormancy_reset:
+            values.update(self._dormancy_diagnostics)
         return values
+
+    def dormancy_reset(self) -> None:
+        """ACE's reset (`agents/dormancy.py`): the actor's dormant share sets the factor, then
+        actor, critics and target critics are each blended with a fresh init by it. Reads the
+        gradients of the newest actor and critic steps, so it runs at the end of an update."""
+        with torch.no_grad():
+            actor, critic = dormancy.actor_layers(self.actor), dormancy.critic_layers(self.critic)
+            threshold = self.config.dormancy_threshold
+            actor_share = dormancy.dormant_share(actor, threshold)
+            # Recorded beside the actor's (ACE measures only the actor; the critic's decides
+            # nothing).
+            critic_share = dormancy.dormant_share(critic, threshold)
+            factor = dormancy.perturb_factor(actor_share)
+            target = dormancy.critic_layers(self.critic_target)
+            for layers in (actor, critic, target):
+                dormancy.blend_with_fresh_init_(layers, factor, self.generator)
+        dormancy.clear_optimizer_state(self.actor_optimizer)
+        dormancy.clear_optimizer_state(self.critic_optimizer)
+        self._dormancy_diagnostics = {
+            "dormant_share_actor": actor_share,
+            "dormant_share_critic": critic_share,
+            "dormancy_factor": factor,
+            "dormancy_resets": self._dormancy_diagnostics["dormancy_resets"] + 1,
+        }
 
     def critic_losses(
         self, batch: Batch, noise: torch.Tensor
@@ -302,6 +344,10 @@ class CausalSAC:
                 for name, value in self._policy_diagnostics.items()
             },
         }
+        if self.config.dormancy_reset:
+            extra["dormancy_diagnostics"] = torch.tensor(
+                list(self._dormancy_diagnostics.values()), dtype=torch.float64
+            )
         return pack_agent_state(self, _SAC_MODULES, self._optimizers(), extra)
 
     def load_state_dict(self, state: AgentState) -> None:
@@ -314,6 +360,11 @@ class CausalSAC:
             saved = tensors.get(f"policy_diagnostics.{name}")
             if saved is not None:
                 self._policy_diagnostics[name] = saved.to(self.device).reshape(value.shape)
+        saved = tensors.get("dormancy_diagnostics")  # states from before the reset existed: none
+        if saved is not None:
+            values = saved.tolist()
+            values[-1] = int(values[-1])
+            self._dormancy_diagnostics = dict(zip(self._dormancy_diagnostics, values, strict=True))
 
     def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
         optimizers = {

@@ -121,6 +121,30 @@ def test_resume_of_a_finished_run_extends_it(tmp_path):
     assert np.all(np.diff(wall) > 0) and wall[0] > 0
 
 
+def test_a_finished_run_extended_with_resume_equals_one_trained_in_one_go(tmp_path):
+    # The budget can grow after a run finished, as the hammer study's will. The first part
+    # ends on an episode boundary (Pendulum's episodes are 200 steps; the study's 25k-step
+    # checkpoints are on Meta-World's 200-step boundaries too): a resume starts a new episode.
+    # With the dormancy reset on (resets at updates 100, 200, ...), so resuming across resets
+    # is exact too.
+    agent = {**TINY, "dormancy_reset": True, "dormancy_reset_interval": 100,
+             "dormancy_reset_after": 50}  # fmt: skip
+    parts = {"agent": agent, "eval_every": 200, "checkpoint_every": 200}
+    Trainer(tiny_config(total_steps=800, **parts), tmp_path / "one-go").run()
+    Trainer(tiny_config(total_steps=400, **parts), tmp_path / "extended").run()
+    Trainer.resume(tmp_path / "extended", total_steps=800).run()
+    one_go, extended = open_run(tmp_path / "one-go"), open_run(tmp_path / "extended")
+    assert one_go.train_scalars["dormancy_resets"].iloc[-1] == 6
+    timing = ["steps_per_s", "wall_seconds", "causal_seconds_total"]
+    for stream in ("train", "eval", "timeline"):
+        ours, theirs = one_go.records(stream), extended.records(stream)
+        assert len(ours) == len(theirs) > 0
+        for a, b in zip(ours, theirs, strict=True):
+            assert {k: v for k, v in a.items() if k not in timing and "seconds" not in k} == {
+                k: v for k, v in b.items() if k not in timing and "seconds" not in k
+            }
+
+
 def train_command(run_dir, *extra):
     return [
         sys.executable, "-m", "cac_explain", "train", "gym/Pendulum-v1", "--run", str(run_dir),
