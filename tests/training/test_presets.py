@@ -114,7 +114,8 @@ def test_train_help_comes_from_the_dataclasses():
     for name in ("--initial-alpha", "--log-std-bounds", "--policy-update-interval",
                  "--first-activation", "--weight-init", "--metaworld-episode-steps",
                  "--critic-head-fp32", "--policy-noise", "--random-steps", "--task-variation",
-                 "--dormancy-reset", "--dormancy-reset-interval", "--dormancy-threshold"):  # fmt: skip
+                 "--dormancy-reset", "--dormancy-reset-interval",
+                 "--dormancy-threshold"):  # fmt: skip
         assert name in text
     for preset in PRESETS:
         assert preset in text
