@@ -105,3 +105,55 @@ def test_the_cli_imports_no_torch():
                             timeout=300, check=True)  # fmt: skip
     modules = set(json.loads(result.stdout))
     assert "torch" not in modules, _under(modules, "cac_explain")
+
+
+# Where the run's contract may be read key by key: the run store itself, and the trainer (and
+# sweep runner) that writes runs.
+_CONTRACT_OWNERS = ("cac_explain/runs/", "cac_explain/training/", "cac_explain/sweep/")
+
+
+def run_contract_reads(source: str) -> list[str]:
+    """Places in `source` that read a key of a run's config or info dict (`x.config[...]`,
+    `x.config.get(...)`, the same on `run_info`) or name run.json instead of asking the run."""
+    import ast
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        target = None
+        if isinstance(node, ast.Subscript):
+            target = node.value
+        elif (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == "get"
+        ):
+            target = node.func.value
+        if isinstance(target, ast.Attribute) and target.attr in ("config", "run_info"):
+            found.append(f"line {node.lineno}: .{target.attr} read by key")
+        if isinstance(node, ast.Constant) and node.value == "run.json":
+            found.append(f"line {node.lineno}: 'run.json' named")
+    return found
+
+
+def test_the_contract_check_finds_a_planted_read():
+    planted = 'def f(run):\n    return run.config.get("causal_interval"), run.run_info["seed"]\n'
+    assert len(run_contract_reads(planted)) == 2
+    assert run_contract_reads('open(run_dir / "run.json")') == ["line 1: 'run.json' named"]
+    assert run_contract_reads("def f(run):\n    return run.train_config.causal_interval\n") == []
+
+
+def test_only_the_run_store_and_the_trainer_read_the_run_contract_by_key():
+    from pathlib import Path
+
+    import cac_explain
+
+    root = Path(cac_explain.__file__).parent
+    offenders = {}
+    for path in sorted(root.rglob("*.py")):
+        name = str(path.relative_to(root.parent))
+        if name.startswith(_CONTRACT_OWNERS):
+            continue
+        reads = run_contract_reads(path.read_text())
+        if reads:
+            offenders[name] = reads
+    assert not offenders

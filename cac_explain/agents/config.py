@@ -9,7 +9,7 @@ followed ACE (pytorch_sac-style), kept as the `pytorch-sac` presets so old resul
 
 from __future__ import annotations
 
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 ACTIVATIONS = ("relu", "elu")
@@ -193,13 +193,6 @@ AgentConfig = SACConfig | TD3Config
 def field_help(config_class: type) -> dict[str, tuple[str, tuple[str, ...] | None]]:
     """Each field's (help, choices), for the command line."""
     return {f.name: (f.metadata["help"], f.metadata["choices"]) for f in fields(config_class)}
-
-
-def default_values(config_class: type) -> dict[str, Any]:
-    return {
-        f.name: f.default if f.default is not MISSING else f.default_factory()
-        for f in fields(config_class)
-    }
 
 
 def _validate(config: SACConfig | TD3Config) -> None:

@@ -28,12 +28,13 @@ from cac_explain.causal.direct_lingam import (
     adaptive_lasso_adjacency,
     constant_columns,
 )
+from cac_explain.runs.config import CAUSAL_METHODS
 
 Method = Literal["directlingam", "lingam", "ace", "dagma"]
 # "ace" reproduces the official ACE code: lingam on the raw columns, constant ones included (which
 # on Meta-World yields lingam's identity order and so the regression of r on every column).
 # "dagma": linear DAGMA on the standardised varying columns (the paper's ablation G.2).
-METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace", "dagma")
+METHODS: tuple[str, ...] = CAUSAL_METHODS  # named once, in the run's contract
 
 
 @dataclass(frozen=True)

@@ -53,12 +53,13 @@ def _groups(paths: list[str]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
 
     from cac_explain.compare.comparison import variant_labels
     from cac_explain.runs import find_runs, open_run
+    from cac_explain.runs.layout import is_run
 
     run_paths: list[Path] = []
     for path in map(Path, paths):
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist")
-        found = [path] if (path / "run.json").is_file() else find_runs(path)
+        found = [path] if is_run(path) else find_runs(path)
         if not found:
             raise ValueError(f"no runs in {path}")
         run_paths.extend(found)

@@ -1,7 +1,7 @@
 """`cac-explain train`: CAC, SAC or TD3 on a task, into a resumable run directory.
 
 Every hyperparameter option, its default and its help come from `TrainConfig`, `SACConfig`,
-`TD3Config` and `PRESETS` (training/config.py, agents/config.py): nothing is restated here.
+`TD3Config` and `PRESETS` (runs/config.py, agents/config.py): nothing is restated here.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import Any
 
 from cac_explain.agents import ALGOS
 from cac_explain.agents.config import SACConfig, TD3Config, field_help
-from cac_explain.cli._choices import LazyChoices
 from cac_explain.cli._help import DefaultsHelpFormatter
-from cac_explain.training.config import PRESETS, TrainConfig, preset_values
+from cac_explain.runs.config import PRESETS, TrainConfig, preset_values
+from cac_explain.training.hooks import TrainingHook
 
 # Set by their own options or by the command's structure, not generated.
 _STRUCTURAL = ("task_id", "algo", "preset", "agent", "total_steps")
@@ -125,8 +125,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if f.name in _STRUCTURAL:
             continue
         choices = f.metadata.get("choices")
-        if f.name == "causal_method":
-            choices = LazyChoices("cac_explain.causal", "METHODS")
         note = _preset_note(f.name, agent=False)
         _add_field_option(
             run_group, f.name, f.default, f.metadata["help"], choices, note, str(f.type)
@@ -153,24 +151,25 @@ def run(args: argparse.Namespace) -> int:
     from cac_explain.envs import UnknownTaskError
     from cac_explain.extras import MissingExtraError
     from cac_explain.runs import RunStoreError
+    from cac_explain.runs.layout import is_run
     from cac_explain.training import Trainer, preset_config
 
     try:
-        if args.resume and (args.run / "run.json").exists():
-            trainer = Trainer.resume(args.run, total_steps=args.total_steps)
+        hooks = [] if args.no_progress else [ProgressBar()]
+        if args.resume and is_run(args.run):
+            trainer = Trainer.resume(args.run, total_steps=args.total_steps, hooks=hooks)
             print(f"resuming {args.run} at step {trainer.step}", file=sys.stderr)
         else:
             if args.task is None:
                 print("error: a task id is needed to start a run", file=sys.stderr)
                 return 2
-            trainer = Trainer(_config_from_args(args, preset_config), args.run)
+            trainer = Trainer(_config_from_args(args, preset_config), args.run, hooks=hooks)
         print(json.dumps(trainer.config.to_dict(), indent=1), file=sys.stderr)
         # SIGTERM and SIGINT (which a shell ignores in background jobs unless reset) finish the
         # current step and checkpoint it.
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: trainer.request_stop())
-        with _progress_bar(trainer, enabled=not args.no_progress):
-            result = trainer.run()
+        result = trainer.run()
     except (UnknownTaskError, RunStoreError, ValueError, MissingExtraError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
@@ -223,27 +222,24 @@ def _config_from_args(args: argparse.Namespace, preset_config) -> TrainConfig:
     )
 
 
-class _progress_bar:
-    """tqdm bar fed by the trainer's progress reports: steps, steps/s, success, weights by name."""
+class ProgressBar(TrainingHook):
+    """A tqdm bar over the session's steps: steps/s, success (or return), the applied weights."""
 
-    def __init__(self, trainer, enabled: bool) -> None:
-        self.trainer, self.enabled, self.bar = trainer, enabled, None
+    def __init__(self) -> None:
+        self.bar = None
 
-    def __enter__(self) -> _progress_bar:
-        if self.enabled:
-            from tqdm import tqdm
+    def on_training_start(self, trainer) -> None:
+        from tqdm import tqdm
 
-            self.bar = tqdm(
-                total=self.trainer.config.total_steps,
-                initial=self.trainer.step,
-                unit="step",
-                dynamic_ncols=True,
-                mininterval=2.0,
-            )
-            self.trainer.on_progress = self._update
-        return self
+        self.bar = tqdm(
+            total=trainer.config.total_steps,
+            initial=trainer.step,
+            unit="step",
+            dynamic_ncols=True,
+            mininterval=2.0,
+        )
 
-    def _update(self, progress) -> None:
+    def on_train_record(self, trainer, record, progress) -> None:
         self.bar.update(progress.step - self.bar.n)
         postfix = {"steps/s": f"{progress.steps_per_s:.0f}"}
         if progress.success_rate is not None:
@@ -254,6 +250,6 @@ class _progress_bar:
             postfix.update({name: f"{w:.2f}" for name, w in progress.weights.items()})
         self.bar.set_postfix(postfix, refresh=False)
 
-    def __exit__(self, *exc) -> None:
+    def on_training_end(self, trainer) -> None:
         if self.bar is not None:
             self.bar.close()

@@ -19,9 +19,6 @@ from cac_explain.envs.registry import (
     UnknownTaskError,
     list_tasks,
     make,
-    make_for_run,
-    run_episode_steps,
-    run_task_variation,
     task_spec,
 )
 
@@ -35,8 +32,5 @@ __all__ = [
     "UnknownTaskError",
     "list_tasks",
     "make",
-    "make_for_run",
-    "run_episode_steps",
-    "run_task_variation",
     "task_spec",
 ]

@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import difflib
 import importlib
-from collections.abc import Mapping
-from typing import Any
 
 from cac_explain.envs.base import TASK_VARIATIONS, Task, TaskSpec
-from cac_explain.envs.seeding import episode_seed
 
 # Suite prefix -> module with `make(name, seed=, render=)` and `task_ids()`. Imported on demand, so
 # that one suite's import cost (or absence) never touches the others.
@@ -73,52 +70,6 @@ def make(
     if max_episode_steps is not None:
         task.max_episode_steps = int(max_episode_steps)
     return task
-
-
-# Meta-World's own limit, what runs that stored no `metaworld_episode_steps` trained with.
-METAWORLD_SUITE_EPISODE_STEPS = 500
-
-
-def run_episode_steps(task_id: str, config: Mapping[str, Any]) -> int | None:
-    """The episode limit a run's `config` (run.json) trains with: its `metaworld_episode_steps`
-    on Meta-World tasks (500 for runs from before that field), the suite's own elsewhere (None).
-    Trainer, renderer and interventional check all call this, so they replay the same episodes."""
-    if task_id.partition("/")[0] != "metaworld":
-        return None
-    return int(config.get("metaworld_episode_steps") or METAWORLD_SUITE_EPISODE_STEPS)
-
-
-# What runs that stored no `task_variation` trained with.
-LEGACY_TASK_VARIATION = "per-episode"
-
-
-def run_task_variation(config: Mapping[str, Any]) -> str:
-    """The task variation a run's `config` (run.json) trains with."""
-    return str(config.get("task_variation") or LEGACY_TASK_VARIATION)
-
-
-def make_for_run(
-    task_id: str, config: Mapping[str, Any], *, evaluation: bool = False, render: bool = False
-) -> Task:
-    """The task a run with `config` (run.json) trains on, or evaluates on with `evaluation`: its
-    episode limit and task variation. Trainer, renderer and interventional check all build it
-    here, so they replay the same episodes.
-
-    Under `fixed` the training and evaluation tasks are one configuration, drawn from the run's
-    seed (ACE `envs/metaworld_env.py`: the goal-observable class built with `seed=seed`, also the
-    env ACE evaluates on). Under `per-episode` every reset is seeded, and the task is built with
-    the seed of the run's first training or evaluation episode, as the trainer always did.
-    """
-    run_seed = int(config.get("seed") or 0)
-    variation = run_task_variation(config)
-    seed = run_seed if variation == "fixed" else episode_seed(run_seed, 0, evaluation=evaluation)
-    return make(
-        task_id,
-        seed=seed,
-        render=render,
-        max_episode_steps=run_episode_steps(task_id, config),
-        task_variation=variation,
-    )
 
 
 def list_tasks() -> list[TaskSpec]:

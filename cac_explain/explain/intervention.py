@@ -36,6 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cac_explain.numbers import finite_or_none
+
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
@@ -88,8 +90,8 @@ class InterventionResult:
             "reward_effects": _list(self.reward_effects),
             "reward_ci": _list(self.reward_ci),
             "action_shift": _list(self.action_shift),
-            "spearman_rho": _finite_or_none(self.spearman_rho),
-            "spearman_p": _finite_or_none(self.spearman_p),
+            "spearman_rho": finite_or_none(self.spearman_rho),
+            "spearman_p": finite_or_none(self.spearman_p),
             "settings": dict(self.settings),
             "seconds": self.seconds,
         }
@@ -117,7 +119,7 @@ def intervention_check(
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.compare.comparison import bootstrap_band
-    from cac_explain.envs import make_for_run
+    from cac_explain.envs import make
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.rendering.rollout import checkpoint_step_of
     from cac_explain.runs import open_run
@@ -136,10 +138,11 @@ def intervention_check(
     step = checkpoint_step_of(run, step)
     tensors, metadata = run.load_policy_tensors(step)
     policy = Policy.from_state_dict(tensors, metadata["policy"])
-    exploration_noise = float((run.config.get("agent") or {}).get("exploration_noise", 0.1))
-    run_seed = int(run.seed or 0)
+    config = run.train_config
+    exploration_noise = config.exploration_noise
+    run_seed = config.seed
 
-    task = make_for_run(run.task_id, {"seed": run_seed, **run.config}, evaluation=True)
+    task = make(run.task_id, **config.task_options(evaluation=True))
     try:
         limit = max_episode_steps or task.max_episode_steps
         if limit is None:
@@ -300,7 +303,3 @@ def _list(values: np.ndarray | None) -> list[Any] | None:
     out = array.astype(object)
     out[~np.isfinite(array)] = None
     return out.tolist()
-
-
-def _finite_or_none(value: float | None) -> float | None:
-    return None if value is None or not math.isfinite(value) else float(value)

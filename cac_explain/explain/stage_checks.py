@@ -17,13 +17,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from cac_explain.runs.atomic import write_bytes
 
 if TYPE_CHECKING:
     from cac_explain.explain.groups import GroupStage
@@ -66,15 +67,7 @@ def save_check(
     )
     record = result.to_record()
     record.pop("run_path", None)  # a run can move; the check belongs to the folder it is in
-    handle, temp = tempfile.mkstemp(prefix=f".{name}.tmp-", dir=directory)
-    try:
-        with os.fdopen(handle, "w") as file:
-            json.dump(record, file)
-            file.write("\n")
-        os.replace(temp, directory / name)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    write_bytes(directory / name, (json.dumps(record) + "\n").encode())
     return directory / name
 
 

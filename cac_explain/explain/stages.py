@@ -144,8 +144,8 @@ def significant_boundaries(
 
 
 def _first_window_start(run: Run, steps: np.ndarray) -> int:
-    interval = run.config.get("causal_interval") if isinstance(run.config, dict) else None
-    if not isinstance(interval, int) or interval <= 0:
+    interval = run.causal_interval
+    if interval is None:
         interval = int(np.median(np.diff(steps))) if len(steps) > 1 else int(steps[0])
     return max(0, int(steps[0]) - interval)
 

@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cac_explain.runs.atomic import write_bytes
+
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
@@ -24,13 +26,7 @@ def deliver(data: bytes, out: str | os.PathLike[str] | None) -> bytes | Path:
         return data
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
-    temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        temp.write_bytes(data)
-        temp.replace(path)
-    except BaseException:
-        temp.unlink(missing_ok=True)
-        raise
+    write_bytes(path, data)
     return path
 
 

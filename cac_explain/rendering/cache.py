@@ -53,6 +53,7 @@ from cac_explain.rendering.offscreen import (
     camera_key,
 )
 from cac_explain.rendering.rollout import Rollout, checkpoint_step_of, read_info, record_rollout
+from cac_explain.runs.atomic import discard_dir, replace_dir, replace_file
 
 ROLLOUTS_DIR = "rollouts"
 FRAMES_INFO = "frames.json"
@@ -157,7 +158,7 @@ class RolloutCache:
         staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=directory.parent))
         try:
             rollout.to_files(staging)
-            _replace_dir(staging, directory, keep_existing=False)
+            replace_dir(staging, directory, keep_existing=False)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         return rollout
@@ -217,9 +218,9 @@ class RolloutCache:
                 "mujoco_gl": os.environ.get("MUJOCO_GL"),
             }
             (staging / FRAMES_INFO).write_text(json.dumps(info, indent=1) + "\n")
-            _replace_dir(staging, target, keep_existing=True)
+            replace_dir(staging, target, keep_existing=True)
         finally:
-            _discard_dir(staging)
+            discard_dir(staging)
         if rollout.length and not self.thumbnail_path(step).exists():
             self._write_thumbnail(step, target / frame_name(rollout.length - 1))
         return target
@@ -246,18 +247,6 @@ class RolloutCache:
             raise FrameIndexError(f"frame {index!r} outside 0..{n_frames - 1} of step {step}")
         # The frame file itself, not only its folder: a symlinked frame must not leave the run.
         return self._inside_run(directory / frame_name(index)).read_bytes()
-
-    def frame_path(
-        self,
-        step: int,
-        index: int,
-        width: int = DEFAULT_WIDTH,
-        height: int = DEFAULT_HEIGHT,
-        camera: str | None = None,
-    ) -> Path:
-        """Where `frame_jpeg` reads from, for a server that streams files itself."""
-        self.frame_jpeg(step, index, width, height, camera)  # same checks and errors
-        return self.frames_dir(step, width, height, camera) / frame_name(index)
 
     def status(
         self,
@@ -328,14 +317,9 @@ class RolloutCache:
         height = max(1, round(image.height * THUMBNAIL_WIDTH / image.width))
         image = image.resize((THUMBNAIL_WIDTH, height), Image.Resampling.LANCZOS)
         path = self.thumbnail_path(step)
-        handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
-        try:
-            with os.fdopen(handle, "wb") as file:
-                image.save(file, format="JPEG", quality=JPEG_QUALITY)
-            os.replace(temp_name, path)
-        except BaseException:
-            Path(temp_name).unlink(missing_ok=True)
-            raise
+        replace_file(
+            path, lambda temp: image.save(temp, format="JPEG", quality=JPEG_QUALITY), durable=False
+        )
 
 
 def _render_jpegs(
@@ -391,33 +375,3 @@ def _wait_for_claimed(directory: Path, n_frames: int, shares: list[Future[int]])
         and time.monotonic() < deadline
     ):
         time.sleep(0.005)
-
-
-def _discard_dir(directory: Path) -> None:
-    """Remove a staging directory, renamed first: a helper process that still holds its path
-    can then write nothing more into it while it is being deleted."""
-    if not directory.exists():
-        return
-    trash = directory.with_name(f"{directory.name}-discarded")
-    try:
-        os.rename(directory, trash)
-    except OSError:
-        trash = directory
-    shutil.rmtree(trash, ignore_errors=True)
-
-
-def _replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:
-    """Rename a complete temp directory into place. With `keep_existing`, a target another writer
-    finished first is kept (same inputs, same frames) and ours is dropped by the caller."""
-    try:
-        os.replace(staging, target)
-    except OSError:
-        if not target.is_dir():
-            raise
-        if keep_existing:
-            return
-        # os.replace cannot replace a non-empty directory: move the old one aside first.
-        retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
-        os.replace(target, retired / target.name)
-        os.replace(staging, target)
-        shutil.rmtree(retired, ignore_errors=True)

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from cac_explain.rendering.errors import RenderingError
+from cac_explain.runs.atomic import write_bytes
 
 BLOCK_FRAMES = 10
 CANCEL_FILE = ".cancel"
@@ -194,9 +195,7 @@ def write_jpeg(frame: Any, path: Path) -> None:
 
     buffer = io.BytesIO()
     Image.fromarray(frame).save(buffer, format="JPEG", quality=JPEG_QUALITY)
-    temp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    temp.write_bytes(buffer.getvalue())
-    os.replace(temp, path)
+    write_bytes(path, buffer.getvalue(), durable=False)  # a frame can be redrawn
 
 
 def _claim(directory: Path, block: int) -> bool:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import datetime
 import hashlib
 import json
-import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cac_explain.envs.base import PhysicsState
+from cac_explain.numbers import finite_or_none
 from cac_explain.rendering.errors import CorruptRolloutError, NoCheckpointError
 
 FORMAT = "cac-explain/rollout"
@@ -107,7 +107,7 @@ class Rollout:
             "action_names": list(self.action_names),
             "reward_component_names": sorted(self.reward_components),
             "has_success": self.success is not None,
-            "episode_return": _finite_or_none(self.episode_return),
+            "episode_return": finite_or_none(self.episode_return),
             "succeeded": self.succeeded,
             "first_success_frame": (
                 None
@@ -257,7 +257,7 @@ def record_rollout(
     `RolloutCache.nearest_step`). The episode runs until the task ends it or `max_steps`.
     """
     from cac_explain.agents import Policy
-    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make_for_run
+    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.runs import open_run
 
@@ -268,7 +268,7 @@ def record_rollout(
     tensors, metadata = run.load_policy_tensors(step)
     policy = Policy.from_state_dict(tensors, metadata["policy"])
     reset_seed = episode_seed(run.seed, episode, evaluation=True)
-    task = make_for_run(run.task_id, {"seed": run.seed, **run.config}, evaluation=True)
+    task = make(run.task_id, **run.train_config.task_options(evaluation=True))
     try:
         observation, _ = task.reset(seed=reset_seed)
         limit = task.max_episode_steps if max_steps is None else max_steps
@@ -343,7 +343,3 @@ def _write_file(path: Path, payload: bytes) -> None:
         file.write(payload)
         file.flush()
         os.fsync(file.fileno())
-
-
-def _finite_or_none(value: float) -> float | None:
-    return value if math.isfinite(value) else None

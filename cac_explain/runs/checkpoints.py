@@ -15,8 +15,8 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
+from cac_explain.runs.atomic import replace_file
 from cac_explain.runs.errors import CorruptCheckpointError
-from cac_explain.runs.layout import atomic_write
 
 
 def _storable(tensors: Mapping[str, torch.Tensor], dtype: torch.dtype | None) -> dict[str, Any]:
@@ -63,7 +63,7 @@ def save_tensors(
     """Write ``tensors`` to ``path`` atomically (temp file, fsync, rename)."""
     storable = _storable(tensors, dtype)
     header = encode_metadata(metadata)
-    atomic_write(path, lambda temp: save_file(storable, str(temp), metadata=header))
+    replace_file(path, lambda temp: save_file(storable, str(temp), metadata=header))
 
 
 def load_tensors(path: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:

@@ -1,11 +1,10 @@
-"""Names inside a run directory and the atomic-replace primitive every whole-file write uses."""
+"""Names inside a run directory, and the writer lock's state (atomic writes: `runs/atomic.py`)."""
 
 from __future__ import annotations
 
 import fcntl
 import os
 import re
-from collections.abc import Callable
 from pathlib import Path
 
 FORMAT_VERSION = 1
@@ -46,6 +45,11 @@ def _steps_matching(folder: Path, pattern: re.Pattern[str]) -> list[tuple[int, P
     return sorted(found)
 
 
+def is_run(path: Path) -> bool:
+    """Whether `path` is a run directory (it holds a run.json)."""
+    return (Path(path) / RUN_FILE).is_file()
+
+
 def policy_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
     return _steps_matching(run_dir / CHECKPOINT_DIR, _POLICY_NAME)
 
@@ -53,49 +57,6 @@ def policy_checkpoints(run_dir: Path) -> list[tuple[int, Path]]:
 def resume_markers(run_dir: Path) -> list[tuple[int, Path]]:
     """(step, json path) of every resume state whose json was written, oldest first."""
     return _steps_matching(run_dir / RESUME_DIR, _RESUME_NAME)
-
-
-def temp_path_for(path: Path) -> Path:
-    # Hidden and pid-tagged: readers' name patterns never match it, and resume can sweep it.
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
-
-
-def is_temp_file(path: Path) -> bool:
-    return path.name.startswith(".") and ".tmp-" in path.name
-
-
-def fsync_directory(folder: Path) -> None:
-    """Make a rename or unlink in ``folder`` durable (the entry lives in the directory)."""
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Have ``write`` fill a temp file, fsync it, then rename it over ``path``.
-
-    A reader sees either the old file or the complete new one; a crash leaves at most a hidden
-    temp file behind.
-    """
-    temp = temp_path_for(path)
-    try:
-        write(temp)
-        fd = os.open(temp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(temp, path)
-    except BaseException:
-        temp.unlink(missing_ok=True)
-        raise
-    fsync_directory(path.parent)
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    atomic_write(path, lambda temp: temp.write_bytes(data))
 
 
 def held_flock_inodes() -> set[tuple[int, int, int]] | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -11,10 +12,12 @@ import pandas as pd
 
 from cac_explain.runs.layout import RUN_FILE, STREAMS, policy_checkpoints, policy_path, stream_path
 from cac_explain.runs.records import TRAIN_ACTION_FIELDS, CorruptLine, StreamTail
-from cac_explain.runs.run_info import read_run_info
+from cac_explain.runs.run_info import RunInfoFields, read_run_info
 
 if TYPE_CHECKING:
     import torch
+
+    from cac_explain.runs.config import TrainConfig
 
 # Timeline fields that hold one value per named dimension; each becomes ``field[name]`` columns.
 _BOUNDS = ("", "_lo", "_hi")  # a value and its bootstrap interval, where recorded
@@ -51,7 +54,7 @@ def _frame(
     return frame
 
 
-class Run:
+class Run(RunInfoFields):
     """A run directory as DataFrames and checkpoints; ``refresh()`` takes in what was appended.
 
     Corrupt complete lines in a stream are skipped and listed in ``warnings`` (``strict=True``
@@ -80,30 +83,48 @@ class Run:
     def __repr__(self) -> str:
         return f"Run({str(self.path)!r}, task_id={self.task_id!r}, algo={self.algo!r})"
 
-    @property
-    def config(self) -> dict[str, Any]:
-        """Every hyperparameter of the run (``run.json["config"]``)."""
-        return self.run_info["config"]
+    @functools.cached_property
+    def train_config(self) -> TrainConfig:
+        """The typed configuration the run trained with, for runs written before a field existed
+        too (`TrainConfig.from_dict` holds every legacy default). A run that our trainer did not
+        write (an ACE import) has none: ValueError."""
+        from cac_explain.runs.config import TrainConfig
+
+        if not self.trained_here:
+            raise ValueError(
+                f"{self.path} was not trained here (algo {self.algo!r}): it has no training "
+                "configuration"
+            )
+        seed = self.seed if self.seed is not None else self.config.get("seed", 0)
+        return TrainConfig.from_dict(
+            {**self.config, "task_id": self.task_id, "algo": self.algo, "seed": seed}
+        )
 
     @property
-    def task_id(self) -> str:
-        return self.run_info["task_id"]
+    def trained_here(self) -> bool:
+        """Whether our trainer wrote the run (not an import): only then has it a train_config."""
+        from cac_explain.agents import ALGOS
+
+        return self.algo in ALGOS
 
     @property
-    def algo(self) -> str:
-        return self.run_info["algo"]
+    def causal_interval(self) -> int | None:
+        """Env steps between causal steps: the training config's, or the one an import recorded
+        (ACE imports: the median spacing of its rows); None where neither says."""
+        if self.trained_here:
+            return self.train_config.causal_interval
+        interval = self.config.get("causal_interval")
+        return interval if isinstance(interval, int) and interval > 0 else None
 
     @property
-    def seed(self) -> int | None:
-        return self.run_info.get("seed")
+    def total_steps(self) -> int | None:
+        """The run's planned budget of env steps (None for an import)."""
+        return self.train_config.total_steps if self.trained_here else None
 
     @property
-    def action_names(self) -> list[str]:
-        return self.run_info["action_names"]
-
-    @property
-    def observation_names(self) -> list[str]:
-        return self.run_info["observation_names"]
+    def weights_applied(self) -> bool:
+        """Whether the causal weights acted on the policy in training (our CAC runs)."""
+        return self.trained_here and self.train_config.weights_applied
 
     @property
     def warnings(self) -> list[CorruptLine]:

@@ -143,3 +143,40 @@ def read_run_info(run_dir: Path) -> dict[str, Any]:
             f"versions up to {FORMAT_VERSION}"
         )
     return run_info
+
+
+class RunInfoFields:
+    """The fields of run.json as properties, for the reader (`Run`) and the writer (`RunWriter`),
+    which both hold the file's contents as `run_info`."""
+
+    run_info: dict[str, Any]
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """Every hyperparameter of the run (``run.json["config"]``)."""
+        return self.run_info["config"]
+
+    @property
+    def task_id(self) -> str:
+        return self.run_info["task_id"]
+
+    @property
+    def algo(self) -> str:
+        return self.run_info["algo"]
+
+    @property
+    def seed(self) -> int | None:
+        return self.run_info.get("seed")
+
+    @property
+    def created(self) -> str | None:
+        """When the run was started (ISO 8601, UTC)."""
+        return self.run_info.get("created")
+
+    @property
+    def action_names(self) -> list[str]:
+        return self.run_info["action_names"]
+
+    @property
+    def observation_names(self) -> list[str]:
+        return self.run_info["observation_names"]

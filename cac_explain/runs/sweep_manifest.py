@@ -22,10 +22,10 @@ from datetime import datetime, timezone
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from cac_explain.runs.atomic import write_bytes
 from cac_explain.runs.errors import RunStoreError
 from cac_explain.runs.layout import (
     RUN_FILE,
-    atomic_write_bytes,
     held_flock_inodes,
     policy_checkpoints,
     writer_lock_held,
@@ -139,7 +139,7 @@ def write_sweep(
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / SWEEP_FILE
     data = json.dumps(manifest, indent=1, ensure_ascii=False, allow_nan=False) + "\n"
-    atomic_write_bytes(path, data.encode())
+    write_bytes(path, data.encode())
     return path
 
 
@@ -161,7 +161,7 @@ def mark_trial_failed(
         "attempts": attempts,
         "time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
-    atomic_write_bytes(path, json.dumps(record).encode())
+    write_bytes(path, json.dumps(record).encode())
 
 
 def clear_trial_status(folder: str | os.PathLike[str], trial_id: str) -> None:

@@ -13,6 +13,7 @@ from typing import Any
 
 import torch
 
+from cac_explain.runs.atomic import fsync_directory, is_temp_entry, write_bytes
 from cac_explain.runs.checkpoints import load_tensors, save_tensors
 from cac_explain.runs.errors import (
     CorruptCheckpointError,
@@ -27,10 +28,6 @@ from cac_explain.runs.layout import (
     RESUME_DIR,
     RUN_FILE,
     STREAMS,
-    atomic_write,
-    atomic_write_bytes,
-    fsync_directory,
-    is_temp_file,
     policy_checkpoints,
     policy_path,
     resume_markers,
@@ -44,7 +41,12 @@ from cac_explain.runs.records import (
     to_json_value,
     validate_record,
 )
-from cac_explain.runs.run_info import build_run_info, encode_run_info, read_run_info
+from cac_explain.runs.run_info import (
+    RunInfoFields,
+    build_run_info,
+    encode_run_info,
+    read_run_info,
+)
 
 # Keys the writer puts in every policy checkpoint's header; a caller may not contradict them.
 _POLICY_HEADER_KEYS = frozenset(
@@ -84,7 +86,7 @@ def _float_dtype_names(tensors: Mapping[str, torch.Tensor], dtype: torch.dtype |
     return ",".join(sorted(names))
 
 
-class RunWriter:
+class RunWriter(RunInfoFields):
     """Appends records and saves checkpoints of one run; one writer per run (a file lock)."""
 
     def __init__(
@@ -148,7 +150,7 @@ class RunWriter:
         run_dir.mkdir(parents=True, exist_ok=True)
         lock_fd = _lock(run_dir)
         try:
-            atomic_write_bytes(run_dir / RUN_FILE, encode_run_info(run_info))
+            write_bytes(run_dir / RUN_FILE, encode_run_info(run_info))
             return cls(
                 run_dir,
                 run_info,
@@ -196,26 +198,6 @@ class RunWriter:
             os.close(lock_fd)
             raise
         return writer, state
-
-    @property
-    def task_id(self) -> str:
-        return self.run_info["task_id"]
-
-    @property
-    def algo(self) -> str:
-        return self.run_info["algo"]
-
-    @property
-    def config(self) -> dict[str, Any]:
-        return self.run_info["config"]
-
-    @property
-    def action_names(self) -> list[str]:
-        return self.run_info["action_names"]
-
-    @property
-    def observation_names(self) -> list[str]:
-        return self.run_info["observation_names"]
 
     def last_step(self, stream: str) -> int | None:
         """The step of the newest record of ``stream`` ("timeline", "eval" or "train")."""
@@ -323,7 +305,7 @@ class RunWriter:
             "tensors_bytes": tensors_path.stat().st_size,
             "extra": to_json_value(dict(extra or {})),
         }
-        atomic_write_bytes(marker_path, json.dumps(marker, allow_nan=False).encode())
+        write_bytes(marker_path, json.dumps(marker, allow_nan=False).encode())
         self._resume_step = step
         for old_step, old_marker in resume_markers(self.path)[: -self.keep_resume_states]:
             # The marker goes first: a state without its marker is never taken as complete.
@@ -403,7 +385,7 @@ def _delete_after(run_dir: Path, step: int) -> None:
     doomed = [path for policy_step, path in policy_checkpoints(run_dir) if policy_step > step]
     for folder in (run_dir, run_dir / CHECKPOINT_DIR, run_dir / RESUME_DIR):
         if folder.is_dir():
-            doomed += [path for path in folder.iterdir() if is_temp_file(path)]
+            doomed += [path for path in folder.iterdir() if is_temp_entry(path)]
     resume_dir = run_dir / RESUME_DIR
     if resume_dir.is_dir():
         kept = set()
@@ -431,5 +413,5 @@ def _truncate_streams(run_dir: Path, run_info: Mapping[str, Any], step: int) -> 
         skipped += tail.corrupt_lines
         kept = b"".join(encode_line(r) for r in tail.records if r["step"] <= step)
         if kept != path.read_bytes():
-            atomic_write(path, lambda temp, data=kept: temp.write_bytes(data))
+            write_bytes(path, kept)
     return skipped

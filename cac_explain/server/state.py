@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
-from cac_explain.runs.layout import RUN_FILE, held_flock_inodes, writer_lock_held
+from cac_explain.runs.layout import held_flock_inodes, is_run, writer_lock_held
 from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
 
 if TYPE_CHECKING:
@@ -274,7 +274,7 @@ class ServedRun:
             algo=run.algo,
             seed=run.seed,
             action_names=run.action_names,
-            total_steps=run.config.get("total_steps"),
+            total_steps=run.total_steps,
             last_step=snapshot.last_step,
             intervals=len(snapshot.steps),
             evaluations=len(snapshot.eval_steps),
@@ -291,7 +291,7 @@ class ServedRun:
             observation_names=run.observation_names,
             reward_component_names=self.snapshot.reward_component_names(),
             config=run.config,
-            created=run.run_info.get("created"),
+            created=run.created,
             warnings=[f"{w.file}:{w.line}: {w.reason}" for w in run.warnings],
         )
 
@@ -332,7 +332,7 @@ class RunRegistry:
     def _run_paths(self) -> list[Path]:
         paths: list[Path] = []
         for source in self.sources:
-            if (source / RUN_FILE).is_file():
+            if is_run(source):
                 paths.append(source)
             elif source.is_dir():
                 paths.extend(path.resolve() for path in find_runs(source))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cac_explain.causal import METHODS
-from cac_explain.training.config import ALGOS, PRESETS, TrainConfig, preset_config
+from cac_explain.runs.config import ALGOS, PRESETS, TrainConfig, preset_config
 
 # Paper G.2 (Fig. 5): N_c and I, both 5000 in Table 1, varied around that value.
 NC_I_SAMPLES = (2500, 5000, 10000)

@@ -1,7 +1,8 @@
 """Training: the loop of Algorithm 1 for CAC, SAC and TD3, writing a run directory.
 
-`training.config` (the dataclass and the presets) imports no torch, so the command line can build
-its options from it; the trainer's names are imported on first use (PEP 562).
+The run's configuration (`TrainConfig`, the presets) belongs to the run's contract and lives in
+`cac_explain.runs.config` (no torch, so the command line and every reader can build it); it is
+exported here too. The trainer's names are imported on first use (PEP 562).
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from cac_explain.lazy import lazy_attributes
-from cac_explain.training.config import (
+from cac_explain.runs.config import (
     ALGOS,
     CAUSAL_PRIORS,
     PRESETS,
@@ -19,7 +20,8 @@ from cac_explain.training.config import (
 
 _EXPORTS = {
     "evaluate": "evaluation",
-    "Progress": "trainer",
+    "Progress": "hooks",
+    "TrainingHook": "hooks",
     "Trainer": "trainer",
     "TrainResult": "trainer",
     "episode_seed": "trainer",
@@ -27,7 +29,8 @@ _EXPORTS = {
 
 if TYPE_CHECKING:
     from cac_explain.training.evaluation import evaluate
-    from cac_explain.training.trainer import Progress, Trainer, TrainResult, episode_seed
+    from cac_explain.training.hooks import Progress, TrainingHook
+    from cac_explain.training.trainer import Trainer, TrainResult, episode_seed
 
 
 __getattr__ = lazy_attributes(__name__, _EXPORTS)
@@ -40,6 +43,7 @@ __all__ = [
     "TrainConfig",
     "TrainResult",
     "Trainer",
+    "TrainingHook",
     "episode_seed",
     "evaluate",
     "preset_config",

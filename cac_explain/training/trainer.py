@@ -11,6 +11,8 @@ Steps are counted in environment steps. With `s` steps done:
 * every `eval_every` steps, `eval_episodes` deterministic episodes;
 * every `checkpoint_every` steps (and at the end), a policy checkpoint and a resume state.
 
+Hooks (`training/hooks.py`, SB3's callbacks as the model) see each record as it is written.
+
 The causal step runs inline (inline keeps runs reproducible): with the reward as a sink one fit
 takes ~10 ms and the default 40 bootstrap refits ~0.5 s, every 5000 steps; docs/training.md has
 the measured share of training.
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,23 +33,12 @@ import torch
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal import ColumnLayout, causal_weights
 from cac_explain.causal.uncertainty import bootstrap_causal_weights, grouped_effects
-from cac_explain.envs import SUCCESS_KEY, make_for_run
+from cac_explain.envs import SUCCESS_KEY, make
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
-from cac_explain.training.config import TrainConfig
+from cac_explain.runs.config import TrainConfig
 from cac_explain.training.evaluation import evaluate
-
-
-@dataclass
-class Progress:
-    """What a progress display shows after each logged interval."""
-
-    step: int
-    total_steps: int
-    steps_per_s: float
-    success_rate: float | None
-    mean_return: float | None
-    weights: dict[str, float] | None
+from cac_explain.training.hooks import Progress, TrainingHook
 
 
 @dataclass
@@ -69,16 +60,16 @@ class Trainer:
         config: TrainConfig,
         run_dir: str | Path,
         *,
-        on_progress: Callable[[Progress], None] | None = None,
+        hooks: Sequence[TrainingHook] = (),
         _writer: RunWriter | None = None,
     ) -> None:
         self.config = config
-        self.on_progress = on_progress
+        self.hooks = list(hooks)
         self.device = resolve_device(config.device)
         if config.torch_threads and self.device.type == "cpu":
             torch.set_num_threads(config.torch_threads)
-        self.task = make_for_run(config.task_id, config.to_dict())
-        self.eval_task = make_for_run(config.task_id, config.to_dict(), evaluation=True)
+        self.task = make(config.task_id, **config.task_options())
+        self.eval_task = make(config.task_id, **config.task_options(evaluation=True))
         obs_dim = self.task.observation_space.shape[0]
         act_dim = self.task.action_space.shape[0]
         self.layout = ColumnLayout(obs_dim, act_dim)
@@ -129,7 +120,7 @@ class Trainer:
         run_dir: str | Path,
         *,
         total_steps: int | None = None,
-        on_progress: Callable[[Progress], None] | None = None,
+        hooks: Sequence[TrainingHook] = (),
     ) -> Trainer:
         """Continue a run; `total_steps` extends (or shortens) its budget from run.json."""
         writer, state = RunWriter.resume(run_dir)
@@ -137,7 +128,7 @@ class Trainer:
             config = TrainConfig.from_dict(writer.config)
             if total_steps is not None:
                 config = dataclasses.replace(config, total_steps=total_steps)
-            trainer = cls(config, run_dir, on_progress=on_progress, _writer=writer)
+            trainer = cls(config, run_dir, hooks=hooks, _writer=writer)
             if state is not None:
                 trainer._load_state(state.tensors, state.extra)
         except BaseException:
@@ -150,6 +141,8 @@ class Trainer:
         """Algorithm 1 (CAC paper, App. F), one environment step per iteration."""
         config = self.config
         self._begin_session()
+        for hook in self.hooks:
+            hook.on_training_start(self)
         try:
             while self.step < config.total_steps:  # for each environment step t
                 self._collect()  # collect data with pi_theta, add it to D and D_c
@@ -166,6 +159,8 @@ class Trainer:
             raise
         finally:
             self.writer.close()
+            for hook in self.hooks:
+                hook.on_training_end(self)
         return TrainResult(
             run_dir=self.run_dir,
             steps=self.step,
@@ -225,7 +220,6 @@ class Trainer:
                 self._scalars, steps_per_s, self._finished_returns, self._finished_successes
             )
             self._finished_returns, self._finished_successes = [], []
-            self._report(steps_per_s)
         if config.eval_episodes and self.step % config.eval_every == 0:
             self.last_eval = evaluate(
                 self.agent,
@@ -233,14 +227,17 @@ class Trainer:
                 config.eval_episodes,
                 episode_seed(config.seed, 0, evaluation=True),
             )
-            self.writer.append_eval({"step": self.step, **self.last_eval})
+            record = {"step": self.step, **self.last_eval}
+            self.writer.append_eval(record)
+            for hook in self.hooks:
+                hook.on_evaluation(self, record)
         if self.step % config.checkpoint_every == 0 or self.step == config.total_steps:
             self.checkpoint()
 
     # ------------------------------------------------------------------------------ pieces
     def _causal_step(self) -> None:
         config = self.config
-        applies = config.algo == "cac"
+        applies = config.weights_applied
         if not (applies or config.record_causal_weights):
             return
         started = time.perf_counter()
@@ -279,6 +276,8 @@ class Trainer:
             self.agent.set_causal_weights(result.weights)
             self.current_weights = result.weights
         self.writer.append_timeline(record)
+        for hook in self.hooks:
+            hook.on_causal_step(self, record)
 
     def _log_train(
         self,
@@ -304,26 +303,26 @@ class Trainer:
             if self.task.has_success:
                 record["episode_success"] = float(np.mean(episode_successes))
         self.writer.append_train(record)
+        if self.hooks:
+            progress = self._progress(steps_per_s)
+            for hook in self.hooks:
+                hook.on_train_record(self, record, progress)
 
     def _wall_seconds(self) -> float:
         assert self.wall_seconds_before is not None
         return self.wall_seconds_before + time.perf_counter() - self._session_start
 
-    def _report(self, steps_per_s: float) -> None:
-        if self.on_progress is None:
-            return
+    def _progress(self, steps_per_s: float) -> Progress:
         weights = None
-        if self.config.algo == "cac":
+        if self.config.weights_applied:
             weights = dict(zip(self.task.action_names, self.current_weights.tolist(), strict=True))
-        self.on_progress(
-            Progress(
-                step=self.step,
-                total_steps=self.config.total_steps,
-                steps_per_s=steps_per_s,
-                success_rate=None if self.last_eval is None else self.last_eval["success_rate"],
-                mean_return=None if self.last_eval is None else self.last_eval["mean_return"],
-                weights=weights,
-            )
+        return Progress(
+            step=self.step,
+            total_steps=self.config.total_steps,
+            steps_per_s=steps_per_s,
+            success_rate=None if self.last_eval is None else self.last_eval["success_rate"],
+            mean_return=None if self.last_eval is None else self.last_eval["mean_return"],
+            weights=weights,
         )
 
     # ------------------------------------------------------------------------------ checkpoints
@@ -351,6 +350,8 @@ class Trainer:
             extra["wall_seconds"] = self._wall_seconds()
         self.writer.save_resume_state(self.step, tensors, extra)
         self.last_checkpoint_step = self.step
+        for hook in self.hooks:
+            hook.on_checkpoint(self, self.step)
 
     def _load_state(self, tensors: dict[str, torch.Tensor], extra: dict[str, Any]) -> None:
         def part(prefix: str) -> dict[str, torch.Tensor]:

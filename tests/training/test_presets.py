@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from cac_explain.agents.config import LEGACY_SAC_FIELDS, SACConfig, TD3Config
-from cac_explain.envs import make, run_episode_steps
+from cac_explain.envs import make
 from cac_explain.training import PRESETS, TrainConfig, preset_config
 
 
@@ -19,9 +19,8 @@ from cac_explain.training import PRESETS, TrainConfig, preset_config
 def test_metaworld_episode_length_per_preset(preset, episode_steps):
     config = preset_config(preset, task_id="metaworld/hammer-v3")
     assert config.metaworld_episode_steps == episode_steps
-    limit = run_episode_steps(config.task_id, config.to_dict())
-    assert limit == episode_steps
-    task = make(config.task_id, seed=0, max_episode_steps=limit)
+    assert config.episode_steps == episode_steps
+    task = make(config.task_id, **config.task_options())
     task.reset(seed=0)
     steps, truncated = 0, False
     while not truncated:
@@ -32,10 +31,35 @@ def test_metaworld_episode_length_per_preset(preset, episode_steps):
 
 
 def test_episode_length_applies_to_metaworld_only():
-    config = {"metaworld_episode_steps": 200}
-    assert run_episode_steps("dmc/cheetah-run", config) is None
+    assert preset_config("paper", task_id="dmc/cheetah-run").episode_steps is None
     # A run.json from before the field trained with Meta-World's own 500 steps.
-    assert run_episode_steps("metaworld/hammer-v3", {}) == 500
+    old = TrainConfig.from_dict({"task_id": "metaworld/hammer-v3", "algo": "cac"})
+    assert old.episode_steps == 500
+
+
+def test_the_config_answers_what_readers_ask():
+    cac = preset_config("fast", task_id="metaworld/hammer-v3", seed=4)
+    assert cac.weights_applied and not preset_config("paper", task_id="gym/Pendulum-v1",
+                                                     algo="sac").weights_applied  # fmt: skip
+    assert cac.exploration_noise == TD3Config().exploration_noise
+    td3 = preset_config("paper", task_id="gym/Pendulum-v1", algo="td3",
+                        agent={"exploration_noise": 0.3})  # fmt: skip
+    assert td3.exploration_noise == 0.3
+    # fixed: training and evaluation in the configuration of the run's seed.
+    assert cac.task_options() == cac.task_options(evaluation=True) == {
+        "seed": 4, "max_episode_steps": 200, "task_variation": "fixed"}  # fmt: skip
+    legacy = TrainConfig.from_dict({"task_id": "metaworld/hammer-v3", "seed": 4})
+    assert legacy.task_options(evaluation=True)["task_variation"] == "per-episode"
+    assert legacy.task_options()["seed"] != legacy.task_options(evaluation=True)["seed"]
+
+
+def test_the_causal_method_names_are_the_causal_packages():
+    from cac_explain.causal import METHODS
+
+    assert preset_config("paper", task_id="gym/Pendulum-v1").causal_method in METHODS
+    from cac_explain.runs.config import CAUSAL_METHODS
+
+    assert set(CAUSAL_METHODS) == set(METHODS)
 
 
 def test_fast_differs_from_paper_only_in_width_and_batch():

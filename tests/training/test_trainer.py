@@ -53,8 +53,45 @@ def test_short_cac_run_writes_every_record_kind(tmp_path):
     assert [step for step, _ in run.checkpoints] == [300, 600]
 
 
+def test_hooks_see_every_record_as_the_run_stores_it(tmp_path):
+    from cac_explain.training import TrainingHook
+
+    class Recorder(TrainingHook):
+        def __init__(self):
+            self.events = []
+
+        def on_training_start(self, trainer):
+            self.events.append(("start", trainer.step))
+
+        def on_train_record(self, trainer, record, progress):
+            assert progress.step == record["step"] == trainer.step
+            self.events.append(("train", dict(record)))
+
+        def on_causal_step(self, trainer, record):
+            self.events.append(("timeline", dict(record)))
+
+        def on_evaluation(self, trainer, record):
+            self.events.append(("eval", dict(record)))
+
+        def on_checkpoint(self, trainer, step):
+            self.events.append(("checkpoint", step))
+
+        def on_training_end(self, trainer):
+            self.events.append(("end", trainer.step))
+
+    recorder = Recorder()
+    Trainer(tiny_config(), tmp_path / "run", hooks=[recorder]).run()
+    run = open_run(tmp_path / "run")
+    events = recorder.events
+    assert events[0] == ("start", 0) and events[-1] == ("end", 600)
+    for stream in ("train", "timeline", "eval"):
+        seen = [record for kind, record in events if kind == stream]
+        assert json.loads(json.dumps(seen)) == run.records(stream)
+    assert [step for kind, step in events if kind == "checkpoint"] == [300, 600]
+
+
 def test_a_fast_hammer_run_fixes_its_configuration_and_updates_during_the_warm_up(tmp_path):
-    from cac_explain.envs import make_for_run
+    from cac_explain.envs import make
 
     config = preset_config(
         "fast", task_id="metaworld/hammer-v3", total_steps=400, causal_interval=200,
@@ -67,8 +104,8 @@ def test_a_fast_hammer_run_fixes_its_configuration_and_updates_during_the_warm_u
     assert run.config["learning_starts"] == 32
     # Every step so far is a random-action step, and the updates already run (ACE's warm-up).
     assert run.train_scalars["updates"].tolist() == [100 - 32, 200 - 32, 300 - 32, 400 - 32]
-    training = make_for_run(run.task_id, run.config)
-    evaluation = make_for_run(run.task_id, run.config, evaluation=True)
+    training = make(run.task_id, **run.train_config.task_options())
+    evaluation = make(run.task_id, **run.train_config.task_options(evaluation=True))
     start, _ = training.reset(seed=11)
     np.testing.assert_array_equal(start, evaluation.reset(seed=2**30)[0])
     np.testing.assert_array_equal(start, training.reset(seed=12)[0])

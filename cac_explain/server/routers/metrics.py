@@ -64,7 +64,7 @@ def exploration(entry: ServedRun, snapshot: Snapshot) -> Exploration:
         steps=[record["step"] for record in records],
         algo=entry.run.algo,
         action_names=names,
-        weights_applied=entry.run.algo == "cac",
+        weights_applied=entry.run.weights_applied,
         alpha=[_optional_float(record.get("alpha")) for record in records],
         entropy=[_optional_float(record.get("entropy")) for record in records],
         weighted_entropy=[_optional_float(record.get("weighted_entropy")) for record in records],

@@ -8,10 +8,11 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
 
+from cac_explain.numbers import finite_or_none
 from cac_explain.server.deps import MAX_STEP, Entry, cached_json
+from cac_explain.server.http import NOT_FOUND
 from cac_explain.server.models import (
     DimensionWeight,
-    ErrorMessage,
     EvalPoint,
     IntervalView,
     ObservationCoefficient,
@@ -23,17 +24,11 @@ from cac_explain.server.state import ServedRun, Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["timeline"])
 
-NOT_FOUND = {404: {"model": ErrorMessage}}
-
-
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
-
 
 def _columns(matrix: np.ndarray, names: list[str]) -> dict[str, list[float | None]] | None:
     if not np.isfinite(matrix).any():
         return None
-    return {name: [_finite_or_none(v) for v in matrix[:, i]] for i, name in enumerate(names)}
+    return {name: [finite_or_none(v) for v in matrix[:, i]] for i, name in enumerate(names)}
 
 
 def timeline(entry: ServedRun, snapshot: Snapshot) -> Timeline:
@@ -93,9 +88,9 @@ def interval_view(entry: ServedRun, snapshot: Snapshot, index: int, top: int) ->
             DimensionWeight(
                 name=name,
                 weight=float(snapshot.weights[index, i]),
-                weight_lo=_finite_or_none(snapshot.weights_lo[index, i]),
-                weight_hi=_finite_or_none(snapshot.weights_hi[index, i]),
-                coefficient=_finite_or_none(snapshot.action_coefficients[index, i]),
+                weight_lo=finite_or_none(snapshot.weights_lo[index, i]),
+                weight_hi=finite_or_none(snapshot.weights_hi[index, i]),
+                coefficient=finite_or_none(snapshot.action_coefficients[index, i]),
             )
             for i, name in enumerate(run.action_names)
         ],

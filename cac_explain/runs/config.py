@@ -1,7 +1,12 @@
-"""Every hyperparameter of a training run, in one dataclass, with the presets.
+"""The run's contract: every hyperparameter of a training run in one dataclass, the presets,
+and what a reader derives from them.
 
+The trainer writes `TrainConfig.to_dict()` into run.json; every reader gets the typed config back
+from `Run.train_config` (`TrainConfig.from_dict`, where each legacy default lives) and asks it
+(`weights_applied`, `episode_steps`, `task_options`, `exploration_noise`) instead of reading keys.
 The command line (`cac-explain train --help`) is generated from these fields, their help texts and
-the presets, so a default is written in one place only.
+the presets, so a default is written in one place only. No torch: the server and the command line
+import this without it.
 """
 
 from __future__ import annotations
@@ -13,7 +18,14 @@ from typing import Any
 from cac_explain.agents import ALGOS
 from cac_explain.agents.config import LEGACY_SAC_FIELDS, AgentConfig, SACConfig, TD3Config
 from cac_explain.envs.base import TASK_VARIATIONS
-from cac_explain.envs.registry import LEGACY_TASK_VARIATION, METAWORLD_SUITE_EPISODE_STEPS
+from cac_explain.envs.seeding import episode_seed
+
+# The causal discovery methods (`cac_explain.causal.causal_weights(method=...)` reads this).
+CAUSAL_METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace", "dagma")
+# Meta-World's own episode limit, what runs that stored no `metaworld_episode_steps` trained with.
+METAWORLD_SUITE_EPISODE_STEPS = 500
+# What runs that stored no `task_variation` trained with.
+LEGACY_TASK_VARIATION = "per-episode"
 
 # sink: the reward is declared a sink (prior knowledge): its row regresses r_t on every varying
 #   column. r_t is computed after s_t and a_t, so it cannot cause them (the time order that
@@ -66,8 +78,7 @@ class TrainConfig:
     causal_samples: int = _field(
         5000, "N_c: the newest transitions that form the local buffer D_c (Table 1)"
     )
-    # Choices: cac_explain.causal.METHODS (checked in __post_init__; importing it imports torch).
-    causal_method: str = _field("directlingam", "causal discovery method")
+    causal_method: str = _field("directlingam", "causal discovery method", CAUSAL_METHODS)
     causal_prior: str = _field(
         "sink",
         "sink: the reward is a sink (r_t comes after s_t, a_t); order: DirectLiNGAM orders the "
@@ -124,10 +135,6 @@ class TrainConfig:
                 raise ValueError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0 < self.causal_ci_level < 1:
             raise ValueError(f"causal_ci_level must lie in (0, 1), got {self.causal_ci_level}")
-        from cac_explain.causal import METHODS
-
-        if self.causal_method not in METHODS:
-            raise ValueError(f"causal_method must be one of {METHODS}, got {self.causal_method!r}")
         if self.causal_method == "dagma":
             from cac_explain.extras import require
 
@@ -137,6 +144,51 @@ class TrainConfig:
     def agent_config(self) -> AgentConfig:
         assert isinstance(self.agent, (SACConfig, TD3Config))
         return self.agent
+
+    @property
+    def weights_applied(self) -> bool:
+        """Whether the causal weights act on the policy (CAC); SAC and TD3 only record them."""
+        return self.algo == "cac"
+
+    @property
+    def episode_steps(self) -> int | None:
+        """The episode limit the run trains with: `metaworld_episode_steps` on Meta-World, the
+        suite's own elsewhere (None)."""
+        if self.task_id.partition("/")[0] != "metaworld":
+            return None
+        return self.metaworld_episode_steps
+
+    @property
+    def exploration_noise(self) -> float:
+        """The Gaussian exploration noise of TD3 in action units: the run's own for TD3, the
+        TD3 default for SAC and CAC (the unit of the interventional check's perturbation)."""
+        agent = self.agent_config()
+        return (
+            agent.exploration_noise
+            if isinstance(agent, TD3Config)
+            else TD3Config().exploration_noise
+        )
+
+    def task_options(self, *, evaluation: bool = False) -> dict[str, Any]:
+        """`cac_explain.envs.make` arguments of the task the run trains on, or evaluates on
+        with `evaluation`; the trainer, the renderer and the interventional check all build it
+        from these, so they replay the same episodes.
+
+        Under `fixed` the training and evaluation tasks are one configuration, drawn from the
+        run's seed (ACE `envs/metaworld_env.py`: the goal-observable class built with
+        `seed=seed`, also the env ACE evaluates on). Under `per-episode` every reset is seeded,
+        and the task is built with the seed of the run's first training or evaluation episode.
+        """
+        seed = (
+            self.seed
+            if self.task_variation == "fixed"
+            else episode_seed(self.seed, 0, evaluation=evaluation)
+        )
+        return {
+            "seed": seed,
+            "max_episode_steps": self.episode_steps,
+            "task_variation": self.task_variation,
+        }
 
     def to_dict(self) -> dict[str, Any]:
         values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
