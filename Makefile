@@ -30,6 +30,7 @@ lint: setup
 bench: setup
 	$(BIN)/python benchmarks/causal_discovery.py
 	$(BIN)/python benchmarks/training_throughput.py
+	$(BIN)/python benchmarks/study_throughput.py
 	$(BIN)/python benchmarks/render.py
 	$(BIN)/python benchmarks/serve.py
 	$(BIN)/python benchmarks/serve_load.py
