@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cac_explain.export.figures import FIGURE_FORMATS, export_figure
+from cac_explain.export.filmstrip import FILMSTRIP_FORMATS, export_filmstrip
 from cac_explain.export.output import as_run
 from cac_explain.export.rerun_export import export_rrd
 from cac_explain.export.tables import (
@@ -16,12 +17,7 @@ from cac_explain.export.tables import (
     export_stages,
     export_timeline,
 )
-from cac_explain.export.video import (
-    FILMSTRIP_FORMATS,
-    ROLLOUT_FORMATS,
-    export_filmstrip,
-    export_rollout,
-)
+from cac_explain.export.video import ROLLOUT_FORMATS, export_rollout
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run

@@ -12,7 +12,7 @@ Everything from the run store lies on one ``train_step`` sequence timeline (envi
 - ``stages``: one text entry per detected stage, at its first step, with its sentence;
 - ``run``: a static text document saying which run this is.
 
-A rollout, when asked for, lies on an ``env_step`` timeline (see ``cac_explain.export.video``).
+A rollout, when asked for (`export_rollout_rrd`), lies on an ``env_step`` timeline.
 """
 
 from __future__ import annotations
@@ -175,3 +175,83 @@ def export_rrd(
     """The run as a ``.rrd`` recording on the ``train_step`` timeline: bytes, or the path."""
     run = as_run(run)
     return save_recording(lambda recording: log_run(recording, run), run, out)
+
+
+def export_rollout_rrd(
+    run: Run, out: str | os.PathLike[str] | None, *, step: int | None, size: str = "single"
+) -> bytes | Path:
+    """The run's recording with one rollout added on ``env_step``: ``rollout/frame`` (JPEG),
+    ``rollout/actions/<action>``, ``rollout/reward``, ``rollout/reward_components/<name>``,
+    ``rollout/success``."""
+    import rerun as rr
+
+    from cac_explain.export.video import FRAME_SIZES, rendered_frames
+    from cac_explain.rendering import RolloutCache
+
+    cache = RolloutCache(run.path)
+    checkpoint = cache.nearest_step(run.checkpoints[-1][0] if step is None else step)
+    rollout, frames_dir = rendered_frames(cache, checkpoint, FRAME_SIZES[size])
+    steps = np.arange(rollout.length, dtype=np.int64)
+
+    def build(recording: rr.RecordingStream) -> None:
+        from cac_explain.rendering.drawing import frame_name
+
+        log_run(recording, run)
+        recording.log(
+            "rollout",
+            rr.TextDocument(
+                f"policy checkpoint at step {checkpoint}, episode {rollout.episode}, "
+                f"return {rollout.episode_return:.2f}, success {rollout.succeeded}"
+            ),
+            static=True,
+        )
+        recording.send_columns(
+            entity("rollout", "frame"),
+            indexes=[rr.TimeColumn(ENV_TIMELINE, sequence=steps)],
+            columns=rr.EncodedImage.columns(
+                blob=[(frames_dir / frame_name(i)).read_bytes() for i in steps],
+                media_type=["image/jpeg"] * rollout.length,
+            ),
+        )
+        styles = dimension_styles(run.action_names)
+        for i, name in enumerate(run.action_names):
+            send_series(
+                recording,
+                entity("rollout", "actions", name),
+                ENV_TIMELINE,
+                steps,
+                rollout.actions[:, i].astype(float),
+                name=name,
+                color=styles[name].color,
+            )
+        send_series(
+            recording,
+            entity("rollout", "reward"),
+            ENV_TIMELINE,
+            steps,
+            rollout.rewards.astype(float),
+            name="reward",
+            color="#222222",
+        )
+        for i, (name, values) in enumerate(sorted(rollout.reward_components.items())):
+            send_series(
+                recording,
+                entity("rollout", "reward_components", name),
+                ENV_TIMELINE,
+                steps,
+                np.asarray(values, dtype=float),
+                name=name,
+                color=COMPONENT_COLORS[i % len(COMPONENT_COLORS)],
+            )
+        if rollout.success is not None:
+            send_series(
+                recording,
+                entity("rollout", "success"),
+                ENV_TIMELINE,
+                steps,
+                rollout.success.astype(float),
+                name="success",
+                color="#222222",
+            )
+
+    return save_recording(build, run, out)

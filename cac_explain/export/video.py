@@ -1,5 +1,6 @@
-"""Rollouts with their causal weights: MP4 / GIF videos, a per-stage filmstrip, and a rollout on
-the ``env_step`` timeline of a Rerun recording. In the spirit of the ACE authors' causal.gif.
+"""Rollouts with their causal weights as MP4 / GIF videos (the composer and the encoder), in the
+spirit of the ACE authors' causal.gif. The per-stage filmstrip is `export/filmstrip.py`, a
+rollout in a Rerun recording `export/rerun_export.py` (`export_rollout_rrd`).
 
 Frames come from ``cac_explain.rendering.RolloutCache`` (recorded once per checkpoint, rendered
 off-screen, cached inside the run). Beside each frame a panel shows the weights the checkpoint's
@@ -22,40 +23,23 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cac_explain.explain.stages import format_step
-from cac_explain.export.figures import FIGURE_FORMATS, FIGURE_WIDTHS, figure_bytes, paper_style
 from cac_explain.export.output import as_run, check_format, deliver
-from cac_explain.export.rerun_export import (
-    ENV_TIMELINE,
-    entity,
-    log_run,
-    save_recording,
-    send_series,
-)
-from cac_explain.export.style import (
-    COMPONENT_COLORS,
-    dimension_styles,
-    hex_to_rgb,
-)
+from cac_explain.export.rerun_export import export_rollout_rrd
+from cac_explain.export.style import dimension_styles, hex_to_rgb
 
 if TYPE_CHECKING:
-    from matplotlib.figure import Figure
     from PIL import Image, ImageDraw, ImageFont
 
-    from cac_explain.explain import Stage
     from cac_explain.rendering import Rollout
     from cac_explain.runs import Run
 
 VIDEO_FORMATS = ("mp4", "gif")
 ROLLOUT_FORMATS = (*VIDEO_FORMATS, "rrd")
-FILMSTRIP_FORMATS = (*FIGURE_FORMATS, *VIDEO_FORMATS)
 FRAME_SIZES = {"single": (320, 240), "double": (480, 352)}
 PANEL_WIDTHS = {"single": 256, "double": 352}
 FPS = 25
 # GIFs hold every second frame: half the size, and 12.5 fps still reads as motion.
 GIF_STRIDE = 2
-FRAMES_PER_STAGE = 50
-# The stage symbols of the figures (circle, triangle, star, ...) as text.
-STAGE_SYMBOLS = ("●", "▲", "★", "◆", "■", "✚", "✖", "▼")
 _BACKGROUND = (255, 255, 255)
 _INK = (34, 34, 34)
 _FAINT = (150, 150, 150)
@@ -179,12 +163,14 @@ def weights_at(run: Run, step: int) -> dict[str, float]:
     return {name: float(row[f"weights[{name}]"]) for name in run.action_names}
 
 
-def _rendered_frames(cache: object, step: int, size: tuple[int, int]) -> tuple[Rollout, Path]:
+def rendered_frames(cache: object, step: int, size: tuple[int, int]) -> tuple[Rollout, Path]:
+    """The rollout of checkpoint `step` and the folder of its frames at `size`, recorded and
+    rendered first where they are not cached."""
     rollout = cache.get_or_record(step)
     return rollout, cache.render(step, *size)
 
 
-def _load_frame(frames_dir: Path, index: int) -> Image.Image:
+def load_frame(frames_dir: Path, index: int) -> Image.Image:
     from PIL import Image
 
     from cac_explain.rendering.drawing import frame_name
@@ -193,7 +179,7 @@ def _load_frame(frames_dir: Path, index: int) -> Image.Image:
         return image.convert("RGB")
 
 
-def _footer(rollout: Rollout, index: int) -> str:
+def frame_footer(rollout: Rollout, index: int) -> str:
     text = f"t = {index + 1}/{rollout.length}   reward {rollout.rewards[index]:.2f}"
     if rollout.success is not None and rollout.success[: index + 1].any():
         text += "   success"
@@ -207,7 +193,7 @@ def _rollout_images(
 
     cache = RolloutCache(run.path)
     checkpoint = cache.nearest_step(run.checkpoints[-1][0] if step is None else step)
-    rollout, frames_dir = _rendered_frames(cache, checkpoint, FRAME_SIZES[size])
+    rollout, frames_dir = rendered_frames(cache, checkpoint, FRAME_SIZES[size])
     composer = FrameComposer(run.action_names, FRAME_SIZES[size], PANEL_WIDTHS[size])
     panel = Panel(
         title="causal weights",
@@ -215,7 +201,9 @@ def _rollout_images(
         weights=weights_at(run, checkpoint),
     )
     images = [
-        composer.compose(_load_frame(frames_dir, i), panel, rollout.actions[i], _footer(rollout, i))
+        composer.compose(
+            load_frame(frames_dir, i), panel, rollout.actions[i], frame_footer(rollout, i)
+        )
         for i in range(0, rollout.length, stride)
     ]
     return images, rollout
@@ -277,181 +265,3 @@ def export_rollout(
     stride = GIF_STRIDE if fmt == "gif" else 1
     images, _ = _rollout_images(run, step, size, stride)
     return deliver(encode_video(images, fmt, FPS / stride), out)
-
-
-def export_rollout_rrd(
-    run: Run, out: str | os.PathLike[str] | None, *, step: int | None, size: str = "single"
-) -> bytes | Path:
-    """The run's recording with one rollout added on ``env_step``: ``rollout/frame`` (JPEG),
-    ``rollout/actions/<action>``, ``rollout/reward``, ``rollout/reward_components/<name>``,
-    ``rollout/success``."""
-    import rerun as rr
-
-    from cac_explain.rendering import RolloutCache
-
-    cache = RolloutCache(run.path)
-    checkpoint = cache.nearest_step(run.checkpoints[-1][0] if step is None else step)
-    rollout, frames_dir = _rendered_frames(cache, checkpoint, FRAME_SIZES[size])
-    steps = np.arange(rollout.length, dtype=np.int64)
-
-    def build(recording: rr.RecordingStream) -> None:
-        from cac_explain.rendering.drawing import frame_name
-
-        log_run(recording, run)
-        recording.log(
-            "rollout",
-            rr.TextDocument(
-                f"policy checkpoint at step {checkpoint}, episode {rollout.episode}, "
-                f"return {rollout.episode_return:.2f}, success {rollout.succeeded}"
-            ),
-            static=True,
-        )
-        recording.send_columns(
-            entity("rollout", "frame"),
-            indexes=[rr.TimeColumn(ENV_TIMELINE, sequence=steps)],
-            columns=rr.EncodedImage.columns(
-                blob=[(frames_dir / frame_name(i)).read_bytes() for i in steps],
-                media_type=["image/jpeg"] * rollout.length,
-            ),
-        )
-        styles = dimension_styles(run.action_names)
-        for i, name in enumerate(run.action_names):
-            send_series(
-                recording,
-                entity("rollout", "actions", name),
-                ENV_TIMELINE,
-                steps,
-                rollout.actions[:, i].astype(float),
-                name=name,
-                color=styles[name].color,
-            )
-        send_series(
-            recording,
-            entity("rollout", "reward"),
-            ENV_TIMELINE,
-            steps,
-            rollout.rewards.astype(float),
-            name="reward",
-            color="#222222",
-        )
-        for i, (name, values) in enumerate(sorted(rollout.reward_components.items())):
-            send_series(
-                recording,
-                entity("rollout", "reward_components", name),
-                ENV_TIMELINE,
-                steps,
-                np.asarray(values, dtype=float),
-                name=name,
-                color=COMPONENT_COLORS[i % len(COMPONENT_COLORS)],
-            )
-        if rollout.success is not None:
-            send_series(
-                recording,
-                entity("rollout", "success"),
-                ENV_TIMELINE,
-                steps,
-                rollout.success.astype(float),
-                name="success",
-                color="#222222",
-            )
-
-    return save_recording(build, run, out)
-
-
-# ----------------------------------------------------------------------------- filmstrip
-
-
-def _stage_rollouts(run: Run, size: str) -> list[tuple[Stage, int, Rollout, Path]]:
-    """Per stage, the latest checkpoint at or before its end (`Run.checkpoint_for`) and that
-    checkpoint's rendered rollout."""
-    from cac_explain.explain import detect_stages
-    from cac_explain.rendering import RolloutCache
-
-    if not run.checkpoints:
-        raise LookupError(f"{run.path} has no policy checkpoint to show the stages with")
-    cache = RolloutCache(run.path)
-    found = []
-    for stage in detect_stages(run):
-        checkpoint = run.checkpoint_for(stage.end_step)
-        rollout, frames_dir = _rendered_frames(cache, checkpoint, FRAME_SIZES[size])
-        found.append((stage, checkpoint, rollout, frames_dir))
-    return found
-
-
-def _stage_title(index: int, stage: Stage) -> str:
-    symbol = STAGE_SYMBOLS[index % len(STAGE_SYMBOLS)]
-    return (
-        f"{symbol} stage {index + 1}: {format_step(stage.start_step)}-{format_step(stage.end_step)}"
-    )
-
-
-def filmstrip_figure(run: Run | str | os.PathLike[str], size: str = "double") -> Figure:
-    """One column per stage: the last frame of the rollout of the checkpoint for the stage's
-    end, and the stage's mean weights beneath it."""
-    run = as_run(run)
-    stages = _stage_rollouts(run, size)
-    names = run.action_names
-    styles = dimension_styles(names)
-    with paper_style():
-        from matplotlib.figure import Figure
-
-        columns = max(1, len(stages))
-        width = FIGURE_WIDTHS[size]
-        frame_height = width / columns * FRAME_SIZES[size][1] / FRAME_SIZES[size][0]
-        bars_height = 0.16 * len(names) + 0.35
-        figure = Figure(figsize=(width, frame_height + bars_height + 0.3), layout="constrained")
-        grid = figure.add_gridspec(2, columns, height_ratios=[frame_height, bars_height])
-        top = max((max(s.mean_weights.values()) for s, *_ in stages), default=1.0) * 1.1
-        for index, (stage, checkpoint, rollout, frames_dir) in enumerate(stages):
-            image_axes = figure.add_subplot(grid[0, index])
-            image_axes.imshow(np.asarray(_load_frame(frames_dir, rollout.length - 1)))
-            image_axes.set_axis_off()
-            image_axes.set_title(_stage_title(index, stage), fontsize=7, loc="left")
-            bars = figure.add_subplot(grid[1, index])
-            values = [stage.mean_weights[name] for name in names]
-            bars.barh(range(len(names)), values, color=[styles[n].color for n in names], height=0.7)
-            bars.axvline(1.0, color="#777777", linewidth=0.6, linestyle=(0, (1, 2)))
-            bars.set_xlim(0, top)
-            bars.invert_yaxis()
-            bars.set_yticks(range(len(names)), names if index == 0 else [""] * len(names))
-            bars.set_xlabel(f"mean weight (policy at {format_step(checkpoint)})", fontsize=6)
-    return figure
-
-
-def export_filmstrip(
-    run: Run | str | os.PathLike[str],
-    fmt: str = "png",
-    out: str | os.PathLike[str] | None = None,
-    *,
-    size: str = "double",
-) -> bytes | Path:
-    """The stages shown with their rollouts: pdf / svg / png (``filmstrip_figure``), or mp4 /
-    gif (per stage, up to ``FRAMES_PER_STAGE`` frames of its checkpoint's rollout with the
-    stage's mean weights and span beside them)."""
-    run = as_run(run)
-    fmt = check_format(fmt, FILMSTRIP_FORMATS, "the stage filmstrip")
-    if fmt in FIGURE_FORMATS:
-        return deliver(figure_bytes(filmstrip_figure(run, size), fmt), out)
-    composer = FrameComposer(run.action_names, FRAME_SIZES[size], PANEL_WIDTHS[size])
-    images = []
-    for index, (stage, checkpoint, rollout, frames_dir) in enumerate(_stage_rollouts(run, size)):
-        panel = Panel(
-            title=_stage_title(index, stage),
-            subtitle=f"mean weights · policy at {format_step(checkpoint)} steps",
-            weights=stage.mean_weights,
-        )
-        for i in stage_frame_indices(rollout.length):
-            images.append(
-                composer.compose(
-                    _load_frame(frames_dir, i), panel, rollout.actions[i], _footer(rollout, i)
-                )
-            )
-    if not images:
-        raise LookupError(f"{run.path} has no stages to show")
-    return deliver(encode_video(images, fmt, FPS / GIF_STRIDE), out)
-
-
-def stage_frame_indices(length: int) -> list[int]:
-    """Up to FRAMES_PER_STAGE frames spread evenly over an episode, its last frame included."""
-    count = min(length, FRAMES_PER_STAGE)
-    return sorted({int(i) for i in np.rint(np.linspace(0, length - 1, count))})

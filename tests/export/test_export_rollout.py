@@ -13,7 +13,8 @@ from cac_explain import open_run
 from cac_explain.cli import main
 from cac_explain.explain import detect_stages
 from cac_explain.export import export
-from cac_explain.export.video import FrameComposer, Panel, export_filmstrip, export_rollout
+from cac_explain.export.filmstrip import export_filmstrip
+from cac_explain.export.video import FrameComposer, Panel, export_rollout
 from cac_explain.rendering import RolloutCache
 from cac_explain.training import Trainer, preset_config
 

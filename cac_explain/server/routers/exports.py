@@ -16,7 +16,8 @@ from fastapi import APIRouter, HTTPException, Path, Query, Response
 from pydantic import BaseModel, Field
 
 from cac_explain.export import FORMATS, default_out, export
-from cac_explain.export.video import FILMSTRIP_FORMATS, FRAME_SIZES
+from cac_explain.export.filmstrip import FILMSTRIP_FORMATS
+from cac_explain.export.video import FRAME_SIZES
 from cac_explain.server.deps import MAX_STEP, Entry, Scenes
 from cac_explain.server.http import (
     MEDIA_TYPES,
