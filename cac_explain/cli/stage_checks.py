@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 def _groups(paths: list[str]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
     from pathlib import Path
 
-    from cac_explain.compare.comparison import variant_labels
+    from cac_explain.explain.groups import group_members
     from cac_explain.runs import find_runs, open_run
     from cac_explain.runs.layout import is_run
 
@@ -64,12 +64,10 @@ def _groups(paths: list[str]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
             raise ValueError(f"no runs in {path}")
         run_paths.extend(found)
     runs = [open_run(path) for path in dict.fromkeys(p.resolve() for p in run_paths)]
-    members: dict[tuple[str, str], list[tuple[str, Any]]] = {}
-    for run, label in zip(runs, variant_labels(runs), strict=True):
-        members.setdefault((run.task_id, label), []).append((run.path.name, run))
+    ids = [run.path.name for run in runs]
     return [
-        (task_id, variant, sorted(found, key=lambda item: (item[1].seed is None, item[1].seed)))
-        for (task_id, variant), found in members.items()
+        (group.task_id, group.variant, [(ids[i], runs[i]) for i in group.members])
+        for group in group_members(runs, ids)
     ]
 
 

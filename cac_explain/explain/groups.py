@@ -46,6 +46,38 @@ BAND_SEED = 0  # the bootstrap's own seed: the same group gives the same band
 
 
 @dataclass(frozen=True)
+class GroupMembers:
+    """Which runs form a group: one task, one variant (`compare.variant_labels`), over seeds."""
+
+    id: str  # stable across servers and restarts: a hash of the task and the variant
+    task_id: str
+    variant: str
+    members: tuple[int, ...]  # indices into the runs given, ordered by seed (then run id)
+
+
+def group_members(
+    runs: Sequence[Run], run_ids: Sequence[str], *, min_runs: int = 1
+) -> list[GroupMembers]:
+    """The groups of `runs` (named by `run_ids`) with at least `min_runs` runs each, in the order
+    their first run appears."""
+    import hashlib
+
+    from cac_explain.compare.comparison import variant_labels
+
+    found: dict[tuple[str, str], list[int]] = {}
+    for index, (run, label) in enumerate(zip(runs, variant_labels(list(runs)), strict=True)):
+        found.setdefault((run.task_id, label), []).append(index)
+    groups = []
+    for (task_id, variant), indices in found.items():
+        if len(indices) < min_runs:
+            continue
+        indices.sort(key=lambda i: (runs[i].seed is None, runs[i].seed or 0, run_ids[i]))
+        digest = hashlib.sha1(f"{task_id}\0{variant}".encode()).hexdigest()[:12]
+        groups.append(GroupMembers(digest, task_id, variant, tuple(indices)))
+    return groups
+
+
+@dataclass(frozen=True)
 class SeedSeries:
     """What the group needs of one seed's run."""
 

@@ -25,7 +25,7 @@ from cac_explain.runs.layout import held_flock_inodes, is_run, writer_lock_held
 from cac_explain.server.models import RunDetail, RunEvent, RunSummary, Stage
 
 if TYPE_CHECKING:
-    from cac_explain.explain.groups import SeedSeries
+    from cac_explain.explain.groups import GroupMembers, SeedSeries
     from cac_explain.explain.stage_checks import CheckedRun
 
 log = logging.getLogger(__name__)
@@ -307,6 +307,8 @@ class RunRegistry:
         self.sources = [Path(source).resolve() for source in sources]
         self.poll_interval = poll_interval
         self.entries: dict[str, ServedRun] = {}
+        # (the ids of the runs with intervals, their groups): see `groups`
+        self._groups_cache: tuple[tuple[str, ...], list[GroupMembers]] | None = None
         self._subscribers: set[asyncio.Queue[RunEvent]] = set()
         self._poll_task: asyncio.Task[None] | None = None
         self.closed = asyncio.Event()
@@ -350,6 +352,22 @@ class RunRegistry:
 
     def get(self, run_id: str) -> ServedRun | None:
         return self.entries.get(run_id)
+
+    def groups(self) -> list[tuple[GroupMembers, list[ServedRun]]]:
+        """The groups of two or more runs with causal intervals (`explain.groups.group_members`),
+        each with its runs ordered by seed. Membership changes only when a run joins or records
+        its first interval, so it is computed once per such change."""
+        from cac_explain.explain.groups import group_members
+
+        entries = [e for e in list(self.entries.values()) if len(e.snapshot.steps)]
+        key = tuple(entry.id for entry in entries)
+        if self._groups_cache is None or self._groups_cache[0] != key:
+            found = group_members([e.run for e in entries], list(key), min_runs=2)
+            self._groups_cache = (key, found)
+        by_id = {entry.id: entry for entry in entries}
+        return [
+            (members, [by_id[key[i]] for i in members.members]) for members in self._groups_cache[1]
+        ]
 
     # Live updates: a polling task refreshes every run and tells the subscribers.
 

@@ -101,3 +101,17 @@ def test_the_median_seed_is_chosen_by_final_success_then_return(tmp_path):
     assert median_seed(tied).run_id == "high"
     with pytest.raises(ValueError, match="at least one run"):
         median_seed([])
+
+
+def test_group_members_are_one_task_and_variant_ordered_by_seed(tmp_path):
+    from cac_explain.explain.groups import group_members
+
+    runs = [open_run(write_staged_run(tmp_path / f"s{seed}", seed=seed)) for seed in (2, 0, 1)]
+    ids = ["two", "zero", "one"]
+    (group,) = group_members(runs, ids)
+    assert [runs[i].seed for i in group.members] == [0, 1, 2]
+    assert group.task_id == runs[0].task_id and re.fullmatch(r"[0-9a-f]{12}", group.id)
+    # The id names the task and variant, not the runs: the same from another listing order.
+    (again,) = group_members(runs[::-1], ids[::-1])
+    assert again.id == group.id
+    assert group_members(runs, ids, min_runs=4) == []

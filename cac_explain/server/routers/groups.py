@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 from typing import TYPE_CHECKING, Annotated
 
 from fastapi import APIRouter, HTTPException, Path
@@ -19,26 +18,16 @@ router = APIRouter(prefix="/api/groups", tags=["groups"])
 
 def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], list[SeedSeries]]]:
     """Every task and variant with two runs or more: its summary, its runs ordered by seed and
-    their `SeedSeries`."""
-    from cac_explain.compare.comparison import variant_labels
+    their `SeedSeries` (membership from `registry.groups()`, the series as the runs are now)."""
     from cac_explain.explain.groups import median_seed
 
-    entries = [e for e in list(registry.entries.values()) if len(e.snapshot.steps)]
-    labels = variant_labels([entry.run for entry in entries])
-    members: dict[tuple[str, str], list[ServedRun]] = {}
-    for entry, label in zip(entries, labels, strict=True):
-        members.setdefault((entry.run.task_id, label), []).append(entry)
     found = []
-    for (task_id, variant), runs in members.items():
-        if len(runs) < 2:
-            continue
-        runs.sort(key=lambda e: (e.run.seed is None, e.run.seed or 0, e.id))
+    for members, runs in registry.groups():
         series = [seed_series_of(entry) for entry in runs]
-        group_id = hashlib.sha1(f"{task_id}\0{variant}".encode()).hexdigest()[:12]
         summary = GroupSummary(
-            id=group_id,
-            task_id=task_id,
-            variant=variant,
+            id=members.id,
+            task_id=members.task_id,
+            variant=members.variant,
             run_ids=[entry.id for entry in runs],
             seeds=[entry.run.seed for entry in runs],
             median_run_id=median_seed(series).run_id,
