@@ -129,11 +129,6 @@ class MetaWorldTask(Task):
     def data(self) -> Any:
         return self._env.data
 
-    @property
-    def unwrapped_suite_env(self) -> Any:
-        """The metaworld `SawyerXYZEnv` itself."""
-        return self._env
-
     def _reset_suite(self, seed: int | None) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is not None:
             self._env.seed(seed)

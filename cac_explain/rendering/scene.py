@@ -257,11 +257,6 @@ class SceneServer:
         return f"http://{self.host}:{self.port}/"
 
     @property
-    def viser_server(self) -> Any:
-        """The `viser.ViserServer`, for callers who add their own overlays."""
-        return self._server
-
-    @property
     def n_frames(self) -> int:
         with self._lock:
             return 0 if self._rollout is None else self._rollout.length
