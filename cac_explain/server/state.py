@@ -119,7 +119,7 @@ class Snapshot:
         timeline = tuple(_api_timeline_record(record) for record in run.records("timeline"))
         evaluations = tuple(_api_eval_record(record) for record in run.records("eval"))
         train = run.records("train")
-        stages, stage_reason = detect_stages(run, len(timeline))
+        stages, stage_reason = served_stages(run, len(timeline))
         return cls(
             version=version,
             timeline_records=timeline,
@@ -182,16 +182,17 @@ class Snapshot:
         return list(names)
 
 
-def detect_stages(run: Run, intervals: int) -> tuple[list[Stage], str | None]:
-    """Stages from ``cac_explain.explain`` when it is installed; else none, and why."""
+def served_stages(run: Run, intervals: int) -> tuple[list[Stage], str | None]:
+    """The stages `explain.detect_stages` finds, as the API's models; none, and why, where it
+    cannot (no interval yet, or the detector failed)."""
     try:
-        from cac_explain.explain import detect_stages as detect
+        from cac_explain.explain import detect_stages
     except ImportError:
         return [], "stage detection (cac_explain.explain) is not installed"
     if intervals == 0:
         return [], "no causal intervals yet"
     try:
-        found = detect(run)
+        found = detect_stages(run)
     except Exception as error:  # a detector failure costs the bands, not the whole timeline
         log.exception("stage detection failed for %s", run.path)
         return [], f"stage detection failed: {error}"
