@@ -224,34 +224,22 @@ def export_rollout_rrd(
                 name=name,
                 color=styles[name].color,
             )
-        send_series(
-            recording,
-            entity("rollout", "reward"),
-            ENV_TIMELINE,
-            steps,
-            rollout.rewards.astype(float),
-            name="reward",
-            color="#222222",
-        )
+        # (entity path, values, name, colour) of every further per-step series
+        series = [(("reward",), rollout.rewards, "reward", "#222222")]
         for i, (name, values) in enumerate(sorted(rollout.reward_components.items())):
+            color = COMPONENT_COLORS[i % len(COMPONENT_COLORS)]
+            series.append((("reward_components", name), values, name, color))
+        if rollout.success is not None:
+            series.append((("success",), rollout.success, "success", "#222222"))
+        for parts, values, name, color in series:
             send_series(
                 recording,
-                entity("rollout", "reward_components", name),
+                entity("rollout", *parts),
                 ENV_TIMELINE,
                 steps,
                 np.asarray(values, dtype=float),
                 name=name,
-                color=COMPONENT_COLORS[i % len(COMPONENT_COLORS)],
-            )
-        if rollout.success is not None:
-            send_series(
-                recording,
-                entity("rollout", "success"),
-                ENV_TIMELINE,
-                steps,
-                rollout.success.astype(float),
-                name="success",
-                color="#222222",
+                color=color,
             )
 
     return save_recording(build, run, out)

@@ -26,16 +26,9 @@ def is_temp_entry(path: Path) -> bool:
     return path.name.startswith(".") and ".tmp-" in path.name
 
 
-def fsync_directory(folder: Path) -> None:
-    """Make a rename or unlink in `folder` durable (the entry lives in the directory)."""
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _fsync_file(path: Path) -> None:
+def fsync_path(path: Path) -> None:
+    """Make a file's data durable, or a rename or unlink in a folder (the entry lives in the
+    folder)."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -50,13 +43,13 @@ def replace_file(path: Path, write: Callable[[Path], None], *, durable: bool = T
     try:
         write(temp)
         if durable:
-            _fsync_file(temp)
+            fsync_path(temp)
         os.replace(temp, path)
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
     if durable:
-        fsync_directory(path.parent)
+        fsync_path(path.parent)
 
 
 def write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None:

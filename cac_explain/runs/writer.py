@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-from cac_explain.runs.atomic import fsync_directory, is_temp_entry, write_bytes
+from cac_explain.runs.atomic import fsync_path, is_temp_entry, write_bytes
 from cac_explain.runs.checkpoints import load_tensors, save_tensors
 from cac_explain.runs.errors import (
     CorruptCheckpointError,
@@ -118,7 +118,7 @@ class RunWriter(RunInfoFields):
             self._stream_fds[stream] = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         (run_dir / CHECKPOINT_DIR).mkdir(exist_ok=True)
         (run_dir / RESUME_DIR).mkdir(exist_ok=True)
-        fsync_directory(run_dir)
+        fsync_path(run_dir)
 
     @classmethod
     def create(
@@ -311,7 +311,7 @@ class RunWriter(RunInfoFields):
             # The marker goes first: a state without its marker is never taken as complete.
             old_marker.unlink()
             resume_paths(self.path, old_step)[0].unlink(missing_ok=True)
-        fsync_directory(self.path / RESUME_DIR)
+        fsync_path(self.path / RESUME_DIR)
 
     def sync(self) -> None:
         """fsync every stream (done by the checkpoint saves and by ``close``)."""
@@ -398,7 +398,7 @@ def _delete_after(run_dir: Path, step: int) -> None:
         path.unlink(missing_ok=True)
     for folder in (run_dir, run_dir / CHECKPOINT_DIR, resume_dir):
         if folder.is_dir():
-            fsync_directory(folder)
+            fsync_path(folder)
 
 
 def _truncate_streams(run_dir: Path, run_info: Mapping[str, Any], step: int) -> list[CorruptLine]:
