@@ -157,3 +157,58 @@ def test_only_the_run_store_and_the_trainer_read_the_run_contract_by_key():
         if reads:
             offenders[name] = reads
     assert not offenders
+
+
+def shapes_defined_twice(explain_classes: dict[str, type], api_classes: dict[str, type]) -> list:
+    """API models named like an explain result type that are neither that type nor derived from
+    it (or it from them): one shape spelled twice, bound to drift apart."""
+    return sorted(
+        name
+        for name, api in api_classes.items()
+        if (result := explain_classes.get(name)) is not None
+        and not (issubclass(api, result) or issubclass(result, api))
+    )
+
+
+def _classes_of(*modules) -> dict[str, type]:
+    import inspect
+
+    return {
+        name: value
+        for module in modules
+        for name, value in vars(module).items()
+        if inspect.isclass(value) and value.__module__.startswith("cac_explain.")
+    }
+
+
+def test_the_shape_check_finds_a_planted_copy():
+    from pydantic import BaseModel
+
+    from cac_explain.explain.stages import Stage
+
+    class PlantedStage(BaseModel):  # the same fields, written again
+        start_step: int
+
+    class ServedStage(Stage):
+        pass
+
+    assert shapes_defined_twice({"Stage": Stage}, {"Stage": PlantedStage}) == ["Stage"]
+    assert shapes_defined_twice({"Stage": Stage}, {"Stage": ServedStage}) == []
+
+
+def test_every_api_model_named_like_an_explain_result_is_that_result():
+    import importlib
+    import pkgutil
+
+    import cac_explain.explain
+    from cac_explain.server import models
+
+    explain = [
+        importlib.import_module(f"cac_explain.explain.{info.name}")
+        for info in pkgutil.iter_modules(cac_explain.explain.__path__)
+    ]
+    explain_classes = _classes_of(*explain)
+    api_classes = _classes_of(models)
+    # The shapes both sides have today: served as the explain layer defines them.
+    assert {"Stage", "GroupStage", "StageChecks"} <= set(explain_classes) & set(api_classes)
+    assert shapes_defined_twice(explain_classes, api_classes) == []

@@ -77,7 +77,7 @@ def _check(
     import sys
 
     from cac_explain.explain.groups import group_stages, seed_series
-    from cac_explain.explain.stage_checks import CheckedRun, check_group
+    from cac_explain.explain.stage_checks import StageCheckRun, check_group
 
     series = [seed_series(run, run_id) for run_id, run in runs if len(run.timeline)]
     if not series:
@@ -89,14 +89,14 @@ def _check(
         if not quiet:
             print(f"  [{done + 1}/{total}] checking {what}", file=sys.stderr, flush=True)
 
-    checked = [CheckedRun.of(run, run_id) for run_id, run in with_timeline]
+    checked = [StageCheckRun.of(run, run_id) for run_id, run in with_timeline]
     aggregate = check_group(checked, stages, max_episode_steps=max_steps, progress=progress)
     return {
         "task_id": task_id,
         "variant": variant,
         "runs": [run_id for run_id, _ in with_timeline],
-        "stages": [stage.to_dict() for stage in stages],
-        "aggregate": aggregate.to_dict(),
+        "stages": [stage.to_record() for stage in stages],
+        "aggregate": aggregate.to_record(),
     }
 
 

@@ -23,17 +23,21 @@ import dataclasses
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+from pydantic import Field
 
+from cac_explain.explain.schema import ExplainResult
 from cac_explain.explain.stages import (
     MIN_WEIGHT_CHANGE,
     detect_stages,
     format_step,
+    significant_boundaries,
     weight_change_points,
     weight_matrix,
+    weight_noise,
 )
 
 if TYPE_CHECKING:
@@ -86,6 +90,10 @@ class SeedSeries:
     steps: np.ndarray  # causal steps, ascending
     weights: np.ndarray  # (len(steps), n_actions)
     stage_starts: tuple[int, ...]  # start step of each of its stages after the first
+    # Each weight's sampling sd at each causal step (`stages.weight_noise`; NaN where a step has
+    # no bootstrap interval), None when the run recorded none.
+    weight_sd: np.ndarray | None = None
+    causal_interval: int | None = None  # the run's I (None: unknown, read from the steps)
     # Evaluations: steps and, per progress metric ("success_rate", "mean_return"), values
     # (NaN where an evaluation lacks it).
     eval_steps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
@@ -116,32 +124,23 @@ class GroupTimeline:
     level: float
 
 
-@dataclass(frozen=True)
-class GroupStage:
-    """A stage of the mean timeline. `leading` is the dimension whose mean weight moved most
-    from the stage before (None for the first stage), `change` its (before, after), and
-    `seeds_showing` how many of `n_seeds` seeds show that change (None for the first stage)."""
+class GroupStage(ExplainResult):
+    """A stage of the group's mean timeline."""
 
+    index: int = Field(description="the stage's position in the group's stages, from 0")
     start_step: int
     end_step: int
-    mean_weights: dict[str, float]
-    leading: str | None
-    change: tuple[float, float] | None
-    seeds_showing: int | None
+    mean_weights: dict[str, float] = Field(description="action name -> mean over seeds and steps")
+    leading: str | None = Field(
+        description="the dimension whose mean weight moved most from the stage before (null: "
+        "the first stage)"
+    )
+    change: tuple[float, float] | None = Field(description="its mean weight before and after")
+    seeds_showing: int | None = Field(
+        description="seeds whose own stages change that dimension the same way near this step"
+    )
     n_seeds: int
-    sentence: str
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "start_step": self.start_step,
-            "end_step": self.end_step,
-            "mean_weights": self.mean_weights,
-            "leading": self.leading,
-            "change": None if self.change is None else list(self.change),
-            "seeds_showing": self.seeds_showing,
-            "n_seeds": self.n_seeds,
-            "sentence": self.sentence,
-        }
+    sentence: str = Field(description="e.g. '... rises from 0.95 to 1.40 ..., in 3 of 3 seeds'")
 
 
 def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
@@ -151,6 +150,7 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
     else:
         steps, weights = np.zeros(0, np.int64), np.zeros((0, len(run.action_names)))
     stages = detect_stages(run)
+    noise = weight_noise(run) if len(run.timeline) else None
     metrics = run.metrics
     has_evals = len(metrics) > 0 and "step" in metrics
     eval_steps = metrics["step"].to_numpy(dtype=np.int64) if has_evals else np.zeros(0, np.int64)
@@ -165,6 +165,8 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         steps=steps,
         weights=weights,
         stage_starts=tuple(stage.start_step for stage in stages[1:]),
+        weight_sd=None if noise is None else noise[0],
+        causal_interval=run.causal_interval,
         eval_steps=eval_steps,
         eval_values=eval_values,
     )
@@ -234,17 +236,27 @@ def group_stages(
     """Stages of the group's mean timeline (`timeline`, computed here if not given) and, for
     each change, how many seeds show it. `tolerance` (env steps; default: two causal intervals,
     or a twentieth of the span if more) is how far a seed's own boundary may lie from the
-    group's."""
+    group's.
+
+    The boundaries are cut as `detect_stages` cuts a run's (`weight_change_points`, then
+    `significant_boundaries` against the sampling noise of the mean, the seeds' own bootstrap
+    noise combined), so a group of one seed has exactly that seed's stages."""
     timeline = timeline or group_timeline(series)
     steps, mean = timeline.steps, timeline.mean
     if len(steps) == 0:
         return []
     change_points = weight_change_points(mean, max_stages=max_stages)
+    noise = mean_noise(series, steps)
+    if noise is not None:
+        change_points = significant_boundaries(mean, noise, change_points)
     bounds = [0, *change_points, len(steps)]
     names = list(action_names)
     # A stage starts where the data of its first interval begins, as `detect_stages` says it:
     # the previous stage's last causal step; the first, one interval before its first.
-    interval = int(np.median(np.diff(steps))) if len(steps) > 1 else int(steps[0])
+    intervals = {one.causal_interval for one in series}
+    interval = intervals.pop() if len(intervals) == 1 and None not in intervals else None
+    if interval is None:
+        interval = int(np.median(np.diff(steps))) if len(steps) > 1 else int(steps[0])
     if tolerance is None:
         tolerance = max(2 * interval, int(steps[-1] - steps[0]) // 20)
     stages: list[GroupStage] = []
@@ -264,6 +276,7 @@ def group_stages(
             )
         stages.append(
             GroupStage(
+                index=len(stages),
                 start_step=start_step,
                 end_step=end_step,
                 mean_weights={n: float(v) for n, v in zip(names, means, strict=True)},
@@ -276,6 +289,22 @@ def group_stages(
         )
         previous = means
     return stages
+
+
+def mean_noise(series: Sequence[SeedSeries], steps: np.ndarray) -> np.ndarray | None:
+    """The sampling sd of the mean weight over seeds at `steps` (seeds independent:
+    sqrt(sum of their variances) / n); NaN where a seed has no interval there, None when no seed
+    recorded intervals."""
+    if all(one.weight_sd is None for one in series):
+        return None
+    variances = []
+    for one in series:
+        rows = np.searchsorted(one.steps, steps)
+        sd = one.weight_sd
+        variances.append(
+            np.full((len(steps), one.weights.shape[1]), np.nan) if sd is None else sd[rows] ** 2
+        )
+    return np.sqrt(np.sum(variances, axis=0)) / len(series)
 
 
 def _seed_shows(

@@ -20,14 +20,15 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from pydantic import Field, computed_field
 
+from cac_explain.explain.schema import ExplainResult
 from cac_explain.runs.atomic import write_bytes
 
 if TYPE_CHECKING:
-    from cac_explain.explain.groups import GroupStage
     from cac_explain.explain.intervention import InterventionResult
     from cac_explain.runs import Run
 
@@ -93,8 +94,18 @@ def stored_check(
     return record
 
 
+class StageSpan(Protocol):
+    """A stage as the checks need it: a run's (`stages.Stage`) or a group's (`GroupStage`)."""
+
+    @property
+    def start_step(self) -> int: ...
+
+    @property
+    def end_step(self) -> int: ...
+
+
 @dataclass(frozen=True)
-class CheckedRun:
+class StageCheckRun:
     """What choosing and finding a run's stage checks needs: arrays and a path, so a server
     builds it from a snapshot without touching a `Run` that its watcher refreshes."""
 
@@ -105,7 +116,7 @@ class CheckedRun:
     timeline_steps: tuple[int, ...]
 
     @classmethod
-    def of(cls, run: Run, run_id: str | None = None) -> CheckedRun:
+    def of(cls, run: Run, run_id: str | None = None) -> StageCheckRun:
         return cls(
             run_id=run_id or run.path.name,
             seed=run.seed,
@@ -115,7 +126,7 @@ class CheckedRun:
         )
 
 
-def stage_checkpoints(run: CheckedRun, stages: Sequence[GroupStage]) -> list[int | None]:
+def stage_checkpoints(run: StageCheckRun, stages: Sequence[StageSpan]) -> list[int | None]:
     """For each stage, the checkpoint whose check asks about that stage's weights: the first
     checkpoint after the stage's first causal step (the check reads the timeline record at or
     before its step) and not after the stage's end; None where the stage holds none."""
@@ -132,46 +143,48 @@ def stage_checkpoints(run: CheckedRun, stages: Sequence[GroupStage]) -> list[int
     return chosen
 
 
-@dataclass(frozen=True)
-class StagePair:
+class StagePair(ExplainResult):
     """One (seed, stage) pair: the check of that seed's checkpoint at that stage's start."""
 
     run_id: str
     seed: int | None
-    stage: int  # index into the group's stages
+    stage: int = Field(description="index into the stages checked")
     checkpoint: int
-    rho: float | None  # None: weights or effects constant, no rank correlation
+    rho: float | None = Field(
+        description="Spearman rho, weights vs |effect on return| (null: weights or effects "
+        "constant, no rank correlation)"
+    )
     p_value: float | None
-    weights_applied: bool | None = None  # CAC applies them; SAC and TD3 only record them
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "run_id": self.run_id,
-            "seed": self.seed,
-            "stage": self.stage,
-            "checkpoint": self.checkpoint,
-            "rho": self.rho,
-            "p_value": self.p_value,
-            "weights_applied": self.weights_applied,
-        }
+    weights_applied: bool | None = Field(
+        None, description="CAC applies its weights; SAC and TD3 only record them"
+    )
 
 
-@dataclass(frozen=True)
-class StageCheckAggregate:
-    """The rank correlations of a group's (seed, stage) pairs, aggregated."""
+class StageChecks(ExplainResult):
+    """The stage checks of a group's (or one run's) (seed, stage) pairs, aggregated: the
+    interventional checks stored at the start of each stage (`cac-explain stage-checks`)."""
 
     pairs: list[StagePair]
-    expected: int  # pairs the group has (seeds x stages with a checkpoint)
+    expected: int = Field(description="(seed, stage) pairs with a checkpoint to check")
     mean_rho: float | None
-    ci: tuple[float, float] | None  # percentile bootstrap over the pairs with a rho
-    positive: int  # pairs with rho > 0
+    ci: tuple[float, float] | None = Field(
+        description="percentile bootstrap interval of the mean rho over the pairs with a rho"
+    )
+    positive: int = Field(description="pairs with rho > 0")
     confidence: float
     weights_applied: bool | None
+
+    @computed_field
+    @property
+    def done(self) -> int:
+        return len(self.pairs)
 
     @property
     def with_rho(self) -> list[StagePair]:
         return [pair for pair in self.pairs if pair.rho is not None]
 
+    @computed_field
+    @property
     def sentence(self) -> str:
         done = len(self.pairs)
         if self.mean_rho is None or self.ci is None:
@@ -199,19 +212,6 @@ class StageCheckAggregate:
             f"(seed, stage) pairs, {self.positive} of them positive{missing}{partial}: {reading}"
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "pairs": [pair.to_dict() for pair in self.pairs],
-            "expected": self.expected,
-            "done": len(self.pairs),
-            "mean_rho": self.mean_rho,
-            "ci": None if self.ci is None else list(self.ci),
-            "positive": self.positive,
-            "confidence": self.confidence,
-            "weights_applied": self.weights_applied,
-            "sentence": self.sentence(),
-        }
-
 
 def aggregate(
     pairs: Sequence[StagePair],
@@ -220,7 +220,7 @@ def aggregate(
     resamples: int = AGGREGATE_RESAMPLES,
     confidence: float = AGGREGATE_CONFIDENCE,
     seed: int = 0,
-) -> StageCheckAggregate:
+) -> StageChecks:
     """Mean rho over the pairs with a rho and its percentile bootstrap interval (pairs
     resampled with replacement; one pair gives a zero-width interval). `weights_applied` is
     the pairs' own when they agree."""
@@ -233,7 +233,7 @@ def aggregate(
         means = rhos[draws].mean(axis=1)
         tail = (1 - confidence) / 2
         ci = (float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
-    return StageCheckAggregate(
+    return StageChecks(
         pairs=list(pairs),
         expected=expected,
         mean_rho=mean,
@@ -262,8 +262,8 @@ def pair_of(record: dict[str, Any], run_id: str, seed: int | None, stage: int) -
 
 
 def stage_pairs(
-    runs: Sequence[CheckedRun], stages: Sequence[GroupStage]
-) -> tuple[list[tuple[CheckedRun, int, int]], list[StagePair]]:
+    runs: Sequence[StageCheckRun], stages: Sequence[StageSpan]
+) -> tuple[list[tuple[StageCheckRun, int, int]], list[StagePair]]:
     """Every (seed, stage) of a group as (run, stage index, checkpoint), and the pairs whose
     check is stored already."""
     wanted = group_checkpoints(runs, stages)
@@ -276,8 +276,8 @@ def stage_pairs(
 
 
 def group_checkpoints(
-    runs: Sequence[CheckedRun], stages: Sequence[GroupStage]
-) -> list[tuple[CheckedRun, int, int]]:
+    runs: Sequence[StageCheckRun], stages: Sequence[StageSpan]
+) -> list[tuple[StageCheckRun, int, int]]:
     """Every (seed, stage) of a group that has a checkpoint: (run, stage index, checkpoint)."""
     return [
         (run, stage, checkpoint)
@@ -288,12 +288,12 @@ def group_checkpoints(
 
 
 def check_group(
-    runs: Sequence[CheckedRun],
-    stages: Sequence[GroupStage],
+    runs: Sequence[StageCheckRun],
+    stages: Sequence[StageSpan],
     *,
     max_episode_steps: int | None = None,
     progress: Callable[[int, int, str], None] | None = None,
-) -> StageCheckAggregate:
+) -> StageChecks:
     """Run (and store) every missing check of the group's (seed, stage) pairs, then aggregate.
     `progress(done, total, what)` is told before each check. `max_episode_steps` cuts the
     episodes short (tests); such checks are stored under their own name."""

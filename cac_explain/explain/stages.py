@@ -10,14 +10,15 @@ from __future__ import annotations
 
 import itertools
 import os
-from dataclasses import asdict, dataclass, field
 from statistics import NormalDist
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
+from pydantic import Field
 
 from cac_explain.explain.changepoints import find_change_points
+from cac_explain.explain.schema import ExplainResult
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run
@@ -39,8 +40,7 @@ RETURN_SIGNAL = "mean_return"
 REWARD_COMPONENT_PREFIX = "reward_components["
 
 
-@dataclass(frozen=True)
-class Stage:
+class Stage(ExplainResult):
     """One training stage.
 
     ``start_step`` is where the data of its first causal interval begins (the previous stage's
@@ -52,23 +52,23 @@ class Stage:
     ``start_step``, or the stage's first evaluation, -> its last evaluation in the stage).
     """
 
+    index: int = Field(description="the stage's position in the run's stages, from 0")
     start_step: int
     end_step: int
-    mean_weights: dict[str, float]
-    changes: dict[str, tuple[float, float]]
-    dominant: list[str]
-    progress: dict[str, tuple[float, float]]
-    sentence: str
-    # Half-width of each change's interval (at the run's bootstrap level), where the run
-    # recorded bootstrap intervals; empty otherwise.
-    change_uncertainty: dict[str, float] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain JSON types (tuples become two-element lists)."""
-        values = asdict(self)
-        values["changes"] = {name: list(pair) for name, pair in self.changes.items()}
-        values["progress"] = {name: list(pair) for name, pair in self.progress.items()}
-        return values
+    mean_weights: dict[str, float] = Field(description="action name -> mean weight in the stage")
+    changes: dict[str, tuple[float, float]] = Field(
+        description="action name -> (mean weight of the stage before, of this one)"
+    )
+    dominant: list[str] = Field(description="the action dimensions that lead this stage")
+    progress: dict[str, tuple[float, float]] = Field(
+        description="progress signal -> (value at the stage's start, at its last evaluation)"
+    )
+    sentence: str = Field(description="what happens in this stage, in words")
+    change_uncertainty: dict[str, float] = Field(
+        default_factory=dict,
+        description="half-width of each change's interval at the run's bootstrap level (empty: "
+        "the run recorded no bootstrap intervals)",
+    )
 
 
 def _as_run(run: Run | str | os.PathLike[str]) -> Run:
@@ -369,6 +369,7 @@ def detect_stages(
         progress = _stage_progress(metrics, signals, start_step, end_step) if signals else {}
         stages.append(
             Stage(
+                index=len(stages),
                 start_step=start_step,
                 end_step=end_step,
                 mean_weights={name: float(value) for name, value in zip(names, means, strict=True)},

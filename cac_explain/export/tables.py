@@ -167,7 +167,7 @@ def export_stages(
     fmt: str = "json",
     out: str | os.PathLike[str] | None = None,
 ) -> bytes | Path:
-    """The detected stages: json (``Stage.to_dict()`` per stage), csv / parquet (one row per
+    """The detected stages: json (``Stage.to_record()`` per stage), csv / parquet (one row per
     stage) or txt (one sentence per line)."""
     from cac_explain.explain import detect_stages
 
@@ -178,7 +178,7 @@ def export_stages(
     elif fmt == "json":
         document = {
             "run": run_summary(run),
-            "stages": [stage.to_dict() for stage in detect_stages(run)],
+            "stages": [stage.to_record() for stage in detect_stages(run)],
         }
         data = (json.dumps(document, indent=1, allow_nan=False) + "\n").encode()
     else:

@@ -19,6 +19,7 @@ from fastapi.staticfiles import StaticFiles
 from cac_explain import __version__
 from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.intervention_service import InterventionService
+from cac_explain.server.registry import RunRegistry
 from cac_explain.server.routers import (
     checkpoints,
     compare,
@@ -29,10 +30,10 @@ from cac_explain.server.routers import (
     metrics,
     runs,
     scene,
+    stage_checks,
     timeline,
 )
 from cac_explain.server.scene_service import SceneService
-from cac_explain.server.state import RunRegistry
 
 
 def web_dir() -> Path:
@@ -106,6 +107,7 @@ def create_app(
     app.include_router(compare.router)
     app.include_router(groups.router)
     app.include_router(interventions.router)
+    app.include_router(stage_checks.router)
     app.include_router(events.router)
     # plotly.min.js is 4.8 MB and the JSON of a long run several hundred kB: compressed, they
     # load in a fraction of the time (event streams are left uncompressed by the middleware).

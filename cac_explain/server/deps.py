@@ -11,8 +11,9 @@ from pydantic import BaseModel
 
 from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.intervention_service import InterventionService
+from cac_explain.server.registry import RunRegistry, ServedRun
 from cac_explain.server.scene_service import SceneService
-from cac_explain.server.state import RunRegistry, ServedRun, Snapshot
+from cac_explain.server.snapshot import Snapshot
 
 # Run ids are names the server made up (see RunRegistry._new_id), never paths: the pattern keeps
 # anything with a slash or a leading dot out before a lookup is even tried.

@@ -10,7 +10,7 @@ from urllib.parse import quote
 from fastapi import HTTPException
 
 from cac_explain.server.models import ErrorMessage
-from cac_explain.server.state import ServedRun
+from cac_explain.server.registry import ServedRun
 
 NOT_FOUND = {404: {"model": ErrorMessage}}
 NOT_FOUND_OR_CONFLICT = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}

@@ -1,10 +1,18 @@
-"""Response models of the dashboard API: what each endpoint promises, shown in /docs."""
+"""Response models of the dashboard API: what each endpoint promises, shown in /docs.
+
+The explain layer's results (`Stage`, `GroupStage`, `StagePair`, `StageChecks`) are served as
+they are: they are pydantic models themselves, defined once in `cac_explain.explain`.
+"""
 
 from __future__ import annotations
 
 from typing import Literal
 
 from pydantic import BaseModel, Field
+
+from cac_explain.explain.groups import GroupStage
+from cac_explain.explain.stage_checks import StageChecks
+from cac_explain.explain.stages import Stage
 
 
 class ErrorMessage(BaseModel):
@@ -84,14 +92,6 @@ class Exploration(BaseModel):
 
 class Checkpoint(BaseModel):
     step: int
-
-
-class Stage(BaseModel):
-    index: int
-    start_step: int
-    end_step: int
-    dominant: list[str] = Field(description="the action dimensions that lead this stage")
-    sentence: str = Field(description="what happens in this stage, in words")
 
 
 class StageList(BaseModel):
@@ -336,19 +336,6 @@ class GroupSummary(BaseModel):
     )
 
 
-class GroupStage(BaseModel):
-    start_step: int
-    end_step: int
-    mean_weights: dict[str, float]
-    leading: str | None = Field(description="the dimension whose mean weight moved most")
-    change: list[float] | None = Field(description="its mean weight before and after")
-    seeds_showing: int | None = Field(
-        description="seeds whose own stages change that dimension the same way near this step"
-    )
-    n_seeds: int
-    sentence: str = Field(description="e.g. '... rises from 0.95 to 1.40 ..., in 3 of 3 seeds'")
-
-
 class Band(BaseModel):
     steps: list[int]
     mean: list[float]
@@ -356,36 +343,11 @@ class Band(BaseModel):
     high: list[float]
 
 
-class StagePairCheck(BaseModel):
-    run_id: str
-    seed: int | None
-    stage: int = Field(description="index into the group's stages")
-    checkpoint: int
-    rho: float | None = Field(description="Spearman rho, weights vs |effect on return|")
-    p_value: float | None
-    weights_applied: bool | None
-
-
-class StageChecks(BaseModel):
-    """The interventional checks stored in the group's runs at the start of each stage
-    (`cac-explain stage-checks`), aggregated over (seed, stage) pairs."""
-
-    pairs: list[StagePairCheck]
-    expected: int = Field(description="(seed, stage) pairs the group has")
-    done: int
-    mean_rho: float | None
-    ci: list[float] | None = Field(description="percentile bootstrap interval over the pairs")
-    positive: int = Field(description="pairs with rho > 0")
-    confidence: float
-    weights_applied: bool | None
-    sentence: str
-
-
 class RunStageChecks(BaseModel):
-    """A run's own stages (as a group of one) and the checks stored at their starts."""
+    """The stage checks stored at the starts of a run's own stages (those of
+    /api/runs/{id}/stages; each pair's `stage` indexes them), aggregated over its stages."""
 
     run_id: str
-    stages: list[GroupStage]
     checks: StageChecks
 
 

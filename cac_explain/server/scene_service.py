@@ -18,7 +18,8 @@ if TYPE_CHECKING:
     from cac_explain.rendering import RolloutCache
     from cac_explain.rendering.scene import SceneServer
     from cac_explain.rendering.worker import RenderWorker
-    from cac_explain.server.state import ServedRun, Snapshot
+    from cac_explain.server.registry import ServedRun
+from cac_explain.server.snapshot import Snapshot
 
 # Renders queued when the server starts on runs nobody has looked at: below every request (the
 # render worker runs requests first) and few, so a laptop is not kept busy for long.

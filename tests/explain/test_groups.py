@@ -15,6 +15,7 @@ from cac_explain.explain.groups import (
     median_seed,
     seed_series,
 )
+from cac_explain.explain.stages import detect_stages
 from cac_explain.runs import open_run
 
 NAMES = ["end-effector dx", "end-effector dy", "end-effector dz", "gripper effort"]
@@ -115,3 +116,28 @@ def test_group_members_are_one_task_and_variant_ordered_by_seed(tmp_path):
     (again,) = group_members(runs[::-1], ids[::-1])
     assert again.id == group.id
     assert group_members(runs, ids, min_runs=4) == []
+
+
+SMALL_JUMP = np.array([[1.0, 1.0, 1.0, 1.0], [1.08, 0.98, 0.96, 0.98]])
+
+
+def test_group_boundaries_face_the_same_noise_test_as_a_runs(tmp_path):
+    """A 0.08 move that each seed's intervals (sd 0.3) explain is no stage of one seed, and none
+    of the group; intervals of sd 0.01 keep it in both. One seed's group is cut exactly as
+    `detect_stages` cuts that run, so the run and its checks share one numbering."""
+    kwargs = {"stage_lengths": (12, 12), "noise": 0.004, "with_eval": False}
+    for interval_sd, stages_expected in ((0.3, 1), (0.01, 2)):
+        paths = [
+            write_staged_run(tmp_path / f"sd{interval_sd}-s{seed}", SMALL_JUMP, seed=seed,
+                             interval_sd=interval_sd, **kwargs)
+            for seed in range(3)
+        ]  # fmt: skip
+        runs = [open_run(path) for path in paths]
+        for run in runs:
+            own = detect_stages(run)
+            alone = group_stages([seed_series(run)], NAMES)
+            assert [(s.start_step, s.end_step) for s in alone] == [
+                (s.start_step, s.end_step) for s in own
+            ]
+            assert len(own) == stages_expected
+        assert len(group_stages([seed_series(run) for run in runs], NAMES)) == stages_expected

@@ -11,7 +11,7 @@ from support.runs import staged_seed_run
 from cac_explain.explain.groups import group_stages, seed_series
 from cac_explain.explain.stage_checks import (
     CHECKS_DIR,
-    CheckedRun,
+    StageCheckRun,
     StagePair,
     aggregate,
     check_group,
@@ -32,11 +32,14 @@ def group(tmp_path_factory):
         path = staged_seed_run(folder / f"hammer-cac-s{seed}", seed=seed, policy_every=2)
         runs.append(open_run(path))
     stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
-    return folder, [CheckedRun.of(run) for run in runs], stages
+    return folder, [StageCheckRun.of(run) for run in runs], stages
 
 
 def pair(rho, stage=0, run_id="a"):
-    return StagePair(run_id, 0, stage, 1000, rho, None, True)
+    return StagePair(
+        run_id=run_id, seed=0, stage=stage, checkpoint=1000, rho=rho, p_value=None,
+        weights_applied=True,
+    )  # fmt: skip
 
 
 def test_each_stage_is_checked_at_its_first_checkpoint_with_that_stages_weights(group):
@@ -55,8 +58,8 @@ def test_a_stage_without_a_checkpoint_is_skipped(tmp_path):
     path = staged_seed_run(tmp_path / "one", policy_every=100)  # no checkpoint at all
     run = open_run(path)
     stages = group_stages([seed_series(run)], run.action_names)
-    assert stage_checkpoints(CheckedRun.of(run), stages) == [None] * len(stages)
-    assert stage_pairs([CheckedRun.of(run)], stages) == ([], [])
+    assert stage_checkpoints(StageCheckRun.of(run), stages) == [None] * len(stages)
+    assert stage_pairs([StageCheckRun.of(run)], stages) == ([], [])
 
 
 def test_checks_are_run_stored_and_not_run_again(group):
@@ -93,7 +96,7 @@ def test_the_aggregate_is_the_mean_rho_with_a_bootstrap_interval_over_pairs():
     low, high = result.ci
     assert 0.4 <= low < result.mean_rho < high <= 1.0
     assert result.positive == 3 and len(result.with_rho) == 3
-    sentence = result.sentence()
+    sentence = result.sentence
     assert "over 3 (seed, stage) pairs, 3 of them positive, 1 without a rank" in sentence
     assert "(4 of 5 checks done)" in sentence
     assert sentence.endswith("the weights rank dimensions as perturbing them matters")
@@ -102,16 +105,16 @@ def test_the_aggregate_is_the_mean_rho_with_a_bootstrap_interval_over_pairs():
 def test_an_interval_across_zero_is_no_evidence_and_one_pair_has_zero_width():
     mixed = aggregate([pair(0.8), pair(-0.6, 1), pair(0.2, 2), pair(-0.4, 3)], 4)
     assert mixed.ci[0] < 0 < mixed.ci[1]
-    assert "no evidence" in mixed.sentence()
+    assert "no evidence" in mixed.sentence
     against = aggregate([pair(-0.8), pair(-0.4, 1)], 2)
-    assert against.sentence().endswith("against their effect")
+    assert against.sentence.endswith("against their effect")
     one = aggregate([pair(0.5)], 1)
     assert one.ci == (0.5, 0.5)
     none = aggregate([], 3)
     assert none.mean_rho is None and none.ci is None
-    assert none.sentence() == "0 of 3 (seed, stage) checks done; no rank correlation yet"
+    assert none.sentence == "0 of 3 (seed, stage) checks done; no rank correlation yet"
     constant = aggregate([pair(None), pair(None, 1)], 2)
-    assert constant.sentence().endswith("none has a rank correlation (constant weights or effects)")
+    assert constant.sentence.endswith("none has a rank correlation (constant weights or effects)")
 
 
 def test_the_cli_checks_every_group_and_prints_the_aggregate(group):

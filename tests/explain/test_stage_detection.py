@@ -4,6 +4,7 @@ import json
 import time
 
 import numpy as np
+import pydantic
 import pytest
 from planted_timelines import INTERVAL, write_staged_run
 from support.runs import create_run
@@ -129,16 +130,16 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     assert sentences[2].endswith("while success rate rose 0.46 -> 1.0 and return rose 1936 -> 4100")
 
 
-def test_to_dict_is_plain_json(tmp_path):
+def test_a_stage_record_is_plain_json(tmp_path):
     stage = detect_stages(write_staged_run(tmp_path / "run"))[0]
     assert isinstance(stage, Stage)
-    decoded = json.loads(json.dumps(stage.to_dict()))
+    decoded = json.loads(json.dumps(stage.to_record()))
     assert decoded["changes"]["gripper effort"] == list(stage.changes["gripper effort"])
     assert set(decoded) == {
-        "start_step", "end_step", "mean_weights", "changes", "dominant", "progress", "sentence",
-        "change_uncertainty",
+        "index", "start_step", "end_step", "mean_weights", "changes", "dominant", "progress",
+        "sentence", "change_uncertainty",
     }  # fmt: skip
-    with pytest.raises(AttributeError):
+    with pytest.raises(pydantic.ValidationError, match="frozen"):
         stage.start_step = 1
 
 

@@ -105,7 +105,9 @@ def test_every_operation_conforms_to_its_schema_and_never_answers_5xx(
         max_examples=EXAMPLES_PER_OPERATION,
         derandomize=True,
         database=None,
-        deadline=2000,  # ms; no example may take seconds (nothing here renders or trains)
+        # No deadline: a timing assertion fails here beside a training run for no fault of the
+        # server; the latency targets live in benchmarks/serve_load.py.
+        deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
     )
     def check(case: schemathesis.Case) -> None:

@@ -50,10 +50,19 @@ def test_a_lone_run_serves_its_own_stage_checks(tmp_path):
     checked = checked_study(tmp_path / "one", seeds=1)
     with Server(tmp_path / "one") as server:
         assert server.get("/api/groups").json() == []  # one seed is no group ...
-        own = server.get("/api/runs/hammer-cac-s0/interventions/stages").json()
-        # ... but its stages and the checks stored at their starts are served for it alone.
-        assert own["run_id"] == "hammer-cac-s0" and len(own["stages"]) == 3
+        own = server.get("/api/runs/hammer-cac-s0/stage-checks").json()
+        # ... but the checks stored at the starts of its own stages are served for it alone,
+        # numbered as /stages numbers them (one segmentation of a run, one endpoint).
+        stages = server.get("/api/runs/hammer-cac-s0/stages").json()["stages"]
+        assert own["run_id"] == "hammer-cac-s0" and len(stages) == 3
         checks = own["checks"]
         assert checks["done"] == checks["expected"] == len(checked["hammer-cac-s0"])
         assert {pair["checkpoint"] for pair in checks["pairs"]} == set(checked["hammer-cac-s0"])
-        assert server.get("/api/runs/nope/interventions/stages").status == 404
+        for pair in checks["pairs"]:
+            stage = stages[pair["stage"]]
+            assert stage["start_step"] < pair["checkpoint"] <= stage["end_step"]
+        assert server.get("/api/runs/nope/stage-checks").status == 404
+        # The old address redirects to the new one.
+        moved = server.get("/api/runs/hammer-cac-s0/interventions/stages")
+        assert moved.status == 308
+        assert moved.headers["location"] == "/api/runs/hammer-cac-s0/stage-checks"

@@ -188,7 +188,7 @@ def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, l
     from cac_explain.explain.intervention import intervention_check
     from cac_explain.explain.stage_checks import (
         STAGE_CHECK_EPISODES,
-        CheckedRun,
+        StageCheckRun,
         save_check,
         stage_checkpoints,
     )
@@ -201,7 +201,7 @@ def checked_study(folder: str | os.PathLike[str], seeds: int = 2) -> dict[str, l
     stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
     checked = {}
     for run in runs:
-        steps = [s for s in stage_checkpoints(CheckedRun.of(run), stages) if s is not None]
+        steps = [s for s in stage_checkpoints(StageCheckRun.of(run), stages) if s is not None]
         for step in steps:
             result = intervention_check(
                 run, step, episodes=STAGE_CHECK_EPISODES, max_episode_steps=5

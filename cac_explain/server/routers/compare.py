@@ -25,7 +25,7 @@ from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.deps import MAX_STEP, Comparisons, Registry
 from cac_explain.server.http import MEDIA_TYPES, NOT_FOUND_OR_CONFLICT, attachment
 from cac_explain.server.models import ComparisonView, SweepView
-from cac_explain.server.state import RunRegistry
+from cac_explain.server.registry import RunRegistry
 
 router = APIRouter(tags=["compare"])
 

@@ -10,7 +10,7 @@ from fastapi.responses import StreamingResponse
 
 from cac_explain.server.deps import Registry
 from cac_explain.server.models import RunEvent
-from cac_explain.server.state import RunRegistry
+from cac_explain.server.registry import RunRegistry
 
 router = APIRouter(prefix="/api", tags=["events"])
 

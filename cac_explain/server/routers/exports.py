@@ -27,8 +27,8 @@ from cac_explain.server.http import (
     rendering_errors,
 )
 from cac_explain.server.models import ErrorMessage
+from cac_explain.server.registry import ServedRun
 from cac_explain.server.scene_service import RenderingUnavailable, SceneService
-from cac_explain.server.state import ServedRun
 
 router = APIRouter(prefix="/api/runs/{run_id}/exports", tags=["exports"])
 

@@ -8,7 +8,7 @@ from fastapi import APIRouter, HTTPException, Path
 
 from cac_explain.server.deps import Registry
 from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
-from cac_explain.server.state import RunRegistry, ServedRun, checked_run, seed_series_of
+from cac_explain.server.registry import RunRegistry, ServedRun
 
 if TYPE_CHECKING:
     from cac_explain.explain.groups import SeedSeries
@@ -23,7 +23,7 @@ def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], l
 
     found = []
     for members, runs in registry.groups():
-        series = [seed_series_of(entry) for entry in runs]
+        series = [entry.seed_series() for entry in runs]
         summary = GroupSummary(
             id=members.id,
             task_id=members.task_id,
@@ -65,7 +65,7 @@ def get_group(
         return {name: matrix[:, i].tolist() for i, name in enumerate(names)}
 
     stages = group_stages(series, names, timeline=timeline)
-    wanted, done = stage_pairs([checked_run(entry) for entry in runs], stages)
+    wanted, done = stage_pairs([entry.stage_check_run() for entry in runs], stages)
     progress = {}
     for metric in ("success_rate", "mean_return"):
         steps, mean, low, high = group_progress(series, metric)
@@ -85,7 +85,7 @@ def get_group(
             entry.id: columns(weights)
             for entry, weights in zip(runs, timeline.per_seed, strict=True)
         },
-        stages=[stage.to_dict() for stage in stages],
+        stages=stages,
         progress=progress,
-        checks=aggregate(done, len(wanted)).to_dict(),
+        checks=aggregate(done, len(wanted)),
     )

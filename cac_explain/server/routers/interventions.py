@@ -6,12 +6,13 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
+from fastapi.responses import RedirectResponse
 
 from cac_explain.server.deps import MAX_STEP, Entry, Interventions
 from cac_explain.server.http import NOT_FOUND, checkpoint_step
 from cac_explain.server.intervention_service import CheckKey, InterventionService
-from cac_explain.server.models import InterventionJob, RunStageChecks
-from cac_explain.server.state import ServedRun, checked_run, seed_series_of
+from cac_explain.server.models import InterventionJob
+from cac_explain.server.registry import ServedRun
 
 router = APIRouter(prefix="/api/runs/{run_id}/interventions", tags=["interventions"])
 
@@ -114,22 +115,7 @@ def get_check(
     return _view(entry, key, interventions.get(key))
 
 
-@router.get(
-    "/stages",
-    response_model=RunStageChecks,
-    responses=NOT_FOUND,
-    summary="the run's stages and the checks stored at their starts (`cac-explain "
-    "stage-checks`), aggregated over its stages",
-)
-def stage_checks(entry: Entry) -> RunStageChecks:
-    from cac_explain.explain.groups import group_stages
-    from cac_explain.explain.stage_checks import aggregate, stage_pairs
-
-    series = seed_series_of(entry)
-    stages = group_stages([series], entry.run.action_names) if len(series.steps) else []
-    wanted, done = stage_pairs([checked_run(entry)], stages)
-    return RunStageChecks(
-        run_id=entry.id,
-        stages=[stage.to_dict() for stage in stages],
-        checks=aggregate(done, len(wanted)).to_dict(),
-    )
+@router.get("/stages", include_in_schema=False)
+def stage_checks_moved(entry: Entry) -> RedirectResponse:
+    """The stage checks' old address (they are a resource of the run, not one check)."""
+    return RedirectResponse(f"/api/runs/{entry.id}/stage-checks", status_code=308)

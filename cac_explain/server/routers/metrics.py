@@ -8,7 +8,8 @@ from fastapi import APIRouter, Request, Response
 
 from cac_explain.server.deps import Entry, cached_json
 from cac_explain.server.models import ErrorMessage, EvalMetrics, Exploration
-from cac_explain.server.state import ServedRun, Snapshot
+from cac_explain.server.registry import ServedRun
+from cac_explain.server.snapshot import Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["metrics"])
 

@@ -19,8 +19,8 @@ from cac_explain.server.models import (
     SceneStatus,
     ViserScene,
 )
+from cac_explain.server.registry import ServedRun
 from cac_explain.server.scene_service import RenderingUnavailable, SceneService
-from cac_explain.server.state import ServedRun
 
 router = APIRouter(prefix="/api/runs/{run_id}/scenes/{step}", tags=["scene"])
 

@@ -20,7 +20,8 @@ from cac_explain.server.models import (
     StageList,
     Timeline,
 )
-from cac_explain.server.state import ServedRun, Snapshot
+from cac_explain.server.registry import ServedRun
+from cac_explain.server.snapshot import Snapshot
 
 router = APIRouter(prefix="/api/runs/{run_id}", tags=["timeline"])
 
