@@ -23,3 +23,27 @@ export async function getJSON(path, options = {}) {
 }
 
 export const runPath = (runId) => `/api/runs/${encodeURIComponent(runId)}`;
+
+// A resource more than one card reads: fetched once and shared until `forget()` says it is
+// stale. A failed fetch is not kept, so the next reader asks again.
+function sharedResource(path) {
+  let pending = null;
+  return {
+    get() {
+      if (pending === null) {
+        const request = getJSON(path);
+        pending = request;
+        request.catch(() => {
+          if (pending === request) pending = null;
+        });
+      }
+      return pending;
+    },
+    forget() {
+      pending = null;
+    },
+  };
+}
+
+// A sweep's trials name their runs, with each one's status and step.
+export const sweeps = sharedResource("/api/sweeps");

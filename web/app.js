@@ -1,6 +1,6 @@
 // The dashboard: one slider position (a causal interval) drives every panel.
 
-import { getJSON, runPath } from "./api.js";
+import { getJSON, runPath, sweeps } from "./api.js";
 import {
   drawExploration, drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick,
 } from "./charts.js";
@@ -9,7 +9,9 @@ import { ExportMenu } from "./exports.js";
 import { GroupPanel } from "./group.js";
 import { InterventionPanel } from "./intervention.js";
 import { formatNumber, formatStep } from "./format.js";
+import { Latest } from "./latest.js";
 import { Scene } from "./scene.js";
+import { debounce } from "./timers.js";
 
 const PLAY_INTERVAL_MS = 600;
 const LIVE_RECHECK_MS = 15000;
@@ -38,22 +40,29 @@ const state = {
   weightRange: [0, 2],
   index: 0,
   playTimer: null,
-  liveTimer: null,
   views: new Map(), // `${runId}/${version}/${step}` -> interval view
-  request: 0, // newer slider moves win over slower earlier responses
   clickBound: false,
 };
+const positionRequests = new Latest(); // newer slider moves win over slower earlier responses
+const recheckRunsLater = debounce(() => guard(loadRuns(), "run list"), LIVE_RECHECK_MS);
 
 const scene = new Scene($("scene-card"));
 const exportMenu = new ExportMenu($("export-menu"));
 const comparePanel = new ComparePanel($("compare-card"));
 const interventionPanel = new InterventionPanel($("intervention-card"));
 const groupPanel = new GroupPanel(
-  $("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed"),
+  $("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed"), runName,
 );
+// The cards that follow the shown run and the slider (panel.js). The export menu follows the run
+// too, called on its own: it asks for its list before the run's data loads.
+const panels = [scene, interventionPanel, groupPanel, comparePanel];
 
 function steps() {
   return state.timeline.steps;
+}
+
+function runName(runId) {
+  return state.runs.find((r) => r.id === runId)?.name ?? runId;
 }
 
 function atLastPosition() {
@@ -89,8 +98,8 @@ function renderMeta() {
   // "live" while a trainer writes the run (its writer lock), from the first view on; a run that
   // stops growing is re-asked now and then, so the badge goes when training ends.
   elements.live.hidden = !run.training;
-  clearTimeout(state.liveTimer);
-  if (run.training) state.liveTimer = setTimeout(() => guard(loadRuns(), "run list"), LIVE_RECHECK_MS);
+  if (run.training) recheckRunsLater();
+  else recheckRunsLater.cancel();
 }
 
 function renderPicker() {
@@ -116,17 +125,16 @@ function renderPicker() {
 }
 
 async function loadRuns() {
-  const [runs, sweeps] = await Promise.all([getJSON("/api/runs"), getJSON("/api/sweeps").catch(() => [])]);
+  const [runs, sweepList] = await Promise.all([getJSON("/api/runs"), sweeps.get().catch(() => [])]);
   state.runs = runs;
-  state.sweepOf = new Map(sweeps.flatMap((sweep) =>
+  state.sweepOf = new Map(sweepList.flatMap((sweep) =>
     sweep.trials.filter((t) => t.run_id).map((t) => [t.run_id, sweep.name])));
   // Grouped runs are listed together, each group in the order the server found its runs.
   const order = (run) => (state.sweepOf.has(run.id) ? 1 : 0);
   state.runs.sort((a, b) => order(a) - order(b) || String(state.sweepOf.get(a.id) ?? "").localeCompare(String(state.sweepOf.get(b.id) ?? "")));
   renderPicker();
   renderMeta();
-  // The seeds card is an extra: without it the run's own panels still work.
-  await groupPanel.refresh().catch((error) => console.error("groups:", error));
+  await groupPanel.refresh();
 }
 
 async function loadRunData() {
@@ -188,16 +196,12 @@ async function selectRun(runId, step = null) {
   const run = state.runs.find((r) => r.id === runId);
   state.version = run ? run.version : -1;
   state.detail = await getJSON(runPath(runId));
-  // The menu is an extra: if its list fails to load, the rest of the page still works.
-  exportMenu.selectRun(runId).catch((error) => console.error("export menu:", error));
+  exportMenu.selectRun(runId); // not awaited: the menu's list loads beside the run's data
   await loadRunData();
   const index = intervalFor(step) ?? -1;
   renderPicker();
   renderMeta();
-  scene.selectRun(runId);
-  interventionPanel.selectRun(runId);
-  const nameOf = (id) => state.runs.find((r) => r.id === id)?.name ?? id;
-  groupPanel.selectRun(runId, nameOf).catch((error) => console.error("seeds card:", error));
+  for (const panel of panels) panel.selectRun(runId);
   await showPosition(index >= 0 ? index : steps().length - 1);
 }
 
@@ -246,17 +250,16 @@ async function showPosition(index) {
   state.index = Math.min(Math.max(index, 0), allSteps.length - 1);
   elements.slider.value = String(state.index);
   const step = allSteps[state.index];
-  const request = ++state.request;
+  const ticket = positionRequests.begin();
   history.replaceState(null, "", `#run=${encodeURIComponent(state.runId)}&step=${step}`);
   moveCursor(elements.timeline, state.stages, step);
   moveCursor(elements.exploration, state.stages, step);
   const view = await intervalView(step);
-  if (request !== state.request) return;
+  if (!positionRequests.isCurrent(ticket)) return;
   renderPosition(view);
   drawWeights(elements.weights, view, state.weightRange);
   drawObservations(elements.observations, view);
-  scene.show(view.checkpoint_step);
-  interventionPanel.show(view.checkpoint_step);
+  for (const panel of panels) panel.show(view.checkpoint_step);
   // The next position is likely next: ask for it now so a step of the slider shows at once.
   const next = allSteps[state.index + 1];
   if (next !== undefined) intervalView(next).catch(() => {});
@@ -331,7 +334,7 @@ function onKey(event) {
 async function onRunGrew(summary) {
   const known = state.runs.findIndex((r) => r.id === summary.id);
   if (known >= 0) state.runs[known] = summary;
-  groupPanel.runGrew(summary.id);
+  for (const panel of panels) panel.runGrew(summary);
   if (summary.id !== state.runId) return;
   renderMeta();
   if (summary.version === state.version) return;
@@ -345,11 +348,15 @@ async function onRunGrew(summary) {
 
 function listen() {
   const events = new EventSource("/api/events");
+  // The sweeps list each trial's status and step: any run that grows or joins changes them.
   events.addEventListener("run", (message) => {
-    comparePanel.scheduleRefresh();
+    sweeps.forget();
     guard(onRunGrew(JSON.parse(message.data).run), "live run");
   });
-  events.addEventListener("runs", () => guard(onRunsChanged(), "run list"));
+  events.addEventListener("runs", () => {
+    sweeps.forget();
+    guard(onRunsChanged(), "run list");
+  });
 }
 
 async function onRunsChanged() {

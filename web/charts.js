@@ -3,6 +3,8 @@
 import { bandColor, dimensionColor } from "./format.js";
 
 export const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+// A small plot (the scene's per-frame one) goes without the mode bar over it.
+export const PLOT_CONFIG_BARE = { ...PLOT_CONFIG, displayModeBar: false };
 export const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
 const STAGE_FILLS = ["rgba(47, 111, 222, 0.07)", "rgba(255, 160, 40, 0.08)"];
 const CURSOR_COLOR = "#2f6fde";

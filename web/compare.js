@@ -2,16 +2,19 @@
 // learning curves with bootstrap bands over seeds, the paper's Fig. 4 aggregates, Fig. 8's
 // training time, and the sweeps that made the runs (GET /api/sweeps).
 
-import { ApiError, getJSON } from "./api.js";
+import { ApiError, getJSON, sweeps } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor, formatNumber, formatStep } from "./format.js";
+import { Panel } from "./panel.js";
+import { coalesce } from "./timers.js";
 
 const AGGREGATES = ["Median", "IQM", "Mean", "Optimality Gap"];
 // A training run reports every 0.5 s; a comparison re-reads every run, so it follows more slowly.
 const REFRESH_DELAY_MS = 5000;
 
-export class ComparePanel {
+export class ComparePanel extends Panel {
   constructor(card) {
+    super();
     this.card = card;
     this.task = card.querySelector("#compare-task");
     this.status = card.querySelector("#compare-status");
@@ -21,22 +24,18 @@ export class ComparePanel {
     this.time = card.querySelector("#compare-time");
     this.sweeps = card.querySelector("#sweeps");
     this.view = null;
-    this.timer = null;
+    // Runs that grow or join: one reload per REFRESH_DELAY_MS, however many events came.
+    this.scheduleRefresh = coalesce(() => this.refresh(), REFRESH_DELAY_MS);
     this.task.addEventListener("change", () => this.drawCurves());
   }
 
-  // Called on every run event; coalesces them into one reload per REFRESH_DELAY_MS.
-  scheduleRefresh() {
-    if (this.timer !== null) return;
-    this.timer = setTimeout(() => {
-      this.timer = null;
-      this.refresh();
-    }, REFRESH_DELAY_MS);
+  runGrew() {
+    this.scheduleRefresh();
   }
 
   async refresh() {
     try {
-      const [view, sweeps] = await Promise.all([getJSON("/api/comparison"), getJSON("/api/sweeps")]);
+      const [view, sweepList] = await Promise.all([getJSON("/api/comparison"), sweeps.get()]);
       this.view = view;
       this.renderStatus();
       this.renderTasks();
@@ -44,7 +43,7 @@ export class ComparePanel {
       this.drawAggregates();
       this.drawTime();
       this.renderFiles();
-      this.renderSweeps(sweeps);
+      this.renderSweeps(sweepList);
       this.card.dataset.ready = "true";
     } catch (error) {
       this.status.textContent = error instanceof ApiError ? error.message : `could not compare: ${error.message}`;

@@ -2,6 +2,7 @@
 // The server lists what each run can be exported as; the menu shows the subset people ask for.
 
 import { getJSON, runPath } from "./api.js";
+import { Panel } from "./panel.js";
 
 const GROUPS = [
   {
@@ -69,8 +70,9 @@ export function slowDownloadLink(href, label) {
   return link;
 }
 
-export class ExportMenu {
+export class ExportMenu extends Panel {
   constructor(menu) {
+    super();
     this.menu = menu;
     this.list = menu.querySelector(".export-list");
     this.runId = null;
@@ -85,10 +87,14 @@ export class ExportMenu {
 
   async selectRun(runId) {
     this.runId = runId;
-    const options = await getJSON(`${runPath(runId)}/exports`);
-    if (runId !== this.runId) return;
-    this.options = new Map(options.map((o) => [`${o.what}.${o.format}`, o]));
-    this.render();
+    try {
+      const options = await getJSON(`${runPath(runId)}/exports`);
+      if (runId !== this.runId) return;
+      this.options = new Map(options.map((o) => [`${o.what}.${o.format}`, o]));
+      this.render();
+    } catch (error) {
+      console.error("export menu:", error);
+    }
   }
 
   render() {

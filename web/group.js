@@ -8,15 +8,20 @@
 import { getJSON, runPath } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor, formatStep } from "./format.js";
+import { Latest } from "./latest.js";
+import { Panel } from "./panel.js";
+import { coalesce } from "./timers.js";
 
 const MARGIN = { l: 52, r: 12, t: 12, b: 40 };
 // While seeds train, the card is redrawn at most this often (each redraw recomputes the bands).
 const REDRAW_MS = 10000;
 const SEED_SYMBOLS = ["circle", "square", "diamond", "triangle-up", "x", "star", "cross", "pentagon"];
 
-export class GroupPanel {
-  // `onSeed(runId)` shows another seed's run (the page's own run picker does the same).
-  constructor(card, checksBox, onSeed) {
+export class GroupPanel extends Panel {
+  // `onSeed(runId)` shows another seed's run (the page's own run picker does the same);
+  // `nameOf(runId)` is the run's name, as the picker lists it.
+  constructor(card, checksBox, onSeed, nameOf) {
+    super();
     this.card = card;
     this.checksBox = checksBox;
     this.checksTitle = checksBox.querySelector("#intervention-group-title");
@@ -29,14 +34,21 @@ export class GroupPanel {
     this.stages = card.querySelector("#group-stages");
     this.groups = [];
     this.shown = null; // the group id on screen
-    this.request = 0; // a newer selection wins over a slower earlier response
-    this.labelOf = (id) => id;
-    this.redraw = null; // a pending redraw after a seed grew
+    this.latest = new Latest(); // a newer selection wins over a slower earlier response
+    this.nameOf = nameOf;
+    this.scheduleRedraw = coalesce(() => {
+      this.shown = null;
+      this.selectRun(this.seedPicker.value);
+    }, REDRAW_MS);
     this.seedPicker.addEventListener("change", () => onSeed(this.seedPicker.value));
   }
 
   async refresh() {
-    this.groups = await getJSON("/api/groups");
+    try {
+      this.groups = await getJSON("/api/groups");
+    } catch (error) {
+      console.error("groups:", error);
+    }
   }
 
   groupOf(runId) {
@@ -48,39 +60,36 @@ export class GroupPanel {
     return this.groupOf(runId)?.median_run_id ?? runId;
   }
 
-  // A seed of the shown group grew (a live run): redraw the card soon, at most every REDRAW_MS.
-  runGrew(runId) {
+  // A seed of the shown group grew (a live run): redraw the card soon.
+  runGrew(summary) {
     const group = this.groups.find((g) => g.id === this.shown);
-    if (!group || !group.run_ids.includes(runId) || this.redraw) return;
-    this.redraw = setTimeout(() => {
-      this.redraw = null;
-      this.shown = null;
-      this.selectRun(this.seedPicker.value, this.labelOf).catch((error) => console.error("seeds card:", error));
-    }, REDRAW_MS);
+    if (group && group.run_ids.includes(summary.id)) this.scheduleRedraw();
   }
 
-  async selectRun(runId, labelOf) {
-    this.labelOf = labelOf;
+  selectRun(runId) {
+    return this.showRun(runId).catch((error) => console.error("seeds card:", error));
+  }
+
+  async showRun(runId) {
     const group = this.groupOf(runId);
     this.card.hidden = group === null;
     if (group === null) {
       this.shown = null;
-      const request = ++this.request;
-      await this.showRunChecks(runId, request);
+      await this.showRunChecks(runId, this.latest.begin());
       return;
     }
     this.seedPicker.replaceChildren(...group.run_ids.map((id, i) => {
       const option = document.createElement("option");
       option.value = id;
       const median = id === group.median_run_id ? " (median by final success)" : "";
-      option.textContent = `seed ${group.seeds[i] ?? "?"}: ${labelOf(id)}${median}`;
+      option.textContent = `seed ${group.seeds[i] ?? "?"}: ${this.nameOf(id)}${median}`;
       return option;
     }));
     this.seedPicker.value = runId;
     if (this.shown === group.id) return;
-    const request = ++this.request;
+    const ticket = this.latest.begin();
     const view = await getJSON(`/api/groups/${group.id}`);
-    if (request !== this.request) return; // another run was picked meanwhile
+    if (!this.latest.isCurrent(ticket)) return; // another run was picked meanwhile
     this.shown = group.id;
     const seeds = group.run_ids.length;
     this.title.textContent = `${group.task_id} · ${group.variant} · ${seeds} seeds, ` +
@@ -138,12 +147,15 @@ export class GroupPanel {
   }
 
   // A run in no group: its own stage checks, when some are stored in it (one seed's stages).
-  async showRunChecks(runId, request) {
+  // Each check names its stage by its index in the run's /stages.
+  async showRunChecks(runId, ticket) {
     this.checksBox.hidden = true;
-    const own = await getJSON(`${runPath(runId)}/interventions/stages`);
-    if (request !== this.request || own.checks.done === 0) return;
+    const [own, { stages }] = await Promise.all([
+      getJSON(`${runPath(runId)}/stage-checks`), getJSON(`${runPath(runId)}/stages`),
+    ]);
+    if (!this.latest.isCurrent(ticket) || own.checks.done === 0) return;
     this.checksBox.hidden = false;
-    await this.drawChecks(own.checks, own.stages, "this run's stages, one seed");
+    await this.drawChecks(own.checks, stages, "this run's stages, one seed");
   }
 
   drawChecks(checks, stages, title) {
@@ -160,9 +172,10 @@ export class GroupPanel {
     const rated = checks.pairs.filter((pair) => pair.rho !== null);
     const seeds = [...new Set(rated.map((pair) => pair.run_id))];
     // Seeds by marker shape in one ink: the page's colours already stand for action dimensions.
+    // Numbered from 1, as the timeline's "Stage k of n" numbers them.
     const label = (index) => {
       const stage = stages[index];
-      return `stage ${index} · ${formatStep(stage.start_step)}-${formatStep(stage.end_step)}`;
+      return `stage ${index + 1} · ${formatStep(stage.start_step)}-${formatStep(stage.end_step)}`;
     };
     const traces = seeds.map((runId, s) => {
       const pairs = rated.filter((pair) => pair.run_id === runId);

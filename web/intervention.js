@@ -5,11 +5,14 @@
 import { getJSON, runPath } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
+import { Panel } from "./panel.js";
+import { debounce } from "./timers.js";
 
 const POLL_MS = 1000;
 
-export class InterventionPanel {
+export class InterventionPanel extends Panel {
   constructor(card) {
+    super();
     this.title = card.querySelector("#intervention-title");
     this.status = card.querySelector("#intervention-status");
     this.button = card.querySelector("#intervention-run");
@@ -17,7 +20,9 @@ export class InterventionPanel {
     this.plot = card.querySelector("#intervention-plot");
     this.runId = null;
     this.step = null;
-    this.poll = null;
+    this.schedulePoll = debounce(() => this.refresh().catch((error) => {
+      this.status.textContent = error.message;
+    }), POLL_MS);
     // Until the user picks a number of episodes the server chooses: a check stored in the run
     // at this checkpoint (a study's stage checks), else its default.
     this.episodesChosen = false;
@@ -40,7 +45,7 @@ export class InterventionPanel {
 
   async show(step, force = false) {
     if (step === this.step && !force) return;
-    clearTimeout(this.poll);
+    this.schedulePoll.cancel();
     this.step = step;
     Plotly.purge(this.plot);
     this.plot.hidden = true; // no empty axes until there is a result to draw
@@ -67,7 +72,7 @@ export class InterventionPanel {
 
   async refresh() {
     const asked = this.url();
-    clearTimeout(this.poll); // one poll at a time, whoever asked
+    this.schedulePoll.cancel(); // one poll at a time, whoever asked
     let job;
     try {
       job = await getJSON(asked);
@@ -88,7 +93,7 @@ export class InterventionPanel {
         : `running: ${job.detail ?? "starting"} (${Math.round(100 * job.progress)} %)`;
       this.status.textContent = `${where} · ${job.episodes} episodes per dimension`;
       this.button.disabled = true;
-      this.poll = setTimeout(() => this.refresh().catch((e) => { this.status.textContent = e.message; }), POLL_MS);
+      this.schedulePoll();
       return;
     }
     this.button.disabled = false;

@@ -2,13 +2,14 @@
 // Rollouts not rendered yet get a background job; the panel shows its progress and polls.
 
 import { ApiError, getJSON, runPath } from "./api.js";
+import { PLOT_CONFIG_BARE } from "./charts.js";
 import { downloadLink, slowDownloadLink } from "./exports.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
+import { Latest } from "./latest.js";
+import { Panel } from "./panel.js";
 
 const POLL_MS = 500;
 const FRAME_MS = 50;
-
-const PLOT_CONFIG = { displaylogo: false, responsive: true, displayModeBar: false };
 const SHOW_3D_KEY = "cac-explain.show-3d";
 
 // WebGL drawn by the CPU (SwiftShader, llvmpipe: a machine without a GPU, CI) holds the whole
@@ -25,8 +26,9 @@ function softwareWebGL() {
   }
 }
 
-export class Scene {
+export class Scene extends Panel {
   constructor(card) {
+    super();
     this.body = card.querySelector("#scene-body");
     this.status = card.querySelector("#scene-status");
     this.title = card.querySelector("#scene-title");
@@ -34,7 +36,7 @@ export class Scene {
     this.runId = null;
     this.step = undefined;
     this.frame = 0;
-    this.token = 0; // a newer show() makes older polls and fetches stop
+    this.latest = new Latest(); // a newer show() makes older polls and fetches stop
     this.playTimer = null;
     this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
     this.viserPending = null;
@@ -59,7 +61,7 @@ export class Scene {
   selectRun(runId) {
     this.runId = runId;
     this.step = undefined;
-    this.token++; // polls and fetches of the previous run's scene stop (no scenes/undefined)
+    this.latest.cancel(); // polls and fetches of the previous run's scene stop (no scenes/undefined)
   }
 
   message(text) {
@@ -73,7 +75,7 @@ export class Scene {
   async show(step) {
     if (step === this.step) return;
     this.step = step;
-    const token = ++this.token;
+    const ticket = this.latest.begin();
     this.exports.replaceChildren();
     if (step === null) {
       this.title.textContent = "";
@@ -82,10 +84,16 @@ export class Scene {
       return;
     }
     this.title.textContent = `· checkpoint ${formatStep(step)}`;
+    await this.poll(ticket, true);
+  }
+
+  // Asks where the checkpoint's rollout stands and follows it until it is shown.
+  async poll(ticket, submitIfMissing) {
+    if (!this.latest.isCurrent(ticket)) return;
     try {
-      await this.follow(token, await getJSON(this.url("")), true);
+      await this.follow(ticket, await getJSON(this.url("")), submitIfMissing);
     } catch (error) {
-      if (token === this.token) this.message(`Scene unavailable: ${error.message}`);
+      if (this.latest.isCurrent(ticket)) this.message(`Scene unavailable: ${error.message}`);
     }
   }
 
@@ -93,15 +101,15 @@ export class Scene {
     return `${runPath(this.runId)}/scenes/${this.step}${suffix}`;
   }
 
-  async follow(token, status, submitIfMissing) {
-    if (token !== this.token) return;
+  async follow(ticket, status, submitIfMissing) {
+    if (!this.latest.isCurrent(ticket)) return;
     if (!status.available) {
       this.status.textContent = "";
       this.message(status.reason);
       return;
     }
     if (status.rendered) {
-      await this.showRollout(token, status);
+      await this.showRollout(ticket, status);
       return;
     }
     const job = status.job;
@@ -114,17 +122,10 @@ export class Scene {
         return;
       }
       status = await getJSON(this.url("/render"), { method: "POST" });
-      if (token !== this.token) return;
+      if (!this.latest.isCurrent(ticket)) return;
     }
     this.showProgress(status.job);
-    setTimeout(async () => {
-      if (token !== this.token) return;
-      try {
-        await this.follow(token, await getJSON(this.url("")), false);
-      } catch (error) {
-        if (token === this.token) this.message(`Scene unavailable: ${error.message}`);
-      }
-    }, POLL_MS);
+    setTimeout(() => this.poll(ticket, false), POLL_MS);
   }
 
   showProgress(job) {
@@ -143,15 +144,15 @@ export class Scene {
     this.status.textContent = `${Math.round((job ? job.progress : 0) * 100)} %`;
   }
 
-  async showRollout(token, status) {
+  async showRollout(ticket, status) {
     let rollout;
     try {
       rollout = await getJSON(this.url("/rollout"));
     } catch (error) {
-      if (error instanceof ApiError && token === this.token) this.message(error.message);
+      if (error instanceof ApiError && this.latest.isCurrent(ticket)) this.message(error.message);
       return;
     }
-    if (token !== this.token) return;
+    if (!this.latest.isCurrent(ticket)) return;
     this.rollout = rollout;
     const success = status.succeeded === null ? "" : status.succeeded ? " · success" : " · no success";
     this.status.textContent =
@@ -213,11 +214,11 @@ export class Scene {
       return;
     }
     this.viserBusy = true;
-    const token = this.token;
+    const ticket = this.latest.join();
     try {
       const shown = await getJSON(this.url(`/viser/${frame}`), { method: "POST" });
       const src = `${location.protocol}//${location.hostname}:${shown.port}/`;
-      if (token === this.token && this.viser.dataset.src !== src) {
+      if (this.latest.isCurrent(ticket) && this.viser.dataset.src !== src) {
         this.viser.dataset.src = src; // set once: later checkpoints pose the same client
         this.viser.src = src;
       }
@@ -256,7 +257,7 @@ export class Scene {
       yaxis2: { title: { text: "reward" }, overlaying: "y", side: "right", showgrid: false, zeroline: false },
       shapes: [this.cursor(0)],
     };
-    Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
+    Plotly.react(this.plot, traces, layout, PLOT_CONFIG_BARE);
     this.plot.on("plotly_click", (event) => {
       if (event.points?.length) this.setFrame(event.points[0].x);
     });
