@@ -41,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cac_explain.rendering import RolloutCache, SceneServer
 from cac_explain.rendering.drawing import KeptRenderers
-from cac_explain.rendering.helpers import RenderHelpers
+from cac_explain.rendering.helper_pool import RenderHelpers
 from cac_explain.rendering.offscreen import DEFAULT_MESH_CELLS
 
 # variant: (mesh_cells, as the server renders: helper processes and kept renderers). `today` is

@@ -116,13 +116,9 @@ def intervention_check(
     otherwise). Each of the `episodes` episodes is run once unperturbed and once per action
     dimension; `max_episode_steps` cuts them short (default: the task's limit).
     """
-    from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.compare.comparison import bootstrap_band
-    from cac_explain.envs import make
-    from cac_explain.envs.seeding import episode_seed
-    from cac_explain.rendering.rollout import checkpoint_step_of
-    from cac_explain.runs import open_run
+    from cac_explain.policy_replay import replay_checkpoint
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
@@ -133,17 +129,9 @@ def intervention_check(
     if not 0 < confidence < 1:
         raise ValueError(f"confidence must lie in (0, 1), got {confidence}")
     started = time.perf_counter()
-    if not hasattr(run, "load_policy_tensors"):
-        run = open_run(run)
-    step = checkpoint_step_of(run, step)
-    tensors, metadata = run.load_policy_tensors(step)
-    policy = Policy.from_state_dict(tensors, metadata["policy"])
-    config = run.train_config
-    exploration_noise = config.exploration_noise
-    run_seed = config.seed
-
-    task = make(run.task_id, **config.task_options(evaluation=True))
-    try:
+    with replay_checkpoint(run, step) as replay:
+        run, step, policy, task = replay.run, replay.step, replay.policy, replay.task
+        exploration_noise = replay.config.exploration_noise
         limit = max_episode_steps or task.max_episode_steps
         if limit is None:
             raise ValueError(f"{run.task_id} has no episode limit; pass max_episode_steps")
@@ -153,7 +141,7 @@ def intervention_check(
         shifts = np.zeros((n_actions, episodes))
         with torch_threads(1):
             for episode in range(episodes):
-                reset_seed = episode_seed(run_seed, episode, evaluation=True)
+                reset_seed = replay.reset_seed(episode)
                 eps = np.random.default_rng([seed, episode]).standard_normal(limit)
                 # Row 0 is the unperturbed episode, row d + 1 the one with dimension d perturbed.
                 for row, dimension in enumerate([None, *range(n_actions)]):
@@ -168,8 +156,6 @@ def intervention_check(
                     if progress is not None:
                         progress(episode * (n_actions + 1) + row + 1, episodes * (n_actions + 1))
         action_names = list(task.action_names)
-    finally:
-        task.close()
 
     return_differences = returns[1:] - returns[0]
     reward_differences = mean_rewards[1:] - mean_rewards[0]

@@ -25,6 +25,7 @@ from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
+from cac_explain.policy_replay import checkpoint_step_of
 from cac_explain.rendering.drawing import (
     BLOCK_FRAMES,
     CANCEL_FILE,
@@ -45,14 +46,14 @@ from cac_explain.rendering.errors import (
     NotRenderedError,
     UnsafePathError,
 )
-from cac_explain.rendering.helpers import RenderHelpers, ShareRequest
+from cac_explain.rendering.helper_pool import RenderHelpers, ShareRequest
 from cac_explain.rendering.offscreen import (
     DEFAULT_HEIGHT,
     DEFAULT_MESH_CELLS,
     DEFAULT_WIDTH,
     camera_key,
 )
-from cac_explain.rendering.rollout import Rollout, checkpoint_step_of, read_info, record_rollout
+from cac_explain.rendering.rollout import Rollout, read_info, record_rollout
 from cac_explain.runs.atomic import discard_dir, replace_dir, replace_file
 
 ROLLOUTS_DIR = "rollouts"
@@ -72,7 +73,7 @@ class RolloutCache:
     Steps are checkpoint steps: a step without a checkpoint raises NoCheckpointError (a
     KeyError); `nearest_step` maps any step (a stage of the timeline) to its checkpoint.
     `mesh_cells` is the renderer's mesh simplification (`offscreen.simplify_meshes`; None draws
-    the full meshes). `helpers` (`rendering.helpers.RenderHelpers`, shared between caches) draw
+    the full meshes). `helpers` (`rendering.helper_pool.RenderHelpers`, shared between caches) draw
     a share of every render's frames in other processes; None draws them all here.
     `renderers` keeps each task's renderer between renders (`drawing.KeptRenderers`; only for a
     cache used from the thread that owns them); None builds them for each render.

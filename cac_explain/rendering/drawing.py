@@ -2,7 +2,7 @@
 
 A rollout's frames are independent of each other (each replays one recorded state), so they are
 drawn in blocks of `BLOCK_FRAMES`, and whoever draws (the process that asked for the frames, and
-the helper processes of `rendering.helpers`) takes the next block by creating its claim file in
+the helper processes of `rendering.helper_pool`) takes the next block by creating its claim file in
 the staging directory with `O_EXCL`: each block is drawn once, by whoever gets there first, and a
 helper that starts late (spawning, building its task) simply takes fewer blocks. Mesa's llvmpipe
 transforms vertices on one thread per context, so one process leaves most of a second core idle;

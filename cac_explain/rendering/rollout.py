@@ -20,7 +20,7 @@ import numpy as np
 
 from cac_explain.envs.base import PhysicsState
 from cac_explain.numbers import finite_or_none
-from cac_explain.rendering.errors import CorruptRolloutError, NoCheckpointError
+from cac_explain.rendering.errors import CorruptRolloutError
 
 FORMAT = "cac-explain/rollout"
 FORMAT_VERSION = 1
@@ -256,20 +256,14 @@ def record_rollout(
     `checkpoint_step` must be a step with a checkpoint (NoCheckpointError otherwise; see
     `RolloutCache.nearest_step`). The episode runs until the task ends it or `max_steps`.
     """
-    from cac_explain.agents import Policy
-    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY, make
-    from cac_explain.envs.seeding import episode_seed
-    from cac_explain.runs import open_run
+    from cac_explain.envs import REWARD_COMPONENTS_KEY, SUCCESS_KEY
+    from cac_explain.policy_replay import replay_checkpoint
 
-    run = open_run(run_path)
-    step = checkpoint_step_of(run, checkpoint_step)
     if episode < 0:
         raise ValueError(f"episode must be >= 0, got {episode}")
-    tensors, metadata = run.load_policy_tensors(step)
-    policy = Policy.from_state_dict(tensors, metadata["policy"])
-    reset_seed = episode_seed(run.seed, episode, evaluation=True)
-    task = make(run.task_id, **run.train_config.task_options(evaluation=True))
-    try:
+    with replay_checkpoint(run_path, checkpoint_step) as replay:
+        policy, task = replay.policy, replay.task
+        reset_seed = replay.reset_seed(episode)
         observation, _ = task.reset(seed=reset_seed)
         limit = task.max_episode_steps if max_steps is None else max_steps
         observations, actions, rewards, successes = [], [], [], []
@@ -289,10 +283,10 @@ def record_rollout(
             if progress is not None and limit and len(actions) % 20 == 0:
                 progress(len(actions) / limit)
         return Rollout(
-            task_id=run.task_id,
-            checkpoint_step=step,
+            task_id=replay.run.task_id,
+            checkpoint_step=replay.step,
             episode=episode,
-            run_seed=run.seed,
+            run_seed=replay.run.seed,
             reset_seed=reset_seed,
             action_names=list(task.action_names),
             observations=np.asarray(observations, dtype=np.float32),
@@ -304,16 +298,6 @@ def record_rollout(
             terminated=terminated,
             truncated=truncated,
         )
-    finally:
-        task.close()
-
-
-def checkpoint_step_of(run: Any, step: object) -> int:
-    """`step` as an int when the run has a checkpoint there, else NoCheckpointError."""
-    available = [s for s, _ in run.checkpoints]
-    if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step not in available:
-        raise NoCheckpointError(Path(run.path), step, available)
-    return int(step)
 
 
 def _stack_states(states: list[PhysicsState]) -> dict[str, np.ndarray]:

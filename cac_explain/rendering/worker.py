@@ -6,7 +6,7 @@ that answers the page stays responsive, and the GL context lives in it, as it mu
 request goes first: a slider dragged across ten checkpoints renders the one it stopped on next,
 pausing the render of one it passed (which runs again later, its recorded rollout kept), and
 warming jobs (priority < 0) wait until nobody is asking for anything. Each render shares its
-frames with helper processes (`rendering.helpers`), one per core beyond the first by default.
+frames with helper processes (`rendering.helper_pool`), one per core beyond the first by default.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 from cac_explain.jobs import Job, JobQueue
 from cac_explain.rendering.drawing import KeptRenderers
 from cac_explain.rendering.errors import UnknownJobError
-from cac_explain.rendering.helpers import RenderHelpers
+from cac_explain.rendering.helper_pool import RenderHelpers
 from cac_explain.rendering.offscreen import DEFAULT_HEIGHT, DEFAULT_WIDTH
 
 WORKER_NICENESS = 10

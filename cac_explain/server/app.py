@@ -65,7 +65,7 @@ def create_app(
     ``host`` is where the embedded Viser scene listens: the dashboard's own address.
     ``warm_cache``: render a few checkpoints of runs that have none rendered, in the background
     (`SceneService.warm`). ``render_helpers``: processes drawing a share of each render's
-    frames (`rendering.helpers`; None: one per core beyond the first).
+    frames (`rendering.helper_pool`; None: one per core beyond the first).
     """
 
     @asynccontextmanager

@@ -60,7 +60,7 @@ def test_serve_prints_its_loopback_address_and_help_lists_options(server, capsys
     assert all(option in help_text for option in ("--host", "--port", "--open", "127.0.0.1"))
 
 
-def test_render_helpers_must_be_a_count(trained_run, capsys):
+def test_helper_pool_must_be_a_count(trained_run, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["serve", str(trained_run), "--render-helpers", "-1"])
     assert exit_info.value.code == 2

@@ -1,4 +1,5 @@
-"""Helper processes that draw a share of each rollout's frames beside the process that asked.
+"""The pool of helper processes that draw a share of each rollout's frames beside the process that
+asked.
 
 Threads cannot do this: MuJoCo's GL context belongs to one thread and Python's GIL and Mesa
 serialise two render threads in one process (tried: slower than one). Processes can: each helper

@@ -25,7 +25,7 @@ from cac_explain.rendering.drawing import (
     missing_frames,
     unfinished_blocks,
 )
-from cac_explain.rendering.helpers import RenderHelpers
+from cac_explain.rendering.helper_pool import RenderHelpers
 
 WIDTH, HEIGHT = 96, 72
 FRAMES = 120  # twelve blocks: enough for a warm helper to take some
