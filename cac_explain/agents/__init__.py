@@ -14,9 +14,10 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from cac_explain.agents.config import CONFIG_CLASSES
 from cac_explain.lazy import lazy_attributes
 
-ALGOS: tuple[str, ...] = ("cac", "sac", "td3")
+ALGOS: tuple[str, ...] = tuple(CONFIG_CLASSES)
 
 _EXPORTS = {
     "Agent": "base",

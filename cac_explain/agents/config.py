@@ -189,6 +189,21 @@ class TD3Config:
 
 AgentConfig = SACConfig | TD3Config
 
+# Each algorithm's hyperparameter class: CAC and SAC are one agent (CAC sets its weights).
+CONFIG_CLASSES: dict[str, type[SACConfig] | type[TD3Config]] = {
+    "cac": SACConfig,
+    "sac": SACConfig,
+    "td3": TD3Config,
+}
+
+
+def config_class_of(algo: str) -> type[SACConfig] | type[TD3Config]:
+    """The hyperparameter class of `algo` (ValueError naming the algorithms otherwise)."""
+    try:
+        return CONFIG_CLASSES[algo]
+    except KeyError:
+        raise ValueError(f"algo must be one of {tuple(CONFIG_CLASSES)}, got {algo!r}") from None
+
 
 def field_help(config_class: type) -> dict[str, tuple[str, tuple[str, ...] | None]]:
     """Each field's (help, choices), for the command line."""

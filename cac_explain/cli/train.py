@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from cac_explain.agents import ALGOS
-from cac_explain.agents.config import SACConfig, TD3Config, field_help
+from cac_explain.agents.config import SACConfig, TD3Config, config_class_of, field_help
 from cac_explain.cli._help import DefaultsHelpFormatter
 from cac_explain.runs.config import PRESETS, TrainConfig, preset_values
 from cac_explain.training.hooks import TrainingHook
@@ -196,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _config_from_args(args: argparse.Namespace, preset_config) -> TrainConfig:
-    config_class = TD3Config if args.algo == "td3" else SACConfig
+    config_class = config_class_of(args.algo)
     agent_fields = {f.name for f in dataclasses.fields(config_class)}
     other_fields = {f.name for f in dataclasses.fields(SACConfig) + dataclasses.fields(TD3Config)}
     agent: dict[str, Any] = {}

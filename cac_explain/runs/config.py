@@ -16,7 +16,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cac_explain.agents import ALGOS
-from cac_explain.agents.config import LEGACY_SAC_FIELDS, AgentConfig, SACConfig, TD3Config
+from cac_explain.agents.config import (
+    LEGACY_SAC_FIELDS,
+    AgentConfig,
+    SACConfig,
+    TD3Config,
+    config_class_of,
+)
 from cac_explain.envs.base import TASK_VARIATIONS
 from cac_explain.envs.seeding import episode_seed
 
@@ -211,13 +217,12 @@ class TrainConfig:
         if "random_steps" not in values and "learning_starts" in values:
             values["random_steps"] = values["learning_starts"]
         algo = values.get("algo", "cac")
-        agent_class = TD3Config if algo == "td3" else SACConfig
-        values["agent"] = agent_class.from_dict(values.get("agent") or {})
+        values["agent"] = config_class_of(algo).from_dict(values.get("agent") or {})
         return cls(**{k: v for k, v in values.items() if k in known})
 
 
 def _agent_config(algo: str, agent: AgentConfig | dict[str, Any] | None) -> AgentConfig:
-    config_class = TD3Config if algo == "td3" else SACConfig
+    config_class = config_class_of(algo)
     if isinstance(agent, (SACConfig, TD3Config)):
         if not isinstance(agent, config_class):
             raise ValueError(f"{algo} takes a {config_class.__name__}, got {type(agent).__name__}")
