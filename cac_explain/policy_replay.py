@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cac_explain.rendering.errors import NoCheckpointError
+from cac_explain.runs.errors import NoCheckpointError
 
 if TYPE_CHECKING:
     from cac_explain.agents import Policy

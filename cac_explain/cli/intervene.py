@@ -38,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from cac_explain.explain.intervention import intervention_check
-    from cac_explain.rendering import NoCheckpointError, RenderingError
+    from cac_explain.rendering import RenderingError
     from cac_explain.runs import RunStoreError
+    from cac_explain.runs.errors import NoCheckpointError
 
     try:
         result = intervention_check(

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from cac_explain.export.figures import FIGURE_FORMATS, export_figure
 from cac_explain.export.filmstrip import FILMSTRIP_FORMATS, export_filmstrip
 from cac_explain.export.output import as_run
-from cac_explain.export.rerun_export import export_rrd
+from cac_explain.export.rerun_export import export_rollout_rrd, export_rrd
 from cac_explain.export.tables import (
     STAGE_FORMATS,
     TABLE_FORMATS,
@@ -17,11 +17,12 @@ from cac_explain.export.tables import (
     export_stages,
     export_timeline,
 )
-from cac_explain.export.video import ROLLOUT_FORMATS, export_rollout
+from cac_explain.export.video import VIDEO_FORMATS, export_rollout
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
+ROLLOUT_FORMATS = (*VIDEO_FORMATS, "rrd")
 # What each kind of export can be written as; the first format is the default.
 FORMATS: dict[str, tuple[str, ...]] = {
     "timeline": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "ace-csv"),
@@ -74,6 +75,10 @@ def export(
         raise ValueError(f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
     run = as_run(run)
     if what == "rollout":
+        if not run.checkpoints:
+            raise LookupError(f"{run.path} has no policy checkpoint to roll out")
+        if fmt == "rrd":
+            return export_rollout_rrd(run, out, step=step, size=size)
         return export_rollout(run, fmt, out, step=step, size=size)
     if what == "stages" and fmt in FILMSTRIP_FORMATS:
         return export_filmstrip(run, fmt, out, size=size)

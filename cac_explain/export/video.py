@@ -24,7 +24,6 @@ import numpy as np
 
 from cac_explain.explain.stages import format_step
 from cac_explain.export.output import as_run, check_format, deliver
-from cac_explain.export.rerun_export import export_rollout_rrd
 from cac_explain.export.style import dimension_styles, hex_to_rgb
 
 if TYPE_CHECKING:
@@ -34,7 +33,6 @@ if TYPE_CHECKING:
     from cac_explain.runs import Run
 
 VIDEO_FORMATS = ("mp4", "gif")
-ROLLOUT_FORMATS = (*VIDEO_FORMATS, "rrd")
 FRAME_SIZES = {"single": (320, 240), "double": (480, 352)}
 PANEL_WIDTHS = {"single": 256, "double": 352}
 FPS = 25
@@ -253,15 +251,13 @@ def export_rollout(
     step: int | None = None,
     size: str = "single",
 ) -> bytes | Path:
-    """The rollout of the checkpoint nearest ``step`` (default: the last) as mp4 (every frame),
-    gif (every second frame) or rrd (the run on ``train_step`` plus the rollout on
-    ``env_step``), with the weights beside the frame. Records and renders what is not cached."""
+    """The rollout of the checkpoint nearest ``step`` (default: the last) as mp4 (every frame)
+    or gif (every second frame), with the weights beside the frame. Records and renders what is
+    not cached. (As a Rerun recording: ``rerun_export.export_rollout_rrd``.)"""
     run = as_run(run)
-    fmt = check_format(fmt, ROLLOUT_FORMATS, "a rollout")
+    fmt = check_format(fmt, VIDEO_FORMATS, "a rollout video")
     if not run.checkpoints:
         raise LookupError(f"{run.path} has no policy checkpoint to roll out")
-    if fmt == "rrd":
-        return export_rollout_rrd(run, out, step=step, size=size)
     stride = GIF_STRIDE if fmt == "gif" else 1
     images, _ = _rollout_images(run, step, size, stride)
     return deliver(encode_video(images, fmt, FPS / stride), out)

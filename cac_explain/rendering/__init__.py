@@ -19,7 +19,6 @@ from cac_explain.rendering.cache import RolloutCache  # noqa: E402
 from cac_explain.rendering.errors import (  # noqa: E402
     CorruptRolloutError,
     FrameIndexError,
-    NoCheckpointError,
     NotRenderedError,
     RenderingError,
     UnknownJobError,
@@ -35,6 +34,7 @@ from cac_explain.rendering.offscreen import (  # noqa: E402
 from cac_explain.rendering.rollout import Rollout, record_rollout  # noqa: E402
 from cac_explain.rendering.scene import SceneServer  # noqa: E402
 from cac_explain.rendering.worker import RenderWorker  # noqa: E402
+from cac_explain.runs.errors import NoCheckpointError  # noqa: E402
 
 __all__ = [
     "DEFAULT_HEIGHT",

@@ -42,7 +42,6 @@ from cac_explain.rendering.drawing import (
 from cac_explain.rendering.errors import (
     CorruptRolloutError,
     FrameIndexError,
-    NoCheckpointError,
     NotRenderedError,
     UnsafePathError,
 )
@@ -55,6 +54,7 @@ from cac_explain.rendering.offscreen import (
 )
 from cac_explain.rendering.rollout import Rollout, read_info, record_rollout
 from cac_explain.runs.atomic import discard_dir, replace_dir, replace_file
+from cac_explain.runs.errors import NoCheckpointError
 
 ROLLOUTS_DIR = "rollouts"
 FRAMES_INFO = "frames.json"

@@ -46,3 +46,23 @@ class CorruptCheckpointError(RunStoreError):
         super().__init__(f"{file}: {reason}")
         self.file = file
         self.reason = reason
+
+
+class NoCheckpointError(RunStoreError, KeyError):
+    """The run has no policy checkpoint at the step asked for (a server answers 404)."""
+
+    def __init__(self, run_path: Path, step: object, available: list[int]) -> None:
+        self.run_path = run_path
+        self.step = step
+        self.available = available
+        if available:
+            shown = ", ".join(str(s) for s in available[:8])
+            shown += ", ..." if len(available) > 8 else ""
+            message = f"{run_path} has no checkpoint at step {step!r}; checkpoints: {shown}"
+        else:
+            message = f"{run_path} has no policy checkpoint yet"
+        super().__init__(message)
+
+    def __str__(self) -> str:
+        # KeyError's own __str__ would print the message in quotes.
+        return str(self.args[0])

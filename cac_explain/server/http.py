@@ -70,9 +70,12 @@ def rendering_errors() -> Iterator[None]:
     damaged rollout: rendering it again replaces it, or for a task this install lacks)."""
     from cac_explain.envs import UnknownTaskError
     from cac_explain.rendering import CorruptRolloutError, RenderingError
+    from cac_explain.runs.errors import NoCheckpointError
 
     try:
         yield
+    except NoCheckpointError as error:
+        raise HTTPException(404, str(error)) from error
     except CorruptRolloutError as error:
         raise HTTPException(409, f"{error}; render it again to replace it") from error
     except RenderingError as error:
