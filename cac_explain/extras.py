@@ -1,7 +1,8 @@
 """Optional features and the extra that installs each: `pip install 'cac-explain[NAME]'`.
 
 The base install trains, explains, serves and exports; Ray (sweeps), panda-gym with PyBullet
-(the panda tasks) and dagma (the Dagma ablation) come as extras. A feature whose extra is missing
+(the panda tasks), dagma (the Dagma ablation) and tensorboard (TensorBoard event files) come as
+extras. A feature whose extra is missing
 raises `MissingExtraError`, which the command line prints as one line and exits 2.
 """
 
@@ -14,6 +15,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "sweep": ("ray",),
     "panda": ("panda_gym", "pybullet"),
     "dagma": ("dagma",),
+    "tensorboard": ("tensorboard",),
 }
 
 

@@ -9,7 +9,10 @@ import sys
 from cac_explain.cli._help import DefaultsHelpFormatter
 
 WHATS = ("timeline", "curves", "stages", "rollout")
-FORMATS = ("csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv")
+FORMATS = (
+    "csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv",
+    "tensorboard",
+)  # fmt: skip
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,7 +24,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "curves: csv | json | parquet (eval and train scalars), pdf | svg | png, rrd. stages: "
         "json | csv | parquet | txt, or pdf | svg | png | mp4 | gif (a filmstrip: each stage's "
         "checkpoint rolled out, its weights beside). rollout: mp4 | gif (a checkpoint's episode "
-        "with the weights beside it), rrd (the run plus the rollout on an env_step timeline).",
+        "with the weights beside it), rrd (the run plus the rollout on an env_step timeline). "
+        "--format tensorboard (with timeline or curves): every record of the run as TensorBoard "
+        "scalars in the folder --out (the [tensorboard] extra).",
         formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("run", help="the run directory")
@@ -31,7 +36,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--step", type=int, help="rollout: the checkpoint nearest this step")
     parser.add_argument(
-        "--out", help="file to write; '-' writes to stdout (default: <run>-<what>.<format>)"
+        "--out",
+        help="file to write (a folder for tensorboard); '-' writes to stdout (default: "
+        "<run>-<what>.<format>, <run>-tensorboard)",
     )
     parser.add_argument("--size", choices=("single", "double"), default="single",
                         help="figure width: one column or the full text width")  # fmt: skip
@@ -59,17 +66,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_export(args: argparse.Namespace) -> int:
     from cac_explain import open_run
     from cac_explain.export import default_out, export
-    from cac_explain.export.dispatch import DEFAULT_FORMATS
+    from cac_explain.export.dispatch import DEFAULT_FORMATS, FOLDER_FORMATS
+    from cac_explain.extras import MissingExtraError
 
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
         fmt = args.fmt or DEFAULT_FORMATS[args.what]
+        if to_stdout and fmt in FOLDER_FORMATS:
+            raise ValueError(f"{fmt} writes a folder of files, not a stream: name it with --out")
         out = None if to_stdout else args.out or default_out(run, args.what, fmt, size=args.size)
         result = export(
             run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
         )
-    except (ValueError, LookupError, FileNotFoundError) as error:
+    except (ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2
     if to_stdout:

@@ -119,6 +119,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "exist); --steps then sets the new total",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--tensorboard",
+        type=Path,
+        metavar="DIR",
+        help="also write every record as TensorBoard scalars into DIR, as training goes "
+        "(the [tensorboard] extra; tags in docs/import.md)",
+    )
 
     run_group = parser.add_argument_group("run (TrainConfig)")
     for f in dataclasses.fields(TrainConfig):
@@ -155,7 +162,11 @@ def run(args: argparse.Namespace) -> int:
     from cac_explain.training import Trainer, preset_config
 
     try:
-        hooks = [] if args.no_progress else [ProgressBar()]
+        hooks: list[TrainingHook] = [] if args.no_progress else [ProgressBar()]
+        if args.tensorboard is not None:
+            from cac_explain.training.hooks import TensorBoardHook
+
+            hooks.append(TensorBoardHook(args.tensorboard))
         if args.resume and is_run(args.run):
             trainer = Trainer.resume(args.run, total_steps=args.total_steps, hooks=hooks)
             print(f"resuming {args.run} at step {trainer.step}", file=sys.stderr)

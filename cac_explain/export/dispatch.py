@@ -25,11 +25,13 @@ if TYPE_CHECKING:
 ROLLOUT_FORMATS = (*VIDEO_FORMATS, "rrd")
 # What each kind of export can be written as; the first format is the default.
 FORMATS: dict[str, tuple[str, ...]] = {
-    "timeline": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "ace-csv"),
-    "curves": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd"),
+    "timeline": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "ace-csv", "tensorboard"),
+    "curves": (*TABLE_FORMATS, *FIGURE_FORMATS, "rrd", "tensorboard"),
     "stages": ("json", *(f for f in STAGE_FORMATS if f != "json"), *FILMSTRIP_FORMATS),
     "rollout": ROLLOUT_FORMATS,
 }
+# Formats written as a folder, not one file: no bytes to hand back, no download.
+FOLDER_FORMATS = ("tensorboard",)
 WHATS = tuple(FORMATS)
 DEFAULT_FORMATS = {what: formats[0] for what, formats in FORMATS.items()}
 _SUFFIXES = {"ace-csv": "causal_weight.csv"}
@@ -41,6 +43,8 @@ def default_out(
     """``<run name>-<what>[-<step>][-double].<fmt>`` in the working directory (a shipped run may
     be read-only): a rollout names its checkpoint, a double-column figure or video says so."""
     name = Path(run.path).name
+    if fmt in FOLDER_FORMATS:
+        return Path(f"{name}-{fmt}")
     if fmt in _SUFFIXES:
         return Path(f"{name}-{_SUFFIXES[fmt]}")
     parts = [name, what]
@@ -65,7 +69,8 @@ def export(
     """Export ``what`` (timeline, curves, stages, rollout) of ``run`` as ``fmt`` (see
     ``FORMATS``): the bytes when ``out`` is None, else the path written. ``step`` picks the
     checkpoint of a rollout (the nearest; default the last). Stages as a figure or a video are
-    the filmstrip (``export_filmstrip``), which renders one rollout per stage."""
+    the filmstrip (``export_filmstrip``), which renders one rollout per stage. ``tensorboard``
+    (for timeline or curves alike) writes the whole run's records into the folder ``out``."""
     from cac_explain.export.ace import export_ace_csv
 
     if what not in FORMATS:
@@ -74,6 +79,10 @@ def export(
     if fmt not in FORMATS[what]:
         raise ValueError(f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
     run = as_run(run)
+    if fmt == "tensorboard":
+        from cac_explain.export.tensorboard import export_tensorboard
+
+        return export_tensorboard(run, out)
     if what == "rollout":
         if not run.checkpoints:
             raise LookupError(f"{run.path} has no policy checkpoint to roll out")

@@ -4,15 +4,17 @@ Stable-Baselines3's `BaseCallback` is the model: subclass `TrainingHook`, overri
 need, and pass instances to `Trainer(..., hooks=[...])` (or `Trainer.resume`). Each event gets
 the trainer (its `config`, `step`, `run_dir`, `last_eval`, `current_weights`) and the record the
 trainer has just written to the run, so a hook sees exactly what the run stores. The command
-line's progress bar is one hook.
+line's progress bar is one hook, the TensorBoard writer (`TensorBoardHook`) another.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from cac_explain.runs.tensorboard import EventWriter
     from cac_explain.training.trainer import Trainer
 
 
@@ -49,3 +51,51 @@ class TrainingHook:
     def on_training_end(self, trainer: Trainer) -> None:
         """When the session ends: finished, stopped, interrupted or failed (the run's files are
         closed by then)."""
+
+
+class TensorBoardHook(TrainingHook):
+    """Every record the run stores, written as TensorBoard scalars into `logdir` as it is
+    stored (the tags of `runs.tensorboard`, which `export --format tensorboard` writes too).
+    A resumed session starts a new event file whose first event tells TensorBoard to drop what
+    an earlier session wrote after the resume step (records the run itself dropped too)."""
+
+    def __init__(self, logdir: str | os.PathLike[str]) -> None:
+        from cac_explain.extras import require
+
+        require(
+            "tensorboard", "TensorBoard event files"
+        )  # before training, not at its first record
+        self.logdir = logdir
+        self._writer: EventWriter | None = None
+
+    def on_training_start(self, trainer: Trainer) -> None:
+        from cac_explain.runs.tensorboard import EventWriter
+
+        self._writer = EventWriter(self.logdir)
+        # The session's first record comes after the step it resumed from.
+        self._writer.start(trainer.step + 1)
+
+    def _write(self, trainer: Trainer, stream: str, record: dict[str, Any]) -> None:
+        from cac_explain.runs.tensorboard import record_scalars
+
+        if self._writer is not None:
+            scalars = record_scalars(stream, record, trainer.task.action_names)
+            self._writer.scalars(record["step"], scalars)
+
+    def on_train_record(self, trainer: Trainer, record: dict[str, Any], progress: Progress) -> None:
+        self._write(trainer, "train", record)
+
+    def on_causal_step(self, trainer: Trainer, record: dict[str, Any]) -> None:
+        self._write(trainer, "timeline", record)
+
+    def on_evaluation(self, trainer: Trainer, record: dict[str, Any]) -> None:
+        self._write(trainer, "eval", record)
+
+    def on_checkpoint(self, trainer: Trainer, step: int) -> None:
+        if self._writer is not None:
+            self._writer.flush()
+
+    def on_training_end(self, trainer: Trainer) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

@@ -15,6 +15,7 @@ import pytest
 from PIL import Image
 
 from cac_explain.export import FORMATS
+from cac_explain.export.dispatch import FOLDER_FORMATS
 
 RUN_ID = "reach-cac"
 EXPORTS = f"/api/runs/{RUN_ID}/exports"
@@ -22,7 +23,9 @@ EXPORTS = f"/api/runs/{RUN_ID}/exports"
 RENDERED = {("rollout", fmt) for fmt in FORMATS["rollout"]} | {
     ("stages", fmt) for fmt in ("pdf", "svg", "png", "mp4", "gif")
 }
-PLAIN = [(what, fmt) for what, formats in FORMATS.items() for fmt in formats]
+# Formats written as folders (TensorBoard logs) are the command line's only: no download.
+FILES = [(w, f) for w, formats in FORMATS.items() for f in formats if f not in FOLDER_FORMATS]
+PLAIN = list(FILES)
 PLAIN = [pair for pair in PLAIN if pair not in RENDERED]
 CONTENT_TYPES = {
     "csv": "text/csv",
@@ -67,9 +70,7 @@ def test_the_list_is_every_what_and_format_of_the_exporter(server):
     reply = server.get(EXPORTS)
     assert reply.status == 200
     options = reply.json()
-    assert [(o["what"], o["format"]) for o in options] == [
-        (what, fmt) for what, formats in FORMATS.items() for fmt in formats
-    ]
+    assert [(o["what"], o["format"]) for o in options] == FILES
     timeline_csv = options[0]
     assert timeline_csv["url"] == f"{EXPORTS}/timeline.csv"
     assert timeline_csv["filename"] == "reach-cac-timeline.csv"
@@ -104,6 +105,7 @@ def test_double_column_figures_are_twice_as_wide_and_named_so(server):
         ("/timeline.docx", 404, "timeline exports as csv"),
         ("/rollout.csv", 404, "rollout exports as mp4"),
         ("/movie.mp4", 404, "no export 'movie'"),
+        ("/timeline.tensorboard", 404, "(a folder: `cac-explain export RUN --format tensorboard"),
         ("/timeline.png?size=triple", 422, "single"),
         ("/timeline.csv?step=200", 422, "step picks a rollout's checkpoint"),
         ("/rollout.mp4?step=300", 404, "no checkpoint at step 300"),

@@ -16,6 +16,7 @@ from fastapi import APIRouter, HTTPException, Path, Query, Response
 from pydantic import BaseModel, Field
 
 from cac_explain.export import FORMATS, default_out, export
+from cac_explain.export.dispatch import FOLDER_FORMATS
 from cac_explain.export.filmstrip import FILMSTRIP_FORMATS
 from cac_explain.export.video import FRAME_SIZES
 from cac_explain.server.deps import MAX_STEP, Entry, Scenes
@@ -69,6 +70,7 @@ def list_exports(entry: Entry) -> list[ExportOption]:
         )
         for what, formats in FORMATS.items()
         for fmt in formats
+        if fmt not in FOLDER_FORMATS
     ]
 
 
@@ -149,8 +151,14 @@ def download_export(
 ) -> Response:
     if what not in FORMATS:
         raise HTTPException(404, f"no export {what!r}; exports: {', '.join(FORMATS)}")
-    if fmt not in FORMATS[what]:
-        raise HTTPException(404, f"{what} exports as {', '.join(FORMATS[what])}; not {fmt!r}")
+    if fmt not in FORMATS[what] or fmt in FOLDER_FORMATS:
+        files = [f for f in FORMATS[what] if f not in FOLDER_FORMATS]
+        raise HTTPException(
+            404,
+            f"{what} exports as {', '.join(files)}; not {fmt!r}"
+            + (" (a folder: `cac-explain export RUN --format tensorboard --out DIR`)"
+               if fmt in FOLDER_FORMATS else ""),
+        )  # fmt: skip
     if step is not None and what != "rollout":
         raise HTTPException(422, f"step picks a rollout's checkpoint; {what} exports take none")
     if _needs_rendering(what, fmt):

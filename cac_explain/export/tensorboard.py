@@ -1,0 +1,59 @@
+"""A run as a TensorBoard log: every train, timeline and eval record as scalars, under the tags of
+`runs.tensorboard` (those the trainer's `--tensorboard` hook writes while it trains)."""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cac_explain.export.output import as_run
+from cac_explain.runs.tensorboard import STREAMS, EventWriter, record_scalars
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+
+def _wall_clock(run: Run):
+    """step -> the wall time (seconds since the epoch) at which training reached it: the run's
+    start plus the train records' `wall_seconds`, interpolated between them; the start where the
+    run recorded neither."""
+    start = 0.0
+    if run.created:
+        try:
+            start = datetime.fromisoformat(run.created).timestamp()
+        except ValueError:
+            start = 0.0
+    timed = [
+        (record["step"], record["wall_seconds"])
+        for record in run.records("train")
+        if isinstance(record.get("wall_seconds"), (int, float))
+    ]
+    if not timed:
+        return lambda step: start
+    steps, seconds = (np.asarray(column, dtype=float) for column in zip(*timed, strict=True))
+    return lambda step: start + float(np.interp(step, steps, seconds))
+
+
+def export_tensorboard(run: Run | str | os.PathLike[str], out: str | os.PathLike[str]) -> Path:
+    """Write `run`'s records as one event file into the folder `out` (made if missing; files
+    already there are kept, so several runs can share a parent folder as TensorBoard expects,
+    one subfolder each). Events go in step order; returns `out`."""
+    if out is None:
+        raise ValueError("a TensorBoard export is a folder of event files: name it with --out")
+    run = as_run(run)
+    wall = _wall_clock(run)
+    events = sorted(
+        ((record["step"], order, stream, record)
+         for order, stream in enumerate(STREAMS)
+         for record in run.records(stream)),
+        key=lambda event: event[:2],
+    )  # fmt: skip
+    with EventWriter(out) as writer:
+        writer.start(0, wall(0))
+        for step, _, stream, record in events:
+            writer.scalars(step, record_scalars(stream, record, run.action_names), wall(step))
+    return Path(out)
