@@ -2,7 +2,7 @@
 
 What the renderer's rollouts (`rendering.rollout.record_rollout`) and the interventional check
 (`explain.intervention.intervention_check`) both start from: the checkpoint a step names, its
-policy, the task built as the run's evaluation built it (`TrainConfig.task_options`) and the
+policy, the task built as the run's evaluation built it (`Run.task_options`) and the
 reset seed of each evaluation episode, so both replay the episodes the run was evaluated on.
 """
 
@@ -23,7 +23,6 @@ if TYPE_CHECKING:
     from cac_explain.agents import Policy
     from cac_explain.envs.base import Task
     from cac_explain.runs import Run
-    from cac_explain.runs.config import TrainConfig
 
 
 def checkpoint_step_of(run: Any, step: object) -> int:
@@ -38,7 +37,7 @@ def checkpoint_step_of(run: Any, step: object) -> int:
 class CheckpointReplay:
     run: Run
     step: int  # the checkpoint's
-    config: TrainConfig
+    exploration_noise: float  # `Run.exploration_noise`: the unit of a deterministic policy's noise
     policy: Policy
     task: Task
 
@@ -64,9 +63,11 @@ def replay_checkpoint(
     step = checkpoint_step_of(run, step)
     tensors, metadata = run.load_policy_tensors(step)
     policy = Policy.from_state_dict(tensors, metadata["policy"])
-    config = run.train_config
-    task = make(run.task_id, **config.task_options(evaluation=True))
+    noise = run.exploration_noise
+    task = make(run.task_id, **run.task_options(evaluation=True))
     try:
-        yield CheckpointReplay(run=run, step=step, config=config, policy=policy, task=task)
+        yield CheckpointReplay(
+            run=run, step=step, exploration_noise=noise, policy=policy, task=task
+        )
     finally:
         task.close()

@@ -224,6 +224,12 @@ class Task(gym.Env[np.ndarray, np.ndarray], abc.ABC):
             max_episode_steps=self.max_episode_steps,
         )
 
+    @property
+    def suite_action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The suite's own action bounds, onto which the action box [-1, 1] maps linearly (an
+        agent trained on the suite's env directly saw these)."""
+        return self._scaling.low.copy(), self._scaling.high.copy()
+
     # --- the Gymnasium interface -------------------------------------------------------------
 
     def reset(

@@ -131,7 +131,7 @@ def intervention_check(
     started = time.perf_counter()
     with replay_checkpoint(run, step) as replay:
         run, step, policy, task = replay.run, replay.step, replay.policy, replay.task
-        exploration_noise = replay.config.exploration_noise
+        exploration_noise = replay.exploration_noise
         limit = max_episode_steps or task.max_episode_steps
         if limit is None:
             raise ValueError(f"{run.task_id} has no episode limit; pass max_episode_steps")

@@ -107,6 +107,30 @@ class Run(RunInfoFields):
 
         return self.algo in ALGOS
 
+    def task_options(self, *, evaluation: bool = False) -> dict[str, Any]:
+        """`envs.make` arguments of the task the run's policies act in (`TrainConfig.task_options`
+        for our runs; for an import, the options its importer recorded). ValueError for an
+        import that recorded none (an ACE csv has no policies to replay)."""
+        if self.trained_here:
+            return self.train_config.task_options(evaluation=evaluation)
+        options = self.config.get("task_options")
+        if not isinstance(options, dict):
+            raise ValueError(
+                f"{self.path} (algo {self.algo!r}) has no task to replay its policies in"
+            )
+        return dict(options)
+
+    @property
+    def exploration_noise(self) -> float:
+        """The action noise, in action units, of a policy without its own spread (TD3's); for an
+        import, the scale its importer recorded."""
+        if self.trained_here:
+            return self.train_config.exploration_noise
+        noise = self.config.get("exploration_noise")
+        if not isinstance(noise, (int, float)) or isinstance(noise, bool):
+            raise ValueError(f"{self.path} (algo {self.algo!r}) recorded no exploration noise")
+        return float(noise)
+
     @property
     def causal_interval(self) -> int | None:
         """Env steps between causal steps: the training config's, or the one an import recorded

@@ -31,8 +31,8 @@ import numpy as np
 import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
-from cac_explain.causal import ColumnLayout, causal_weights
-from cac_explain.causal.uncertainty import bootstrap_causal_weights, grouped_effects
+from cac_explain.causal import ColumnLayout
+from cac_explain.causal.step import causal_step_record
 from cac_explain.envs import SUCCESS_KEY, make
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
@@ -242,35 +242,18 @@ class Trainer:
             return
         started = time.perf_counter()
         observations, actions, rewards = self.replay.newest(config.causal_samples)
-        data = self.layout.stack(observations, actions, rewards)
-        method = "ace" if config.causal_prior == "raw" else config.causal_method
-        sink = config.causal_prior == "sink"
-        result = causal_weights(data, self.layout, method=method, reward_as_sink=sink)
-        record: dict[str, Any] = {"step": self.step, "applied": applies, **result.to_record()}
-        resampled = None
-        if config.causal_bootstrap and not result.is_fallback:
-            bootstrap = bootstrap_causal_weights(
-                data,
-                self.layout,
-                config.causal_bootstrap,
-                method=method,
-                reward_as_sink=sink,
-                level=config.causal_ci_level,
-                random_state=[config.seed, self.step],  # reproducible across resumes
-            )
-            record.update(bootstrap.to_record())
-            resampled = bootstrap.observation_coefficients
-        record["effects"] = [
-            effect.to_record()
-            for effect in grouped_effects(
-                observations,
-                rewards,
-                self.task.observation_names,
-                result.observation_coefficients,
-                resampled,
-                config.causal_ci_level,
-            )
-        ]
+        fields, result = causal_step_record(
+            observations,
+            actions,
+            rewards,
+            self.task.observation_names,
+            method=config.causal_method,
+            prior=config.causal_prior,
+            bootstrap=config.causal_bootstrap,
+            level=config.causal_ci_level,
+            random_state=[config.seed, self.step],  # reproducible across resumes
+        )
+        record: dict[str, Any] = {"step": self.step, "applied": applies, **fields}
         self.causal_seconds += time.perf_counter() - started
         if applies:
             self.agent.set_causal_weights(result.weights)
