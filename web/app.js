@@ -94,6 +94,7 @@ function renderMeta() {
     span.append(bold, "   ");
     elements.meta.append(span);
   }
+  if (run.provenance) elements.meta.append(` · ${run.provenance}`);
   if (run.error) elements.meta.append(` · ${run.error}`);
   // "live" while a trainer writes the run (its writer lock), from the first view on; a run that
   // stops growing is re-asked now and then, so the badge goes when training ends.

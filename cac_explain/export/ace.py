@@ -97,6 +97,8 @@ def import_ace_csv(
     intervals = np.diff(steps)
     config = {
         "source": "ACE causal_weight.csv",
+        "provenance": "imported from the ACE code's causal_weight.csv: the weights ACE applied "
+        "in its training, without evaluations or policies",
         "source_file": str(Path(csv_path).resolve()),
         "causal_interval": int(np.median(intervals)) if len(intervals) else steps[0],
     }

@@ -337,6 +337,8 @@ def import_sb3(
                 )
         config = {
             "source": "Stable-Baselines3",
+            "provenance": "imported from Stable-Baselines3, weights computed post hoc from each "
+            "checkpoint's own rollouts (not applied in training)",
             "sb3_algo": algo,
             "source_files": [c.path.name for c in checkpoints],
             "causal_samples": samples,

@@ -132,6 +132,18 @@ class Run(RunInfoFields):
         return float(noise)
 
     @property
+    def provenance(self) -> str | None:
+        """Where a run our trainer did not write came from, in words its importer chose (None
+        for our own runs)."""
+        if self.trained_here:
+            return None
+        said = self.config.get("provenance")
+        if isinstance(said, str) and said:
+            return said
+        source = self.config.get("source")
+        return f"imported from {source}" if isinstance(source, str) else f"imported ({self.algo})"
+
+    @property
     def causal_interval(self) -> int | None:
         """Env steps between causal steps: the training config's, or the one an import recorded
         (ACE imports: the median spacing of its rows); None where neither says."""

@@ -33,6 +33,9 @@ class RunSummary(BaseModel):
     checkpoints: int
     version: int = Field(description="bumped each time the run grows; see /api/events")
     training: bool = Field(False, description="a trainer is writing the run right now")
+    provenance: str | None = Field(
+        None, description="where a run our trainer did not write came from (null: ours)"
+    )
     error: str | None = Field(description="why the run could not be read lately, if it could not")
 
 

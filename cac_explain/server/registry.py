@@ -144,6 +144,7 @@ class ServedRun:
             checkpoints=len(snapshot.checkpoint_steps),
             version=snapshot.version,
             training=writer_lock_held(self.path, held),
+            provenance=run.provenance,
             error=self.error,
         )
 

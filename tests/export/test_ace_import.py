@@ -40,6 +40,9 @@ def test_import_round_trips(tmp_path, ace_weights):
     as_written = np.array([[float(str(value)) for value in row] for row in weights])
     np.testing.assert_array_equal(run.timeline[columns].to_numpy(), as_written)
     assert run.config["causal_interval"] == 10000
+    assert run.provenance.startswith("imported from the ACE code's causal_weight.csv")
+    with pytest.raises(ValueError, match="has no task to replay its policies in"):
+        run.task_options()
     # ...and back: the same steps and the same numbers, in ACE's own layout.
     back = export_ace_csv(run, tmp_path / "back.csv")
     again_steps, again_weights = read_ace_csv(back)

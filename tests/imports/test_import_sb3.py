@@ -101,6 +101,7 @@ def test_serve_lists_the_import_and_its_stages(sac_import):
     with Server(run.path) as server:
         (summary,) = server.get("/api/runs").json()
         assert summary["algo"] == "sb3-sac" and summary["intervals"] == 3
+        assert summary["provenance"].startswith("imported from Stable-Baselines3, weights computed")
         stages = server.get(f"/api/runs/{summary['id']}/stages").json()
         assert stages["source"] == "detected" and stages["stages"]
 
