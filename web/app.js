@@ -12,6 +12,7 @@ import { formatNumber, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
 import { Scene } from "./scene.js";
 import { debounce } from "./timers.js";
+import { showPlayState } from "./icons.js";
 
 const PLAY_INTERVAL_MS = 600;
 const LIVE_RECHECK_MS = 15000;
@@ -269,8 +270,7 @@ async function showPosition(index) {
 function stopPlaying() {
   if (state.playTimer !== null) clearInterval(state.playTimer);
   state.playTimer = null;
-  elements.play.textContent = "▶";
-  elements.play.setAttribute("aria-label", "play");
+  showPlayState(elements.play, false);
 }
 
 function togglePlay() {
@@ -279,8 +279,7 @@ function togglePlay() {
     return;
   }
   if (atLastPosition()) showPosition(0);
-  elements.play.textContent = "⏸";
-  elements.play.setAttribute("aria-label", "pause");
+  showPlayState(elements.play, true);
   state.playTimer = setInterval(() => {
     if (atLastPosition()) stopPlaying();
     else showPosition(state.index + 1);
@@ -402,6 +401,7 @@ async function main() {
     guard(showPosition(Number(elements.slider.value)), "slider position");
   });
   document.addEventListener("keydown", onKey);
+  showPlayState(elements.play, false);
   elements.play.addEventListener("click", togglePlay);
   elements.prevStage.addEventListener("click", () => jumpStage(-1));
   elements.nextStage.addEventListener("click", () => jumpStage(1));

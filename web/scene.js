@@ -7,6 +7,7 @@ import { downloadLink, slowDownloadLink } from "./exports.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
 import { Panel } from "./panel.js";
+import { showPlayState } from "./icons.js";
 
 const POLL_MS = 500;
 const FRAME_MS = 50;
@@ -183,7 +184,7 @@ export class Scene extends Panel {
     controls.className = "frame-controls";
     this.playButton = document.createElement("button");
     this.playButton.type = "button";
-    this.playButton.textContent = "▶";
+    showPlayState(this.playButton, false);
     this.playButton.title = "play the rollout";
     this.playButton.addEventListener("click", () => this.toggleFrames());
     this.frameInput = document.createElement("input");
@@ -287,7 +288,7 @@ export class Scene extends Panel {
       return;
     }
     if (this.frame >= this.rollout.n_frames - 1) this.setFrame(0);
-    this.playButton.textContent = "⏸";
+    showPlayState(this.playButton, true);
     this.playTimer = setInterval(() => {
       if (this.frame >= this.rollout.n_frames - 1) this.stopFrames();
       else this.setFrame(this.frame + 1);
@@ -297,6 +298,6 @@ export class Scene extends Panel {
   stopFrames() {
     if (this.playTimer !== null) clearInterval(this.playTimer);
     this.playTimer = null;
-    if (this.playButton) this.playButton.textContent = "▶";
+    if (this.playButton) showPlayState(this.playButton, false);
   }
 }

@@ -268,7 +268,7 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     page.locator("#show-signals").focus()
     page.keyboard.press("Space")
     assert page.locator("#show-signals").is_checked()
-    assert page.locator("#play").inner_text() == "▶"
+    assert page.locator("#play").get_attribute("aria-label") == "play"  # not started
     page.locator("#export-menu summary").click()
     assert page.evaluate("() => document.getElementById('export-menu').open")
     page.keyboard.press("Escape")
