@@ -4,7 +4,7 @@
 
 import { ApiError, getJSON, sweeps } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
-import { bandColor, dimensionColor, formatNumber, formatStep } from "./format.js";
+import { bandColor, count, dimensionColor, formatNumber, formatStep } from "./format.js";
 import { Panel } from "./panel.js";
 import { coalesce } from "./timers.js";
 
@@ -58,7 +58,8 @@ export class ComparePanel extends Panel {
   renderStatus() {
     const { runs, tasks, variants, score_metric: metric, warnings } = this.view;
     const scored = metric === "success_rate" ? "success rate" : "normalised return";
-    this.status.textContent = `${runs.length} runs · ${tasks.length} tasks · ${variants.length} variants · aggregates of final ${scored}`;
+    this.status.textContent = `${count(runs.length, "run")} · ${count(tasks.length, "task")} · ` +
+      `${count(variants.length, "variant")} · aggregates of final ${scored}`;
     this.status.title = warnings.join("\n");
   }
 
@@ -118,7 +119,7 @@ export class ComparePanel extends Panel {
           x: [r.estimate], y: [r.variant], marker: { size: 9, color },
           error_x: { type: "data", symmetric: false, array: [r.high - r.estimate],
             arrayminus: [r.estimate - r.low], thickness: 2, width: 4, color },
-          hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${r.n_tasks} tasks, ${r.n_runs} runs</extra>`,
+          hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${count(r.n_tasks, "task")}, ${count(r.n_runs, "run")}</extra>`,
         });
       }
       layout[`yaxis${axis}`] = { showticklabels: panel === 0, automargin: true };

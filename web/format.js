@@ -18,3 +18,6 @@ export function formatNumber(value, digits = 3) {
   if (value === null || value === undefined || Number.isNaN(value)) return "–";
   return Number(value).toPrecision(digits);
 }
+
+// "1 task", "3 tasks".
+export const count = (n, noun) => `${n} ${noun}${n === 1 ? "" : "s"}`;
