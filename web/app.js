@@ -309,12 +309,18 @@ function onKey(event) {
     elements.exportMenu.open = false;
     return;
   }
-  const typing = target instanceof HTMLSelectElement || (target instanceof HTMLInputElement && target !== elements.slider);
-  // Space and the arrows belong to a focused button, checkbox, link or menu, not to the slider.
-  const control = target instanceof HTMLButtonElement || target instanceof HTMLAnchorElement ||
+  const toggle = target instanceof HTMLButtonElement ||
+    (target instanceof HTMLInputElement && (target.type === "checkbox" || target.type === "radio"));
+  const typing = target instanceof HTMLSelectElement ||
+    (target instanceof HTMLInputElement && target !== elements.slider && !toggle);
+  // Space belongs to a focused button or checkbox, every key to a link or menu; the arrows
+  // still move the slider after a click on a checkbox or a button.
+  const menu = target instanceof HTMLAnchorElement ||
     (target instanceof HTMLElement && target.closest("summary, details, nav"));
-  if (typing || control) return;
+  if (typing || menu || (toggle && (event.key === " " || event.key === "Enter"))) return;
   const moves = { ArrowLeft: -1, ArrowRight: 1, ArrowDown: -1, ArrowUp: 1 };
+  // A notice about what the page did for the user goes once the user moves on.
+  if (event.key in moves || ["Home", "End", "PageUp", "PageDown", " "].includes(event.key)) notify("");
   if (event.key in moves) {
     event.preventDefault();
     stopPlaying();
@@ -397,14 +403,15 @@ function intervalFor(text) {
 
 async function main() {
   elements.slider.addEventListener("input", () => {
+    notify("");
     stopPlaying();
     guard(showPosition(Number(elements.slider.value)), "slider position");
   });
   document.addEventListener("keydown", onKey);
   showPlayState(elements.play, false);
-  elements.play.addEventListener("click", togglePlay);
-  elements.prevStage.addEventListener("click", () => jumpStage(-1));
-  elements.nextStage.addEventListener("click", () => jumpStage(1));
+  elements.play.addEventListener("click", () => { notify(""); togglePlay(); });
+  elements.prevStage.addEventListener("click", () => { notify(""); jumpStage(-1); });
+  elements.nextStage.addEventListener("click", () => { notify(""); jumpStage(1); });
   elements.picker.addEventListener("change", () => guard(selectRun(elements.picker.value), "run"));
   window.addEventListener("hashchange", () => {
     // Links such as a sweep's trials point at #run=ID; a user may edit only the step.

@@ -269,6 +269,12 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     page.keyboard.press("Space")
     assert page.locator("#show-signals").is_checked()
     assert page.locator("#play").get_attribute("aria-label") == "play"  # not started
+    # The arrows still move the slider from a focused checkbox, and the notice about the
+    # address goes once the user moves on.
+    before = page.locator("#slider").input_value()
+    page.keyboard.press("ArrowLeft")
+    page.wait_for_function(f"() => document.getElementById('slider').value !== '{before}'")
+    assert notice.is_hidden()
     page.locator("#export-menu summary").click()
     assert page.evaluate("() => document.getElementById('export-menu').open")
     page.keyboard.press("Escape")
