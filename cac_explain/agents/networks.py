@@ -19,7 +19,7 @@ from torch import nn
 LOG_SQRT_2PI = 0.5 * math.log(2.0 * math.pi)
 LOG_2 = math.log(2.0)
 
-DISTRIBUTIONS = ("tanh_gaussian", "deterministic")
+DISTRIBUTIONS = ("tanh_gaussian", "deterministic", "clipped_gaussian")
 
 
 def tanh_gaussian_log_prob_per_dim(
@@ -61,7 +61,12 @@ def _init_linear_(
         raise ValueError(f"unknown weight init {init!r}")
 
 
-_ACTIVATION_MODULES = {"relu": nn.ReLU, "elu": nn.ELU}
+# Training uses ReLU and ELU (`agents.config.ACTIVATIONS`); Tanh is for imported policies (PPO's).
+_ACTIVATION_MODULES: dict[str, Any] = {
+    "relu": lambda: nn.ReLU(inplace=True),
+    "elu": lambda: nn.ELU(inplace=True),
+    "tanh": nn.Tanh,
+}
 
 
 def _activation(name: str) -> nn.Module:
@@ -69,7 +74,7 @@ def _activation(name: str) -> nn.Module:
         raise ValueError(
             f"unsupported activation {name!r}; choose from {tuple(_ACTIVATION_MODULES)}"
         )
-    return _ACTIVATION_MODULES[name](inplace=True)
+    return _ACTIVATION_MODULES[name]()
 
 
 def layer_activations(n_layers: int, first: str, rest: str) -> tuple[str, ...]:
@@ -81,7 +86,9 @@ class Policy(nn.Module):
     """The actor: an MLP from observation to action in [-1, 1].
 
     `distribution="tanh_gaussian"` (SAC, CAC): the head gives mean and log std of a Gaussian that
-    tanh squashes; `"deterministic"` (TD3): the head gives the action through tanh.
+    tanh squashes; `"deterministic"` (TD3): the head gives the action through tanh;
+    `"clipped_gaussian"` (imported PPO policies): the head gives the mean of a Gaussian with a
+    state-independent log std (the `log_std` parameter), its actions clipped to [-1, 1].
     `log_std_bounds="clamp"` clamps the head's log std into [log_std_min, log_std_max] (ACE
     model.py `GaussianCausalPolicy.forward`); `"tanh"` squashes it into them (pytorch_sac).
     With `bf16`, `forward` runs the matmuls under bf16 autocast and returns fp32; acting is
@@ -128,6 +135,8 @@ class Policy(nn.Module):
         self.trunk = nn.Sequential(*layers)
         head_out = 2 * self.act_dim if distribution == "tanh_gaussian" else self.act_dim
         self.head = nn.Linear(widths[-1], head_out)
+        if distribution == "clipped_gaussian":
+            self.log_std = nn.Parameter(torch.zeros(self.act_dim))
         with torch.no_grad():
             for module in self.trunk:
                 if isinstance(module, nn.Linear):
@@ -199,6 +208,8 @@ class Policy(nn.Module):
         out = out.float()
         if self.distribution == "deterministic":
             return torch.tanh(out), None
+        if self.distribution == "clipped_gaussian":
+            return out, self.log_std.expand_as(out)
         mean, raw_log_std = out.chunk(2, dim=-1)
         if self.log_std_bounds == "clamp":
             return mean, raw_log_std.clamp(self.log_std_min, self.log_std_max)
@@ -220,10 +231,18 @@ class Policy(nn.Module):
             if not deterministic:
                 raise ValueError("a deterministic policy samples no actions; the agent adds noise")
             return mean
+        squash = self.squash
         if deterministic:
-            return torch.tanh(mean)
+            return squash(mean)
         noise = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
-        return torch.tanh(mean + log_std.exp() * noise)
+        return squash(mean + log_std.exp() * noise)
+
+    def squash(self, pre_action: torch.Tensor) -> torch.Tensor:
+        """A Gaussian draw (or its mean) as an action in [-1, 1]: tanh for the squashed
+        Gaussian, clipping for the clipped one."""
+        if self.distribution == "clipped_gaussian":
+            return pre_action.clamp(-1.0, 1.0)
+        return torch.tanh(pre_action)
 
     def act(
         self,

@@ -13,7 +13,7 @@ from cac_explain.cli._help import DefaultsHelpFormatter
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "import-sb3",
-        help="read Stable-Baselines3 checkpoints (SAC, TD3) as a run, weights computed post hoc",
+        help="read Stable-Baselines3 checkpoints (SAC, TD3, PPO) as a run, weights post hoc",
         description="Import the .zip checkpoints that SB3's CheckpointCallback writes "
         "(rl_model_<steps>_steps.zip; its .pkl files are not read) without unpickling "
         "anything: each checkpoint's policy is rolled out in TASK for N_c steps, its causal "

@@ -9,7 +9,8 @@ dimension d perturbed, then measure how much the return and the per-step reward 
   with mean m(s) and std sigma(s). The perturbed action is
   ``a_d = tanh(m_d(s) + noise_scale * sigma_d(s) * eps_t)``, the other dimensions stay
   ``tanh(m(s))``: with ``noise_scale=1`` dimension d explores exactly as the stochastic policy
-  does there. A deterministic (TD3) head has no sigma; its own exploration noise (the run's
+  does there (an imported PPO policy's clipped Gaussian: clipping in place of tanh). A
+  deterministic (TD3) head has no sigma; its own exploration noise (the run's
   `exploration_noise`, in action units) is used: ``a_d = clip(a_d + noise_scale * noise * eps_t)``.
 * **Common random numbers.** Episode k starts from the run's k-th evaluation seed in every
   variant, and ``eps_t`` of episode k is the same sequence for every dimension (drawn from
@@ -204,8 +205,8 @@ def intervention_check(
             "bootstrap_resamples": bootstrap_resamples,
             "confidence": confidence,
             "perturbation": (
-                "tanh_gaussian_std"
-                if policy.distribution == "tanh_gaussian"
+                f"{policy.distribution}_std"
+                if policy.distribution != "deterministic"
                 else f"exploration_noise={exploration_noise}"
             ),
             "reset_seeds": "evaluation episodes 0..episodes-1",
@@ -235,13 +236,13 @@ def _episode(
     with torch.no_grad():
         while not (terminated or truncated) and len(rewards) < limit:
             mean, log_std = policy(torch.as_tensor(observation, dtype=torch.float32)[None])
-            unperturbed = torch.tanh(mean[0]) if log_std is not None else mean[0]
+            unperturbed = policy.squash(mean[0]) if log_std is not None else mean[0]
             action = unperturbed.clone()
             if dimension is not None:
                 t = len(rewards)
                 if log_std is not None:
                     delta = noise_scale * float(log_std[0, dimension].exp()) * float(eps[t])
-                    action[dimension] = torch.tanh(mean[0, dimension] + delta)
+                    action[dimension] = policy.squash(mean[0, dimension] + delta)
                 else:
                     delta = noise_scale * exploration_noise * float(eps[t])
                     action[dimension] = torch.clamp(action[dimension] + delta, -1.0, 1.0)

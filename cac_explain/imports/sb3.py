@@ -2,9 +2,10 @@
 elsewhere.
 
 SB3's `CheckpointCallback` leaves `rl_model_<steps>_steps.zip` files over training. For each one
-(SAC or TD3 with continuous actions) this module loads the policy **without unpickling anything**,
-rolls it out in our task for `N_c` steps (SAC: its squashed Gaussian; TD3: its actor plus
-Gaussian noise of a stated scale), fits the causal weights exactly as a CAC run's causal step
+(SAC, TD3 or PPO with continuous actions) this module loads the policy **without unpickling
+anything**, rolls it out in our task for `N_c` steps (SAC: its squashed Gaussian; PPO: its
+Gaussian clipped to the action bounds, as SB3 acts; TD3: its actor plus Gaussian noise of a
+stated scale), fits the causal weights exactly as a CAC run's causal step
 does (`causal.step.causal_step_record`: the same method, prior and bootstrap intervals),
 evaluates the deterministic policy as our runs are evaluated, and writes a run directory: one
 timeline and one eval record per checkpoint, and the policy in our checkpoint format, so the
@@ -39,13 +40,16 @@ import numpy as np
 POLICY_MODULES = {
     "stable_baselines3.sac.policies": "sac",
     "stable_baselines3.td3.policies": "td3",
+    # PPO's and A2C's policy; only PPO's data holds `clip_range`.
+    "stable_baselines3.common.policies": "ppo",
 }
-SUPPORTED = tuple(POLICY_MODULES.values())
+SUPPORTED = ("sac", "td3", "ppo")
 # SB3's SAC actor clamps its log std into these (stable_baselines3/sac/policies.py).
 SAC_LOG_STD_MIN, SAC_LOG_STD_MAX = -20.0, 2.0
 # SB3's activation classes (torch.nn) and our names for them.
 ACTIVATIONS = {"ReLU": "relu", "ELU": "elu", "Tanh": "tanh"}
-DEFAULT_ACTIVATION = "ReLU"  # SAC's and TD3's default `activation_fn`
+# The default `activation_fn`: ReLU for SAC's and TD3's policies, Tanh for PPO's.
+DEFAULT_ACTIVATIONS = {"sac": "ReLU", "td3": "ReLU", "ppo": "Tanh"}
 DEFAULT_TD3_NOISE = 0.1
 STEPS_IN_NAME = re.compile(r"_(\d+)_steps\.zip$")
 
@@ -122,16 +126,17 @@ def _box(
     return shape, low, high
 
 
-def _activation(data: dict[str, Any], path: Path) -> str:
+def _activation(data: dict[str, Any], path: Path, algo: str) -> str:
     """The policy's activation: from `policy_kwargs` as plain JSON, or named by a GLOBAL opcode
     of its pickle (read with `pickletools.genops`, which executes nothing)."""
+    default = ACTIVATIONS[DEFAULT_ACTIVATIONS[algo]]
     kwargs = data.get("policy_kwargs")
     if not isinstance(kwargs, dict):
-        return ACTIVATIONS[DEFAULT_ACTIVATION]
+        return default
     serialized = kwargs.get(":serialized:")
     if serialized is None:
-        name = kwargs.get("activation_fn", DEFAULT_ACTIVATION)
-        return ACTIVATIONS.get(str(name).rpartition(".")[2], ACTIVATIONS[DEFAULT_ACTIVATION])
+        name = kwargs.get("activation_fn")
+        return default if name is None else ACTIVATIONS.get(str(name).rpartition(".")[2], default)
     import base64
 
     strings: list[str] = []
@@ -146,7 +151,7 @@ def _activation(data: dict[str, Any], path: Path) -> str:
     named = [ACTIVATIONS[s] for s in strings if s in ACTIVATIONS]
     if len(set(named)) > 1:
         raise SB3FormatError(f"{path}: policy_kwargs names several activations {set(named)}")
-    return named[0] if named else ACTIVATIONS[DEFAULT_ACTIVATION]
+    return named[0] if named else default
 
 
 def _linear_stack(tensors: dict[str, Any], prefix: str) -> list[tuple[Any, Any]]:
@@ -180,6 +185,11 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
             f"{', '.join(s.upper() for s in SUPPORTED)} with continuous actions"
         )
     algo = POLICY_MODULES[module]
+    if algo == "ppo" and "clip_range" not in data:
+        raise SB3FormatError(
+            f"{path}: an actor-critic policy without PPO's clip_range (A2C?); supported: "
+            f"{', '.join(s.upper() for s in SUPPORTED)} with continuous actions"
+        )
     if data.get("use_sde"):
         raise SB3FormatError(f"{path}: gSDE exploration (use_sde) is not supported")
     obs_shape, _, _ = _box(data, "observation_space", path)
@@ -194,8 +204,25 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
     step = int(step_match.group(1)) if step_match else data.get("num_timesteps")
     if not isinstance(step, int) or isinstance(step, bool) or step < 0:
         raise SB3FormatError(f"{path}: no step in its name (`_<n>_steps.zip`) nor in its data")
-    activation = _activation(data, path)
-    if algo == "sac":
+    activation = _activation(data, path, algo)
+    extra: dict[str, Any] = {}
+    if algo == "ppo":
+        trunk = _linear_stack(tensors, "mlp_extractor.policy_net")
+        names = ("action_net.weight", "action_net.bias", "log_std")
+        if any(name not in tensors for name in names):
+            raise SB3FormatError(f"{path}: policy.pth has no PPO actor (action_net, log_std)")
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):
+            raise SB3FormatError(f"{path}: unbounded actions; PPO's are clipped to finite bounds")
+        # SB3 clips PPO's Gaussian draws to the action bounds; our policies act in [-1, 1],
+        # which the task maps linearly onto those bounds. The same affine map folded into the
+        # head gives our clipped Gaussian in [-1, 1]: a = scale * a_env + shift.
+        scale = torch.as_tensor(2.0 / (high - low), dtype=torch.float32)
+        shift = torch.as_tensor(-2.0 * low / (high - low) - 1.0, dtype=torch.float32)
+        head_weight = scale[:, None] * tensors["action_net.weight"]
+        head_bias = scale * tensors["action_net.bias"] + shift
+        extra["log_std"] = tensors["log_std"] + torch.log(scale)
+        distribution, log_std = "clipped_gaussian", (SAC_LOG_STD_MIN, SAC_LOG_STD_MAX)
+    elif algo == "sac":
         trunk = _linear_stack(tensors, "actor.latent_pi")
         heads = [
             (tensors.get(f"actor.{h}.weight"), tensors.get(f"actor.{h}.bias"))
@@ -216,6 +243,7 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
     for index, (weight, bias) in enumerate(trunk):
         ours[f"trunk.{2 * index}.weight"], ours[f"trunk.{2 * index}.bias"] = weight, bias
     ours["head.weight"], ours["head.bias"] = head_weight, head_bias
+    ours.update(extra)
     hidden = [int(weight.shape[0]) for weight, _ in trunk]
     config = {
         "algo": algo,
@@ -256,7 +284,7 @@ def _rollout(
     episode = 0
     observation, _ = task.reset(seed=episode_seed(seed, episode))
     for t in range(samples):
-        if algo == "td3":
+        if algo == "td3":  # an actor without a spread: its exploration noise
             action = policy.act(observation, deterministic=True)
             action = np.clip(action + noise_scale * rng.standard_normal(action.shape), -1.0, 1.0)
         else:
@@ -311,7 +339,7 @@ def import_sb3(
     algo = algos.pop()
     spec = task_spec(task_id)
     preset = preset_config(
-        "paper", task_id=task_id, algo="sac" if algo == "sac" else "td3", seed=seed
+        "paper", task_id=task_id, algo="td3" if algo == "td3" else "sac", seed=seed
     )
     samples = causal_samples or preset.causal_samples
     episodes = eval_episodes or preset.eval_episodes

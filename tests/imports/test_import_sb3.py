@@ -17,6 +17,7 @@ import torch  # noqa: E402
 from stable_baselines3.common.callbacks import CheckpointCallback  # noqa: E402
 
 from cac_explain.agents import Policy  # noqa: E402
+from cac_explain.explain.intervention import intervention_check  # noqa: E402
 from cac_explain.imports.sb3 import SB3FormatError, import_sb3, read_checkpoint  # noqa: E402
 from cac_explain.runs import open_run  # noqa: E402
 
@@ -84,7 +85,6 @@ def test_the_loaded_policy_acts_and_spreads_as_sb3s_own(sac_import):
 
 
 def test_an_imported_checkpoint_replays_in_the_scene_and_the_check(sac_import):
-    from cac_explain.explain.intervention import intervention_check
     from cac_explain.rendering.rollout import record_rollout
 
     run, _ = sac_import
@@ -119,17 +119,41 @@ def test_a_td3_import_acts_as_sb3s_actor(tmp_path):
     np.testing.assert_allclose(3.0 * ours.act(observations()), theirs, atol=1e-5)
 
 
-def test_ppo_and_mismatched_tasks_are_refused_in_words(tmp_path, sac_import):
-    ppo = sb3.PPO("MlpPolicy", SUITE_ENV, n_steps=64, batch_size=32, seed=0)
-    ppo.save(tmp_path / "ppo_64_steps.zip")
-    with pytest.raises(
-        SB3FormatError, match=r"stable_baselines3\.common\.policies policy; supported: SAC, TD3"
-    ):
-        import_sb3([tmp_path / "ppo_64_steps.zip"], tmp_path / "ppo", task_id=TASK)
+def test_a_ppo_import_acts_and_spreads_as_sb3s_own(tmp_path):
+    torch.set_num_threads(1)
+    model = sb3.PPO("MlpPolicy", SUITE_ENV, n_steps=64, batch_size=32, n_epochs=2, seed=0,
+                    policy_kwargs={"net_arch": [32, 32]})  # fmt: skip
+    model.learn(128)
+    model.save(tmp_path / "ppo_128_steps.zip")
+    model = sb3.PPO.load(tmp_path / "ppo_128_steps.zip")
+    run = open_run(import_sb3([tmp_path / "ppo_128_steps.zip"], tmp_path / "run", task_id=TASK,
+                              causal_samples=200, eval_episodes=1))  # fmt: skip
+    assert run.algo == "sb3-ppo" and [r["step"] for r in run.records("timeline")] == [128]
+    tensors, meta = run.load_policy_tensors(128)
+    ours = Policy.from_state_dict(tensors, meta["policy"])
+    obs = observations()
+    theirs, _ = model.predict(obs, deterministic=True)  # the mean, clipped to [-3, 3]
+    np.testing.assert_allclose(3.0 * ours.act(obs), theirs, atol=1e-5)
+    with torch.no_grad():
+        distribution = model.policy.get_distribution(torch.as_tensor(obs)).distribution
+        mean, log_std = ours(torch.as_tensor(obs))
+    # Our Gaussian is SB3's in [-1, 1] units: the bounds [-3, 3] scale it by 1/3.
+    np.testing.assert_allclose(3.0 * mean.numpy(), distribution.mean.numpy(), atol=1e-5)
+    their_log_std = distribution.stddev.log().numpy()
+    np.testing.assert_allclose(log_std.detach().numpy() + np.log(3.0), their_log_std, atol=1e-6)
+    result = intervention_check(run, 128, episodes=1, max_episode_steps=5)
+    assert result.settings["perturbation"] == "clipped_gaussian_std"
+
+
+def test_a2c_and_mismatched_tasks_are_refused_in_words(tmp_path, sac_import):
+    a2c = sb3.A2C("MlpPolicy", SUITE_ENV, n_steps=8, seed=0)
+    a2c.save(tmp_path / "a2c_8_steps.zip")
+    with pytest.raises(SB3FormatError, match=r"without PPO's clip_range \(A2C\?\); supported"):
+        import_sb3([tmp_path / "a2c_8_steps.zip"], tmp_path / "a2c", task_id=TASK)
     _, folder = sac_import
     with pytest.raises(SB3FormatError, match="observations of 4 dimensions; gym/Hopper-v5 has 11"):
         import_sb3([folder / "checkpoints"], tmp_path / "hopper", task_id="gym/Hopper-v5")
-    assert not (tmp_path / "ppo").exists() and not (tmp_path / "hopper").exists()
+    assert not (tmp_path / "a2c").exists() and not (tmp_path / "hopper").exists()
 
 
 class Payload:
