@@ -26,6 +26,8 @@ export class InterventionPanel extends Panel {
     // Until the user picks a number of episodes the server chooses: a check stored in the run
     // at this checkpoint (a study's stage checks), else its default.
     this.episodesChosen = false;
+    // Nothing to check before a run with a checkpoint is shown (an empty folder has none).
+    this.button.disabled = true;
     this.button.addEventListener("click", () => this.start());
     this.episodes.addEventListener("change", () => {
       this.episodesChosen = true;
@@ -61,6 +63,7 @@ export class InterventionPanel extends Panel {
   }
 
   async start() {
+    if (this.runId === null || this.step === null) return;
     this.button.disabled = true;
     try {
       await getJSON(this.url(), { method: "POST" });
