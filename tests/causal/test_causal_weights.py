@@ -129,6 +129,7 @@ def test_record_is_json_serialisable():
     assert record["reward_position"] == result.causal_order.index(6)
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_ace_method_reproduces_lingam_on_raw_columns():
     import warnings
 

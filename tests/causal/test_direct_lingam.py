@@ -188,6 +188,7 @@ def test_bootstrap_matches_lingam_on_hammer_data(hammer_data):
     assert_same_bootstrap(ours, lingam_bootstrap(X, 4, 3))
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_bootstrap_of_every_hammer_column_matches_lingams_fits(hammer_data):
     """All varying columns: each resample's adjacency equals lingam's fit of that resample."""
     result = DirectLiNGAM().bootstrap(hammer_data, 2, random_state=5)

@@ -12,6 +12,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from hardening_support import wait_for
 from support.server import Server
 
@@ -91,6 +92,7 @@ class Reader(threading.Thread):
         return reply.json()
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_two_servers_read_a_run_while_the_trainer_writes_it(tmp_path: Path, start_server) -> None:
     # The servers watch the folder first, so they are up before the (fast) trainer writes.
     folder = tmp_path / "runs"

@@ -106,6 +106,7 @@ def test_serve_lists_the_import_and_its_stages(sac_import):
         assert stages["source"] == "detected" and stages["stages"]
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_a_td3_import_acts_as_sb3s_actor(tmp_path):
     train_sb3(sb3.TD3, tmp_path / "checkpoints")
     model = sb3.TD3.load(tmp_path / "checkpoints" / "rl_model_600_steps.zip")
@@ -119,6 +120,7 @@ def test_a_td3_import_acts_as_sb3s_actor(tmp_path):
     np.testing.assert_allclose(3.0 * ours.act(observations()), theirs, atol=1e-5)
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_a_ppo_import_acts_and_spreads_as_sb3s_own(tmp_path):
     torch.set_num_threads(1)
     model = sb3.PPO("MlpPolicy", SUITE_ENV, n_steps=64, batch_size=32, n_epochs=2, seed=0,
@@ -196,6 +198,7 @@ def test_a_hostile_zip_is_refused_or_read_without_executing_anything(sac_import,
     assert not marker.exists()
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_the_cli_imports_and_says_what_is_wrong(sac_import, tmp_path):
     _, folder = sac_import
     command = [sys.executable, "-m", "cac_explain", "import-sb3"]

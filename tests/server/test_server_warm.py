@@ -3,6 +3,7 @@ background, without a request (real server, real renders of short hammer episode
 
 import time
 
+import pytest
 from support.runs import HAMMER_STAGE_WEIGHTS, RunBuilder, staged_weights
 from support.server import Server
 
@@ -25,6 +26,7 @@ def scene(server, run_id, step):
     return server.get(f"/api/runs/{run_id}/scenes/{step}").json()
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_untouched_checkpoints_are_rendered_without_a_request(tmp_path):
     run = untouched_run(tmp_path / "hammer")
     with Server(run, warm_cache=True) as server:

@@ -99,6 +99,7 @@ def test_tiny_sweep_end_to_end_and_rerun(tmp_path, capsys):
     assert (comparison.compute_time["wall_hours"] > 0).all()
 
 
+@pytest.mark.slow  # over 10 s; `make test-slow` (and CI) runs it
 def test_killed_worker_is_retried_and_resumes_from_its_checkpoint(tmp_path):
     overrides = parse_set([*TINY_SETS, "total_steps=3000", "checkpoint_every=500"])
     trials = expand_grid(["gym/Pendulum-v1"], ["cac"], [0], overrides=overrides)
