@@ -71,6 +71,12 @@ REAL_PATH_PARAMETERS: dict[str, st.SearchStrategy] = {
 }
 
 
+# One value of each that the fixture's run has: an interval and a checkpoint (0), a rendered frame.
+KNOWN_GOOD = {
+    "run_id": RUN_ID, "step": SMALL_CHECKPOINTS[0], "index": 0, "name": COMPARISON_FILES[0],
+}  # fmt: skip
+
+
 def _cases(operation: APIOperation) -> st.SearchStrategy:
     """Random path parameters find the 404s and 422s; real ones reach the data and the 200s;
     negative cases (with the real run's id) break the declared types of the rest."""
@@ -100,8 +106,13 @@ def test_every_operation_conforms_to_its_schema_and_never_answers_5xx(
     operation = _operation(api_schema, label)
     statuses: set[int] = set()
 
-    @given(case=_cases(operation))
-    @settings(
+    def validate(case: schemathesis.Case) -> None:
+        # Every default check: no 5xx, documented status code, content type, headers, and
+        # the response body against the response model.
+        response = case.call_and_validate()
+        statuses.add(response.status_code)
+
+    settings(
         max_examples=EXAMPLES_PER_OPERATION,
         derandomize=True,
         database=None,
@@ -109,15 +120,11 @@ def test_every_operation_conforms_to_its_schema_and_never_answers_5xx(
         # server; the latency targets live in benchmarks/serve_load.py.
         deadline=None,
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-    )
-    def check(case: schemathesis.Case) -> None:
-        # Every default check: no 5xx, documented status code, content type, headers, and
-        # the response body against the response model.
-        response = case.call_and_validate()
-        statuses.add(response.status_code)
-
-    check()
+    )(given(case=_cases(operation))(validate))()
     assert all(status < 500 for status in statuses)
     parameters = set(re.findall(r"{(\w+)}", operation.path))
     if parameters <= set(REAL_PATH_PARAMETERS) and label not in WITHOUT_DATA_UNTIL_POSTED:
+        # The random draws reach the data only by chance; one request with known-good values
+        # reaches it always (and is checked like every draw).
+        validate(operation.Case(path_parameters={name: KNOWN_GOOD[name] for name in parameters}))
         assert 200 in statuses, f"{label} never reached real data: {sorted(statuses)}"
