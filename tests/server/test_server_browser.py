@@ -272,7 +272,7 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     # The arrows still move the slider from a focused checkbox, and the notice about the
     # address goes once the user moves on.
     before = page.locator("#slider").input_value()
-    page.keyboard.press("ArrowLeft")
+    page.keyboard.press("ArrowRight")  # from step 100, the first interval
     page.wait_for_function(f"() => document.getElementById('slider').value !== '{before}'")
     assert notice.is_hidden()
     page.locator("#export-menu summary").click()
