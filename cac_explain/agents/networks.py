@@ -110,6 +110,7 @@ class Policy(nn.Module):
         log_std_bounds: str = "tanh",
         weight_init: str = "torch_default",
         bf16: bool = False,
+        obs_clip: float | None = None,
     ) -> None:
         super().__init__()
         if distribution not in DISTRIBUTIONS:
@@ -137,6 +138,12 @@ class Policy(nn.Module):
         self.head = nn.Linear(widths[-1], head_out)
         if distribution == "clipped_gaussian":
             self.log_std = nn.Parameter(torch.zeros(self.act_dim))
+        # Observations normalised before the trunk, as an imported agent trained under SB3's
+        # VecNormalize saw them: ((obs - obs_mean) * obs_scale) clipped to +-obs_clip.
+        self.obs_clip = None if obs_clip is None else float(obs_clip)
+        if self.obs_clip is not None:
+            self.register_buffer("obs_mean", torch.zeros(self.obs_dim))
+            self.register_buffer("obs_scale", torch.ones(self.obs_dim))
         with torch.no_grad():
             for module in self.trunk:
                 if isinstance(module, nn.Linear):
@@ -165,6 +172,7 @@ class Policy(nn.Module):
             "log_std_min": self.log_std_min,
             "log_std_max": self.log_std_max,
             "log_std_bounds": self.log_std_bounds,
+            **({} if self.obs_clip is None else {"obs_clip": self.obs_clip}),
         }
 
     @classmethod
@@ -191,6 +199,7 @@ class Policy(nn.Module):
             algo=config.get("algo", "sac"),
             activations=tuple(activations),
             log_std_bounds=config.get("log_std_bounds", "tanh"),
+            obs_clip=config.get("obs_clip"),
         )
         policy.load_state_dict(tensors)
         return policy.to(device).eval()
@@ -200,6 +209,8 @@ class Policy(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(mean, log_std) of the pre-tanh Gaussian; (tanh action, None) when deterministic.
         `bf16` overrides the policy's own setting for this call."""
+        if self.obs_clip is not None:
+            obs = ((obs - self.obs_mean) * self.obs_scale).clamp(-self.obs_clip, self.obs_clip)
         with torch.autocast(
             obs.device.type, dtype=torch.bfloat16, enabled=self.bf16 if bf16 is None else bf16
         ):

@@ -41,6 +41,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0.1,
         help="TD3: the Gaussian noise, in action units, added to its actor while rolling out",
     )
+    parser.add_argument(
+        "--obs-stats",
+        type=Path,
+        metavar="NPZ",
+        help="VecNormalize's observation statistics, exported once with SB3 (docs/import.md), "
+        "for an agent trained under VecNormalize",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(handler=run)
 
@@ -73,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
             causal_samples=args.causal_samples,
             eval_episodes=args.eval_episodes,
             td3_noise=args.td3_noise,
+            obs_stats=args.obs_stats,
             progress=progress,
         )
     except (SB3FormatError, UnknownTaskError, RunStoreError, FileNotFoundError) as error:

@@ -73,20 +73,30 @@ class SB3Checkpoint:
     policy_tensors: dict[str, Any]
 
 
-def checkpoint_files(sources: Sequence[str | os.PathLike[str]]) -> list[Path]:
+VECNORMALIZE_EXPORT = (
+    "venv = VecNormalize.load('vecnormalize.pkl', env); "
+    "np.savez('obs_stats.npz', mean=venv.obs_rms.mean, var=venv.obs_rms.var, "
+    "epsilon=venv.epsilon, clip_obs=venv.clip_obs)"
+)
+
+
+def checkpoint_files(
+    sources: Sequence[str | os.PathLike[str]], *, obs_stats_given: bool = False
+) -> list[Path]:
     """The `.zip` checkpoints named or found (one level deep) in `sources`, each once.
-    `CheckpointCallback`'s replay-buffer and VecNormalize `.pkl` files are not read; a
-    VecNormalize file beside the checkpoints is refused (the policy expects normalised
-    observations, and SB3 keeps their statistics only as a pickle)."""
+    `CheckpointCallback`'s replay-buffer and VecNormalize `.pkl` files are not read. A
+    VecNormalize file beside the checkpoints means the policy expects normalised observations,
+    whose statistics SB3 stores only as a pickle: refused unless they are given as an `.npz`."""
     found: list[Path] = []
     for source in map(Path, sources):
         if source.is_dir():
             normalizers = sorted(source.glob("*vecnormalize*.pkl"))
-            if normalizers:
+            if normalizers and not obs_stats_given:
                 raise SB3FormatError(
                     f"{normalizers[0]}: these checkpoints were trained under VecNormalize, whose "
-                    "observation statistics SB3 stores only as a pickle; importing such runs is "
-                    "not supported (yet)"
+                    "observation statistics SB3 keeps only in a pickle (not read here); export "
+                    f"them once with SB3 ({VECNORMALIZE_EXPORT}) and pass --obs-stats "
+                    "obs_stats.npz"
                 )
             found.extend(sorted(source.glob("*.zip")))
         elif source.suffix == ".zip" and source.is_file():
@@ -97,6 +107,23 @@ def checkpoint_files(sources: Sequence[str | os.PathLike[str]]) -> list[Path]:
     if not unique:
         raise SB3FormatError(f"no .zip checkpoints in {', '.join(map(str, sources))}")
     return unique
+
+
+def read_obs_stats(path: str | os.PathLike[str], obs_dim: int) -> dict[str, Any]:
+    """VecNormalize's observation statistics from the `.npz` of `VECNORMALIZE_EXPORT` (loaded
+    with `allow_pickle=False`): the policy's `obs_mean`, `obs_scale` and `obs_clip`."""
+    try:
+        with np.load(path, allow_pickle=False) as stats:
+            mean, var = (np.asarray(stats[key], dtype=np.float64) for key in ("mean", "var"))
+            epsilon = float(stats["epsilon"]) if "epsilon" in stats else 1e-8
+            clip = float(stats["clip_obs"]) if "clip_obs" in stats else 10.0
+    except (OSError, KeyError, ValueError) as error:
+        raise SB3FormatError(
+            f"{path}: not the observation statistics of VecNormalize ({error})"
+        ) from error
+    if mean.shape != (obs_dim,) or var.shape != (obs_dim,) or (var < 0).any():
+        raise SB3FormatError(f"{path}: statistics of shape {mean.shape}, not ({obs_dim},)")
+    return {"mean": mean, "scale": 1.0 / np.sqrt(var + epsilon), "clip": clip}
 
 
 def _plain(data: dict[str, Any], key: str) -> Any:
@@ -307,14 +334,18 @@ def import_sb3(
     causal_samples: int | None = None,
     eval_episodes: int | None = None,
     td3_noise: float = DEFAULT_TD3_NOISE,
+    obs_stats: str | os.PathLike[str] | None = None,
     progress: Callable[[int, int, int], None] | None = None,
 ) -> Path:
     """Write the SB3 checkpoints in `sources` (folders or .zip files) as a new run in `run_dir`.
 
     Every checkpoint must come from one algorithm and match the task's observation size and
     action bounds. `causal_samples` (N_c), the causal method, prior and bootstrap, and
-    `eval_episodes` default to the `paper` preset's. `progress(done, total, step)` is told
-    before each checkpoint."""
+    `eval_episodes` default to the `paper` preset's. `obs_stats`: VecNormalize's observation
+    statistics as an `.npz` (`VECNORMALIZE_EXPORT`), for agents trained under it.
+    `progress(done, total, step)` is told before each checkpoint."""
+
+    import torch
 
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
@@ -325,9 +356,8 @@ def import_sb3(
     from cac_explain.runs.config import preset_config
     from cac_explain.training.evaluation import evaluate
 
-    checkpoints = sorted(
-        (read_checkpoint(p) for p in checkpoint_files(sources)), key=lambda c: c.step
-    )
+    files = checkpoint_files(sources, obs_stats_given=obs_stats is not None)
+    checkpoints = sorted((read_checkpoint(p) for p in files), key=lambda c: c.step)
     algos = {c.algo for c in checkpoints}
     if len(algos) > 1:
         raise SB3FormatError(
@@ -363,6 +393,11 @@ def import_sb3(
                     f"{checkpoint.action_high.tolist()}; {task_id} has {low.tolist()} .. "
                     f"{high.tolist()}"
                 )
+        normalizer = (
+            None
+            if obs_stats is None
+            else read_obs_stats(obs_stats, task.observation_space.shape[0])
+        )
         config = {
             "source": "Stable-Baselines3",
             "provenance": "imported from Stable-Baselines3, weights computed post hoc from each "
@@ -377,6 +412,7 @@ def import_sb3(
             "eval_episodes": episodes,
             "exploration_noise": td3_noise,
             "task_options": options,
+            "obs_stats": None if obs_stats is None else Path(obs_stats).name,
         }
         with (
             RunWriter.create(
@@ -394,7 +430,12 @@ def import_sb3(
                 if progress is not None:
                     progress(index, len(checkpoints), checkpoint.step)
                 tensors = {k: v.float().contiguous() for k, v in checkpoint.policy_tensors.items()}
-                policy = Policy.from_state_dict(tensors, checkpoint.policy_config)
+                policy_config = dict(checkpoint.policy_config)
+                if normalizer is not None:
+                    tensors["obs_mean"] = torch.as_tensor(normalizer["mean"], dtype=torch.float32)
+                    tensors["obs_scale"] = torch.as_tensor(normalizer["scale"], dtype=torch.float32)
+                    policy_config["obs_clip"] = normalizer["clip"]
+                policy = Policy.from_state_dict(tensors, policy_config)
                 observations, actions, rewards = _rollout(
                     policy, task, algo, samples, seed, checkpoint.step, td3_noise
                 )

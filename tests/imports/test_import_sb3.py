@@ -12,6 +12,10 @@ import zipfile
 import numpy as np
 import pytest
 
+# MuJoCo takes its GL backend at import: ours (off-screen EGL) must be chosen before SB3's own
+# envs import it, or the scene cannot render in this process.
+import cac_explain.rendering  # noqa: F401
+
 sb3 = pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
 from stable_baselines3.common.callbacks import CheckpointCallback  # noqa: E402
@@ -85,11 +89,17 @@ def test_the_loaded_policy_acts_and_spreads_as_sb3s_own(sac_import):
 
 
 def test_an_imported_checkpoint_replays_in_the_scene_and_the_check(sac_import):
-    from cac_explain.rendering.rollout import record_rollout
+    from PIL import Image
+
+    from cac_explain.rendering import RolloutCache
 
     run, _ = sac_import
-    rollout = record_rollout(run.path, 400, max_steps=20)
-    assert rollout.length > 0 and rollout.checkpoint_step == 400
+    cache = RolloutCache(run.path)
+    rollout = cache.record(400, max_steps=3)
+    assert rollout.length == 3 and rollout.checkpoint_step == 400
+    frames = cache.render(400, 64, 48, None)
+    with Image.open(next(iter(sorted(frames.glob("*.jpg"))))) as frame:
+        assert frame.size == (64, 48)
     result = intervention_check(run, 400, episodes=1, max_episode_steps=5)
     assert result.weights_applied is False and result.return_effects.shape == (1,)
 
@@ -156,6 +166,33 @@ def test_a2c_and_mismatched_tasks_are_refused_in_words(tmp_path, sac_import):
     with pytest.raises(SB3FormatError, match="observations of 4 dimensions; gym/Hopper-v5 has 11"):
         import_sb3([folder / "checkpoints"], tmp_path / "hopper", task_id="gym/Hopper-v5")
     assert not (tmp_path / "a2c").exists() and not (tmp_path / "hopper").exists()
+
+
+def test_a_vecnormalize_agent_needs_its_statistics_and_then_acts_as_sb3s(tmp_path):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    env = VecNormalize(make_vec_env(SUITE_ENV, n_envs=1, seed=0))
+    model = sb3.SAC("MlpPolicy", env, learning_starts=50, batch_size=32, seed=0,
+                    policy_kwargs={"net_arch": [16, 16]})  # fmt: skip
+    callback = CheckpointCallback(100, str(tmp_path / "ckpt"), save_vecnormalize=True)
+    model.learn(200, callback=callback)
+    with pytest.raises(SB3FormatError, match=r"trained under VecNormalize.*--obs-stats"):
+        import_sb3([tmp_path / "ckpt"], tmp_path / "refused", task_id=TASK)
+    # The two lines docs/import.md gives, run as a user would run them.
+    stats = VecNormalize.load(str(tmp_path / "ckpt" / "rl_model_vecnormalize_200_steps.pkl"), env)
+    np.savez(tmp_path / "obs_stats.npz", mean=stats.obs_rms.mean, var=stats.obs_rms.var,
+             epsilon=stats.epsilon, clip_obs=stats.clip_obs)  # fmt: skip
+    run = open_run(import_sb3([tmp_path / "ckpt" / "rl_model_200_steps.zip"], tmp_path / "run",
+                              task_id=TASK, causal_samples=200, eval_episodes=1,
+                              obs_stats=tmp_path / "obs_stats.npz"))  # fmt: skip
+    tensors, meta = run.load_policy_tensors(200)
+    ours = Policy.from_state_dict(tensors, meta["policy"])
+    saved = sb3.SAC.load(tmp_path / "ckpt" / "rl_model_200_steps.zip")
+    raw = observations()
+    theirs, _ = saved.predict(stats.normalize_obs(raw), deterministic=True)
+    np.testing.assert_allclose(3.0 * ours.act(raw), theirs, atol=1e-5)
 
 
 class Payload:
