@@ -28,6 +28,9 @@ if TYPE_CHECKING:
 MIN_WEIGHT_CHANGE = 0.05
 # A progress signal is mentioned when it moved by at least this share of its range over the run.
 MIN_PROGRESS_SHARE = 0.05
+# A rate (success, or a reward term that lives in [0, 1]) moves only by at least this much: with
+# 10 evaluation episodes, 0.0 -> 0.02 is no event, whatever share of a flat range it is.
+MIN_RATE_CHANGE = 0.05
 MAX_DIMENSIONS_IN_SENTENCE = 2
 # "Above average" means by more than this: weights of 1.0004 against 0.9996 favour nothing.
 DOMINANCE_MARGIN = 0.01
@@ -158,7 +161,8 @@ def signal_label(signal: str) -> str:
     if signal == RETURN_SIGNAL:
         return "return"
     if signal.startswith(REWARD_COMPONENT_PREFIX):
-        signal = signal[len(REWARD_COMPONENT_PREFIX) : -1]
+        # A task's own term ("near_object"), named as one: the name alone does not say what it is.
+        return f"{signal[len(REWARD_COMPONENT_PREFIX) : -1].replace('_', ' ')} (reward term)"
     return signal.replace("_", " ")
 
 
@@ -214,6 +218,26 @@ def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float
     return ranges
 
 
+def _rates(metrics: pd.DataFrame, signals: list[str]) -> set[str]:
+    """The signals that are rates: the success rate, and the terms whose every value lies in
+    [0, 1]."""
+    return {
+        signal
+        for signal in signals
+        if signal == SUCCESS_SIGNAL
+        or pd.to_numeric(metrics[signal], errors="coerce").dropna().between(0.0, 1.0).all()
+    }
+
+
+def _weights_not_applied(run: Run) -> bool:
+    """Every causal step says its weights were not applied (SAC, TD3, imports computed post
+    hoc); an ACE import says nothing and was applied in ACE's training."""
+    timeline = run.timeline
+    if "applied" not in timeline or timeline["applied"].isna().any():
+        return False
+    return not timeline["applied"].astype(bool).any()
+
+
 def _weight_clause(
     changes: dict[str, tuple[float, float]], dominant: list[str], uncertainty: dict[str, float]
 ) -> str:
@@ -240,12 +264,14 @@ def _weight_clause(
 
 
 def _progress_clause(
-    progress: dict[str, tuple[float, float]], ranges: dict[str, float]
+    progress: dict[str, tuple[float, float]], ranges: dict[str, float], rates: set[str]
 ) -> str | None:
     """Success rate if the suite has one, plus the signal that moved most for its range."""
 
     def share(signal: str) -> float:
         before, after = progress[signal]
+        if signal in rates and abs(after - before) < MIN_RATE_CHANGE:
+            return 0.0
         return abs(after - before) / ranges[signal] if ranges[signal] > 0 else 0.0
 
     chosen = [SUCCESS_SIGNAL] if SUCCESS_SIGNAL in progress else []
@@ -277,10 +303,19 @@ def _sentence(
     progress: dict[str, tuple[float, float]],
     ranges: dict[str, float],
     uncertainty: dict[str, float],
+    *,
+    rates: set[str],
+    tested: bool,
+    not_applied: bool,
 ) -> str:
     span = f"{format_step(start_step)}-{format_step(end_step)} steps"
-    sentence = f"{span}: {_weight_clause(changes, dominant, uncertainty)}"
-    progress_clause = _progress_clause(progress, ranges)
+    if not_applied:
+        span += " (weights recorded, not applied)"
+    weights = _weight_clause(changes, dominant, uncertainty)
+    if not tested and not weights.startswith("weights steady"):
+        weights += " (untested against noise: the run recorded no intervals)"
+    sentence = f"{span}: {weights}"
+    progress_clause = _progress_clause(progress, ranges, rates)
     if progress_clause:
         sentence += f" while {progress_clause}"
     return sentence
@@ -335,6 +370,8 @@ def detect_stages(
     metrics = run.metrics
     signals = progress_signals(metrics) if len(metrics) else []
     ranges = _signal_ranges(metrics, signals)
+    rates = _rates(metrics, signals)
+    not_applied = _weights_not_applied(run)
     names = run.action_names
     # Before its first causal step the agent weighs every dimension alike, at the average weight
     # (1 for the softmax * dim_A transform).
@@ -377,7 +414,16 @@ def detect_stages(
                 dominant=dominant,
                 progress=progress,
                 sentence=_sentence(
-                    start_step, end_step, changes, dominant, progress, ranges, uncertainty
+                    start_step,
+                    end_step,
+                    changes,
+                    dominant,
+                    progress,
+                    ranges,
+                    uncertainty,
+                    rates=rates,
+                    tested=noise is not None,
+                    not_applied=not_applied,
                 ),
                 change_uncertainty=uncertainty,
             )

@@ -22,10 +22,12 @@ def write_staged_run(
     action_names: Sequence[str] = METAWORLD_ACTIONS,
     with_eval: bool = True,
     interval_sd: float | None = None,
+    applied: bool | None = None,
 ) -> Path:
     """A run whose weights are piecewise constant plus noise; eval every other interval, with a
     success rate and a grasp signal that climb through the stages. `interval_sd`: each interval
-    records a 90% bootstrap interval of that standard deviation around its weights."""
+    records a 90% bootstrap interval of that standard deviation around its weights. `applied`:
+    what every causal step says of its weights (None: nothing, as an ACE import)."""
     rows = staged_weights(stage_weights, stage_lengths, noise=noise, seed=seed)
     half_widths = None if interval_sd is None else {"weights": Z90 * interval_sd}
     names = {"action_names": action_names, "observation_names": ["hand x", "hand y"]}
@@ -33,7 +35,10 @@ def write_staged_run(
         for i, weights in enumerate(rows):
             step = (i + 1) * INTERVAL
             coefficients = np.log(np.clip(weights, 1e-3, None))
-            run.interval(step, weights, coefficients, [0.1 * i, -0.2], half_widths=half_widths)
+            extra = {} if applied is None else {"applied": applied}
+            run.interval(
+                step, weights, coefficients, [0.1 * i, -0.2], half_widths=half_widths, **extra
+            )
             if with_eval and i % 2 == 1:
                 progress = i / (len(rows) - 1)
                 run.evaluation(

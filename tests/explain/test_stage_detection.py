@@ -7,7 +7,7 @@ import numpy as np
 import pydantic
 import pytest
 from planted_timelines import INTERVAL, write_staged_run
-from support.runs import create_run
+from support.runs import RunBuilder, create_run
 
 from cac_explain import open_run
 from cac_explain.explain import Stage, describe_stages, detect_stages, find_change_points
@@ -121,13 +121,33 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     sentences = describe_stages(write_staged_run(tmp_path / "run"))
     assert len(sentences) == 3
     assert sentences[0].startswith("0-40k steps: gripper effort up 1.0 -> 1.7")
-    assert "while success rate rose 0.0 -> 0.05 and grasp success rose" in sentences[0]
+    # Success moved 0.001 -> 0.051: under MIN_RATE_CHANGE, so it held.
+    progress = "while success rate held at 0.05 and grasp success (reward term) rose 0.06 -> 0.45"
+    assert progress in sentences[0]
     assert sentences[1].startswith("40k-110k steps: gripper effort down 1.7 -> 0.6")
     assert "near object" not in " ".join(sentences)  # it never moved
     assert sentences[2].startswith(
         "110k-160k steps: gripper effort up 0.62 -> 1.8, end-effector dx down"
     )
     assert sentences[2].endswith("while success rate rose 0.46 -> 1.0 and return rose 1936 -> 4100")
+
+
+def test_sentences_say_what_the_weights_did_not_do(tmp_path):
+    """SAC's recorded weights are said to be unapplied; a shift no interval tested says so; a
+    rate that moved by 0.02 held."""
+    sac = describe_stages(write_staged_run(tmp_path / "sac", applied=False, interval_sd=0.01))
+    assert all("steps (weights recorded, not applied): " in sentence for sentence in sac)
+    cac = describe_stages(write_staged_run(tmp_path / "cac", applied=True, interval_sd=0.01))
+    assert not any("not applied" in s or "untested" in s for s in cac)
+    untested = describe_stages(write_staged_run(tmp_path / "plain"))
+    assert "(untested against noise: the run recorded no intervals) while" in untested[1]
+    names = {"action_names": ["a", "b"], "observation_names": []}
+    with RunBuilder(tmp_path / "flat", config={"causal_interval": 5000}, **names) as run:
+        for i, weights in enumerate(np.repeat([[1.3, 0.7], [0.7, 1.3]], 6, axis=0)):
+            run.interval((i + 1) * 5000, weights)
+            run.evaluation((i + 1) * 5000, mean_return=1.0, success_rate=0.02 * (i >= 6))
+    _, second = describe_stages(tmp_path / "flat")
+    assert "success rate held at 0.02" in second and "rose" not in second
 
 
 def test_a_stage_record_is_plain_json(tmp_path):
