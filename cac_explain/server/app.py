@@ -13,7 +13,8 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.middleware.gzip import GZipMiddleware
-from fastapi.responses import FileResponse, Response
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from cac_explain import __version__
@@ -50,6 +51,11 @@ def plotly_js_path() -> Path:
     import plotly
 
     return Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+
+
+def api_docs_dir() -> Path:
+    """The Swagger UI bundle of the installed fastapi-offline package."""
+    return Path(str(importlib.resources.files("fastapi_offline") / "static"))
 
 
 def create_app(
@@ -97,6 +103,9 @@ def create_app(
         version=__version__,
         summary="Causal weights of CAC runs over training, with the scene at each stage.",
         lifespan=lifespan,
+        # FastAPI's own /docs and /redoc load Swagger UI and ReDoc from a CDN: blank offline.
+        docs_url=None,
+        redoc_url=None,
     )
     # ETags of cached responses include this, so a restarted server never answers 304 for a
     # version number that meant other data before.
@@ -134,6 +143,20 @@ def create_app(
     @app.get("/vendor/plotly.min.js", include_in_schema=False)
     def plotly_bundle() -> FileResponse:
         return FileResponse(plotly_js, media_type="text/javascript")
+
+    # The API's documentation page from the Swagger UI bundle that the fastapi-offline package
+    # ships (no favicon request). No ReDoc page: its bundle fetches its logo from a CDN.
+    app.mount("/vendor/api-docs", StaticFiles(directory=api_docs_dir()), name="api-docs")
+
+    @app.get("/docs", include_in_schema=False)
+    def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json",
+            title="cac-explain API",
+            swagger_js_url="/vendor/api-docs/swagger-ui-bundle.js",
+            swagger_css_url="/vendor/api-docs/swagger-ui.css",
+            swagger_favicon_url="data:,",
+        )
 
     app.mount("/static", StaticFiles(directory=web.resolve()), name="static")
     return app

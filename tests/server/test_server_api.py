@@ -189,6 +189,10 @@ def test_page_docs_and_plotly_are_served_locally(server):
     plotly = server.get("/vendor/plotly.min.js")
     assert plotly.status == 200 and len(plotly.body) > 1_000_000
     assert server.get("/static/app.js").status == 200
-    assert server.get("/docs").status == 200
+    # The API's documentation page, offline too: every asset from this server.
+    docs = server.get("/docs")
+    assert docs.status == 200 and b"https://" not in docs.body
+    for asset in ("/vendor/api-docs/swagger-ui-bundle.js", "/vendor/api-docs/swagger-ui.css"):
+        assert asset.encode() in docs.body and server.get(asset).status == 200
     paths = server.get("/openapi.json").json()["paths"]
     assert "/api/runs/{run_id}/intervals/{step}" in paths and "/api/events" in paths
