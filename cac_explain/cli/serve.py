@@ -50,6 +50,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="processes that draw a share of each scene render's frames beside the server "
         "(default: one per core beyond the first, at most 3; 0: none)",
     )
+    parser.add_argument(
+        "--viser-port",
+        type=_non_negative,
+        default=0,
+        metavar="PORT",
+        help="port of the 3D view's Viser server, started on the first 3D request (0: any free "
+        "one); fix it to forward it beside --port, e.g. over SSH from a cluster",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -136,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
             host=args.host,
             warm_cache=args.warm_cache,
             render_helpers=args.render_helpers,
+            viser_port=args.viser_port,
         ),
         log_level="warning",
         timeout_graceful_shutdown=1,

@@ -65,13 +65,15 @@ def create_app(
     host: str = "127.0.0.1",
     warm_cache: bool = True,
     render_helpers: int | None = None,
+    viser_port: int = 0,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
     ``host`` is where the embedded Viser scene listens: the dashboard's own address.
     ``warm_cache``: render a few checkpoints of runs that have none rendered, in the background
     (`SceneService.warm`). ``render_helpers``: processes drawing a share of each render's
-    frames (`rendering.helper_pool`; None: one per core beyond the first).
+    frames (`rendering.helper_pool`; None: one per core beyond the first). ``viser_port``: the
+    3D view's port (0: any free one).
     """
 
     @asynccontextmanager
@@ -79,7 +81,9 @@ def create_app(
         # Opening runs reads their files: off the event loop, before the first request.
         registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
         app.state.registry = registry
-        app.state.scenes = SceneService(viser_host=host, render_helpers=render_helpers)
+        app.state.scenes = SceneService(
+            viser_host=host, viser_port=viser_port, render_helpers=render_helpers
+        )
         app.state.interventions = InterventionService()
         app.state.comparisons = ComparisonService()
         registry.start()

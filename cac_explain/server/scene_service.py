@@ -34,8 +34,14 @@ class RenderingUnavailable(Exception):
 class SceneService:
     """Rollout caches per run, one render worker, and the Viser scene (all made on first use)."""
 
-    def __init__(self, viser_host: str = "127.0.0.1", render_helpers: int | None = None) -> None:
+    def __init__(
+        self,
+        viser_host: str = "127.0.0.1",
+        render_helpers: int | None = None,
+        viser_port: int = 0,
+    ) -> None:
         self.viser_host = viser_host
+        self.viser_port = viser_port
         self.render_helpers = render_helpers
         self._lock = threading.Lock()
         self._caches: dict[Path, tuple[RolloutCache, threading.Lock]] = {}
@@ -100,7 +106,7 @@ class SceneService:
             if self._viser is None:
                 from cac_explain.rendering.scene import SceneServer
 
-                self._viser = SceneServer(self.viser_host, port=0)
+                self._viser = SceneServer(self.viser_host, port=self.viser_port)
             shown = self._viser.shown
             if shown is None or (shown["run"], shown["step"]) != (str(run_path), step):
                 self._viser.show(run_path, step, frame=frame)

@@ -84,7 +84,9 @@ def _position_is(page, step: int) -> None:
     )
 
 
-def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, trained_run):
+def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
+    page, server, trained_run, viser_port
+):
     from cac_explain import open_run
 
     errors: list[str] = []
@@ -131,6 +133,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         "() => { const f = document.getElementById('viser-frame'); f.dataset.mark = 'kept';"
         " return f.dataset.src; }"
     )
+    assert f":{viser_port}" in viser_src  # the port `serve --viser-port` fixed
 
     page.locator("#slider").focus()
     page.keyboard.press("Home")
