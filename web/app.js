@@ -2,7 +2,8 @@
 
 import { getJSON, runPath, sweeps } from "./api.js";
 import {
-  drawExploration, drawObservations, drawTimeline, drawWeights, moveCursor, onTimelineClick,
+  drawExploration, drawObservations, drawTimeline, drawWeights, explorationMissing, moveCursor,
+  onTimelineClick,
 } from "./charts.js";
 import { ComparePanel } from "./compare.js";
 import { ExportMenu } from "./exports.js";
@@ -22,6 +23,8 @@ const elements = {
   picker: $("run-picker"), meta: $("run-meta"), live: $("live"),
   timeline: $("timeline-plot"), showSignals: $("show-signals"),
   exploration: $("exploration-plot"), explorationNote: $("exploration-note"),
+  explorationEmpty: $("exploration-empty"), timelineNote: $("timeline-note"),
+  observationsTitle: $("observations-title"),
   slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
   position: $("position"), sentence: $("stage-sentence"), notice: $("notice"),
   exportMenu: $("export-menu"),
@@ -75,6 +78,12 @@ function weightRange(timeline) {
   if (!values.length) return [0, 2];
   const top = Math.max(1.2, ...values) * 1.12;
   return [Math.min(0, ...values), top];
+}
+
+// Whether the timeline carries any bootstrap interval of a weight.
+function hasBands(timeline) {
+  return Boolean(timeline.weights_lo) &&
+    Object.values(timeline.weights_lo).some((values) => values.some((value) => value !== null));
 }
 
 function renderMeta() {
@@ -157,7 +166,16 @@ async function loadRunData() {
   elements.explorationNote.textContent = exploration.weights_applied
     ? "(CAC: the causal weights scale each dimension's entropy term)"
     : "(the causal weights above are recorded, not applied: this agent's entropy term is unweighted)";
-  await drawExploration(elements.exploration, exploration, state.stages, cursor);
+  // A panel shows what the run recorded, and says so in words where it recorded nothing.
+  elements.timelineNote.textContent = hasBands(timeline)
+    ? ""
+    : "(no bootstrap intervals recorded: the weights are shown without their uncertainty)";
+  const missing = explorationMissing(exploration);
+  elements.explorationEmpty.textContent = missing ?? "";
+  elements.explorationEmpty.hidden = missing === null;
+  elements.exploration.hidden = missing !== null;
+  if (missing === null) await drawExploration(elements.exploration, exploration, state.stages, cursor);
+  else Plotly.purge(elements.exploration);
   if (!state.clickBound) {
     // plotly adds .on() to the element with its first plot.
     onTimelineClick(elements.timeline, (step) => {
@@ -260,6 +278,9 @@ async function showPosition(index) {
   if (!positionRequests.isCurrent(ticket)) return;
   renderPosition(view);
   drawWeights(elements.weights, view, state.weightRange);
+  elements.observationsTitle.textContent = view.top_effects?.length
+    ? `Top observation → reward effects (standardized${view.ci_level ? `, ${Math.round(100 * view.ci_level)}% CI` : ""})`
+    : "Top observation → reward coefficients (raw, not standardized)";
   drawObservations(elements.observations, view);
   for (const panel of panels) panel.show(view.checkpoint_step);
   // The next position is likely next: ask for it now so a step of the slider shows at once.

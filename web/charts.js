@@ -266,19 +266,18 @@ export function explorationLayout(stages, cursorStep) {
   };
 }
 
-export function drawExploration(element, exploration, stages, cursorStep) {
+// Why a run shows no per-dimension exploration, or null when it has some to draw.
+export function explorationMissing(exploration) {
   const recorded = exploration.action_names.some((name) =>
     exploration.entropy_per_dim[name].some((value) => value !== null));
-  const layout = explorationLayout(stages, cursorStep);
-  if (!recorded) {
-    layout.annotations = [{
-      text: exploration.algo === "td3"
-        ? "TD3's policy is deterministic: it explores by added noise, not by entropy"
-        : "this run's train records carry no per-dimension entropy (written before it was recorded)",
-      showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: "#6b7385" },
-    }];
-  }
-  return Plotly.react(element, recorded ? explorationTraces(exploration) : [], layout, PLOT_CONFIG);
+  if (recorded) return null;
+  return exploration.algo === "td3"
+    ? "TD3's policy is deterministic: it explores by added noise, not by entropy."
+    : "This run's train records carry no per-dimension entropy (written before it was recorded).";
+}
+
+export function drawExploration(element, exploration, stages, cursorStep) {
+  return Plotly.react(element, explorationTraces(exploration), explorationLayout(stages, cursorStep), PLOT_CONFIG);
 }
 
 function drawEffects(element, view) {

@@ -107,6 +107,8 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
     )
     assert entropy_names == [f"{name} entropy" for name in names]
     assert "scale each dimension" in page.locator("#exploration-note").inner_text()
+    assert page.locator("#exploration-empty").is_hidden()
+    assert page.locator("#timeline-note").inner_text() == ""  # it recorded intervals
     # Each weight's bootstrap interval is a band behind its line (two traces per dimension).
     bands = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
@@ -323,6 +325,12 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
 
     assert page.locator("#run-picker").input_value() == group["median_run_id"]
     assert page.locator("#group-seed").input_value() == group["median_run_id"]
+    # These runs recorded neither intervals nor per-dimension entropy: the panels say so in
+    # words instead of drawing empty axes.
+    assert "no bootstrap intervals recorded" in page.locator("#timeline-note").inner_text()
+    assert page.locator("#exploration-plot").is_hidden()
+    assert "no per-dimension entropy" in page.locator("#exploration-empty").inner_text()
+    assert "raw, not standardized" in page.locator("#observations-title").inner_text()
     assert "3 seeds" in page.locator("#group-title").inner_text()
     bands = page.evaluate(
         "() => document.getElementById('group-plot').data.filter(t => t.fill === 'tonexty').length"
