@@ -161,8 +161,10 @@ def signal_label(signal: str) -> str:
     if signal == RETURN_SIGNAL:
         return "return"
     if signal.startswith(REWARD_COMPONENT_PREFIX):
-        # A task's own term ("near_object"), named as one: the name alone does not say what it is.
-        return f"{signal[len(REWARD_COMPONENT_PREFIX) : -1].replace('_', ' ')} (reward term)"
+        # A task's own term ("near_object"), named as one: the name alone does not say what it
+        # is (unless it says so itself: "in_place_reward").
+        name = signal[len(REWARD_COMPONENT_PREFIX) : -1].replace("_", " ")
+        return name if name.endswith("reward") else f"{name} (reward term)"
     return signal.replace("_", " ")
 
 
