@@ -47,3 +47,19 @@ function sharedResource(path) {
 
 // A sweep's trials name their runs, with each one's status and step.
 export const sweeps = sharedResource("/api/sweeps");
+
+// A run's stages (GET /api/runs/{id}/stages): the slider, the timeline and the check card all
+// number stages by them, so they are fetched once per run and forgotten when it grows.
+const stagesByRun = new Map();
+export const runStages = {
+  get(runId) {
+    if (!stagesByRun.has(runId)) stagesByRun.set(runId, sharedResource(`${runPath(runId)}/stages`));
+    return stagesByRun.get(runId).get();
+  },
+  forget(runId) {
+    stagesByRun.delete(runId);
+  },
+  forgetAll() {
+    stagesByRun.clear();
+  },
+};

@@ -1,6 +1,6 @@
 // The dashboard: one slider position (a causal interval) drives every panel.
 
-import { getJSON, runPath, sweeps } from "./api.js";
+import { getJSON, runPath, runStages, sweeps } from "./api.js";
 import {
   drawExploration, drawObservations, drawTimeline, drawWeights, explorationMissing, moveCursor,
   onTimelineClick,
@@ -151,7 +151,7 @@ async function loadRuns() {
 async function loadRunData() {
   const base = runPath(state.runId);
   const [timeline, metrics, stages, exploration] = await Promise.all([
-    getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), getJSON(`${base}/stages`),
+    getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), runStages.get(state.runId),
     getJSON(`${base}/exploration`),
   ]);
   state.timeline = timeline;
@@ -377,11 +377,14 @@ function listen() {
   const events = new EventSource("/api/events");
   // The sweeps list each trial's status and step: any run that grows or joins changes them.
   events.addEventListener("run", (message) => {
+    const summary = JSON.parse(message.data).run;
     sweeps.forget();
-    guard(onRunGrew(JSON.parse(message.data).run), "live run");
+    runStages.forget(summary.id);
+    guard(onRunGrew(summary), "live run");
   });
   events.addEventListener("runs", () => {
     sweeps.forget();
+    runStages.forgetAll();
     guard(onRunsChanged(), "run list");
   });
 }

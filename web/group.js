@@ -5,7 +5,7 @@
 // In the interventional check's card, the group's stage checks: the rank correlation of every
 // (seed, stage) pair stored in the runs and their mean with its bootstrap interval.
 
-import { getJSON, runPath } from "./api.js";
+import { getJSON, runPath, runStages } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
@@ -151,7 +151,7 @@ export class GroupPanel extends Panel {
   async showRunChecks(runId, ticket) {
     this.checksBox.hidden = true;
     const [own, { stages }] = await Promise.all([
-      getJSON(`${runPath(runId)}/stage-checks`), getJSON(`${runPath(runId)}/stages`),
+      getJSON(`${runPath(runId)}/stage-checks`), runStages.get(runId),
     ]);
     if (!this.latest.isCurrent(ticket) || own.checks.done === 0) return;
     this.checksBox.hidden = false;
