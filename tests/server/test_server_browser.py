@@ -109,6 +109,11 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
     assert "scale each dimension" in page.locator("#exploration-note").inner_text()
     assert page.locator("#exploration-empty").is_hidden()
     assert page.locator("#timeline-note").inner_text() == ""  # it recorded intervals
+    # Scrolled down to the scene, the slider is still on screen: the user scrubs and watches.
+    page.locator("#scene-card").scroll_into_view_if_needed()
+    slider = page.locator("#slider").bounding_box()
+    assert 0 <= slider["y"] and slider["y"] + slider["height"] <= page.viewport_size["height"]
+    page.evaluate("() => window.scrollTo(0, 0)")
     # Each weight's bootstrap interval is a band behind its line (two traces per dimension).
     bands = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
