@@ -38,7 +38,9 @@ def _wall_clock(run: Run):
     return lambda step: start + float(np.interp(step, steps, seconds))
 
 
-def export_tensorboard(run: Run | str | os.PathLike[str], out: str | os.PathLike[str]) -> Path:
+def export_tensorboard(
+    run: Run | str | os.PathLike[str], out: str | os.PathLike[str] | None
+) -> Path:
     """Write `run`'s records as one event file into the folder `out` (made if missing; files
     already there are kept, so several runs can share a parent folder as TensorBoard expects,
     one subfolder each). Events go in step order; returns `out`."""

@@ -248,7 +248,7 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
         head_weight = scale[:, None] * tensors["action_net.weight"]
         head_bias = scale * tensors["action_net.bias"] + shift
         extra["log_std"] = tensors["log_std"] + torch.log(scale)
-        distribution, log_std = "clipped_gaussian", (SAC_LOG_STD_MIN, SAC_LOG_STD_MAX)
+        distribution = "clipped_gaussian"
     elif algo == "sac":
         trunk = _linear_stack(tensors, "actor.latent_pi")
         heads = [
@@ -259,13 +259,13 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
             raise SB3FormatError(f"{path}: policy.pth has no SAC actor (actor.mu, actor.log_std)")
         head_weight = torch.cat([heads[0][0], heads[1][0]])
         head_bias = torch.cat([heads[0][1], heads[1][1]])
-        distribution, log_std = "tanh_gaussian", (SAC_LOG_STD_MIN, SAC_LOG_STD_MAX)
+        distribution = "tanh_gaussian"
     else:
         layers = _linear_stack(tensors, "actor.mu")
         if len(layers) < 1:
             raise SB3FormatError(f"{path}: policy.pth has no TD3 actor (actor.mu)")
         trunk, (head_weight, head_bias) = layers[:-1], layers[-1]
-        distribution, log_std = "deterministic", (SAC_LOG_STD_MIN, SAC_LOG_STD_MAX)
+        distribution = "deterministic"
     ours: dict[str, Any] = {}
     for index, (weight, bias) in enumerate(trunk):
         ours[f"trunk.{2 * index}.weight"], ours[f"trunk.{2 * index}.bias"] = weight, bias
@@ -279,8 +279,9 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
         "hidden_sizes": hidden,
         "activations": [activation] * len(hidden),
         "distribution": distribution,
-        "log_std_min": log_std[0],
-        "log_std_max": log_std[1],
+        # Only SAC's head clamps its log std; the others carry the bounds unused.
+        "log_std_min": SAC_LOG_STD_MIN,
+        "log_std_max": SAC_LOG_STD_MAX,
         "log_std_bounds": "clamp",
     }
     return SB3Checkpoint(path, algo, step, int(obs_shape[0]), low, high, config, ours)

@@ -13,8 +13,9 @@ import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from cac_explain.runs.tensorboard import EventWriter, record_scalars
+
 if TYPE_CHECKING:
-    from cac_explain.runs.tensorboard import EventWriter
     from cac_explain.training.trainer import Trainer
 
 
@@ -69,15 +70,11 @@ class TensorBoardHook(TrainingHook):
         self._writer: EventWriter | None = None
 
     def on_training_start(self, trainer: Trainer) -> None:
-        from cac_explain.runs.tensorboard import EventWriter
-
         self._writer = EventWriter(self.logdir)
         # The session's first record comes after the step it resumed from.
         self._writer.start(trainer.step + 1)
 
     def _write(self, trainer: Trainer, stream: str, record: dict[str, Any]) -> None:
-        from cac_explain.runs.tensorboard import record_scalars
-
         if self._writer is not None:
             scalars = record_scalars(stream, record, trainer.task.action_names)
             self._writer.scalars(record["step"], scalars)

@@ -31,7 +31,6 @@ import numpy as np
 import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
-from cac_explain.causal import ColumnLayout
 from cac_explain.causal.step import causal_step_record
 from cac_explain.envs import SUCCESS_KEY, make
 from cac_explain.envs.seeding import episode_seed
@@ -72,7 +71,6 @@ class Trainer:
         self.eval_task = make(config.task_id, **config.task_options(evaluation=True))
         obs_dim = self.task.observation_space.shape[0]
         act_dim = self.task.action_space.shape[0]
-        self.layout = ColumnLayout(obs_dim, act_dim)
         self.agent = make_agent(
             config.algo,
             obs_dim,
@@ -188,7 +186,7 @@ class Trainer:
         policy's sample after; the transition goes into the replay buffer, whose newest N_c
         rows are the local buffer D_c."""
         if self.step < self.config.random_steps:
-            action = self.rng.uniform(-1.0, 1.0, self.layout.n_actions).astype(np.float32)
+            action = self.rng.uniform(-1.0, 1.0, self.task.action_space.shape[0]).astype(np.float32)
         else:
             action = self.agent.act(self._observation)
         next_observation, reward, terminated, truncated, info = self.task.step(action)
