@@ -60,7 +60,7 @@ class RunEntry:
 class Comparison:
     """What ``compare_runs`` found; every table is a DataFrame ready to export."""
 
-    runs: pd.DataFrame  # one row per run: path, task, variant, algo, seed, last step, score
+    runs: pd.DataFrame  # one row per run: run, task, variant, algo, seed, last step, score
     curves: pd.DataFrame  # task, variant, metric, step, mean, low, high, n_seeds
     aggregates: pd.DataFrame  # variant, metric, estimate, low, high, n_tasks, n_runs
     improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y)
@@ -69,6 +69,9 @@ class Comparison:
     budget_steps: dict[str, int]  # per task: the step budget its final scores are taken at
     settings: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    # Where each row of ``runs`` was read from, row for row. Not a table: the exported tables
+    # name a run by its place among the compared runs (``runs["run"]``), never by a local path.
+    run_paths: list[Path] = field(default_factory=list)
 
     @property
     def variants(self) -> list[str]:
@@ -125,7 +128,9 @@ def gather_runs(sources: Iterable[str | os.PathLike[str] | Run]) -> tuple[list[R
             try:
                 runs.setdefault(run_dir.resolve(), open_run(run_dir))
             except RunStoreError as error:
-                warnings.append(f"skipped {run_dir}: {error}")
+                shown = run_dir.relative_to(path) if run_dir != path else Path(run_dir.name)
+                reason = str(error).replace(str(run_dir), str(shown))
+                warnings.append(f"skipped {shown}: {reason}")
     if not runs:
         raise ComparisonError(
             "no runs found in " + ", ".join(str(s) for s in sources)
@@ -274,15 +279,28 @@ def _score_metric(runs: Sequence[Run], metric: str) -> str:
     return metric
 
 
+def run_names(runs: Sequence[Run]) -> list[str]:
+    """Each run by the shortest tail of its path that no other compared run shares (its folder's
+    name, with as many parent folders as it takes to tell two apart)."""
+    parts = [Path(run.path).resolve().parts for run in runs]
+    names = []
+    for mine in parts:
+        depth = 1
+        while depth < len(mine) and sum(p[-depth:] == mine[-depth:] for p in parts) > 1:
+            depth += 1
+        names.append("/".join(mine[-depth:]))
+    return names
+
+
 def score_table(
     entries: Sequence[RunEntry], score_metric: str, budget_steps: Mapping[str, int]
 ) -> pd.DataFrame:
     rows = []
-    for entry in entries:
+    for entry, name in zip(entries, run_names([e.run for e in entries]), strict=True):
         run = entry.run
         last = run.metrics["step"].iloc[-1] if not run.metrics.empty else None
         rows.append({
-            "path": str(run.path),
+            "run": name,
             "task_id": run.task_id,
             "variant": entry.variant,
             "algo": run.algo,
@@ -418,9 +436,9 @@ def compare_runs(
     runs, warnings = gather_runs(sources)
     entries = [RunEntry(run, label) for run, label in zip(runs, variant_labels(runs), strict=True)]
     evaluated = [e for e in entries if not e.run.metrics.empty]
-    for entry in entries:
+    for entry, name in zip(entries, run_names(runs), strict=True):
         if entry.run.metrics.empty:
-            warnings.append(f"{entry.label} ({entry.run.path}) has no evaluations yet")
+            warnings.append(f"{entry.label} ({name}) has no evaluations yet")
     if not evaluated:
         raise ComparisonError("none of the runs has an evaluation yet; nothing to compare")
     if at_step is not None and at_step <= 0:
@@ -452,4 +470,5 @@ def compare_runs(
             "aggregates": list(AGGREGATES),
         },
         warnings=warnings + aggregate_warnings,
+        run_paths=[Path(run.path).resolve() for run in runs],
     )

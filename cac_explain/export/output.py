@@ -31,9 +31,10 @@ def deliver(data: bytes, out: str | os.PathLike[str] | None) -> bytes | Path:
 
 
 def run_summary(run: Run) -> dict[str, Any]:
-    """What every exported file says about its run."""
+    """What every exported file says about its run: its folder's name, never a path of the
+    machine that exported it (an export is shared)."""
     return {
-        "path": str(run.path),
+        "run": Path(run.path).name,
         "task_id": run.task_id,
         "algo": run.algo,
         "seed": run.seed,

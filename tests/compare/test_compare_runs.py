@@ -47,7 +47,7 @@ def test_final_scores_and_aggregates(two_tasks):
         "metaworld/push-v3": 4000,
         "metaworld/reach-v3": 4000,
     }
-    scores = comparison.runs.set_index(comparison.runs["path"].str.rsplit("/", n=1).str[-1])
+    scores = comparison.runs.set_index("run")
     assert scores.loc["reach-cac-0", "score"] == 1.0  # only the last eval is in the final 10%
     aggregates = comparison.aggregates.set_index(["variant", "metric"])
     assert aggregates.loc[("cac", "Mean"), "estimate"] == pytest.approx((0.75 + 1.0) / 2)
@@ -117,7 +117,7 @@ def test_returns_are_normalised_per_task_where_there_is_no_success_signal(tmp_pa
     write_run(tmp_path, "d", task_id="dmc/cheetah-run", algo="sac", returns=[1.0, 2.0])
     comparison = compare_runs([tmp_path], reps=50)
     assert comparison.score_metric == "return"
-    scores = dict(zip(comparison.runs["path"].str[-1], comparison.runs["score"], strict=True))
+    scores = dict(zip(comparison.runs["run"], comparison.runs["score"], strict=True))
     assert scores == {"a": 1.0, "b": 0.0, "c": 1.0, "d": 0.0}
     with pytest.raises(ComparisonError, match="metric is one of"):
         compare_runs([tmp_path], metric="speed")
@@ -159,6 +159,18 @@ def test_bad_sources_are_clear_errors(tmp_path):
     comparison = compare_runs([tmp_path], reps=10)
     assert any("skipped" in w and "broken" in w for w in comparison.warnings)
     assert any("has no evaluations yet" in w for w in comparison.warnings)
+    assert not any(str(tmp_path) in w for w in comparison.warnings)
+
+
+def test_runs_are_named_by_the_shortest_tail_that_tells_them_apart(tmp_path):
+    write_run(tmp_path / "study-a", "cac-0", successes=[0.5])
+    write_run(tmp_path / "study-b", "cac-0", seed=1, successes=[1.0])
+    write_run(tmp_path / "study-b", "sac-0", algo="sac", successes=[0.0])
+    comparison = compare_runs([tmp_path], reps=10)
+    assert comparison.runs["run"].tolist() == ["study-a/cac-0", "study-b/cac-0", "sac-0"]
+    assert comparison.run_paths == [
+        (tmp_path / name).resolve() for name in ("study-a/cac-0", "study-b/cac-0", "study-b/sac-0")
+    ]
 
 
 def test_foreign_streams_with_missing_or_odd_values_still_compare(tmp_path):

@@ -1,9 +1,15 @@
-"""Rollout videos, the stage filmstrip and the env_step recording, from a real tiny run."""
+"""Rollout videos, the stage filmstrip and the env_step recording, from a real tiny run; and
+no export of it (of any kind) holds a path of the machine that wrote it."""
 
+import contextlib
 import io
+import re
+import zlib
+from pathlib import Path
 
 import imageio_ffmpeg
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 import rerun as rr
 from PIL import Image
@@ -11,9 +17,13 @@ from rerun.chunk import RrdReader
 
 from cac_explain import open_run
 from cac_explain.cli import main
+from cac_explain.compare import compare_runs
 from cac_explain.explain import detect_stages
-from cac_explain.export import export
+from cac_explain.export import FORMATS, export
+from cac_explain.export.comparison_figures import COMPARISON_TABLES, export_comparison
+from cac_explain.export.figures import FIGURE_FORMATS
 from cac_explain.export.filmstrip import export_filmstrip
+from cac_explain.export.tables import TABLE_FORMATS
 from cac_explain.export.video import FrameComposer, Panel, export_rollout
 from cac_explain.rendering import RolloutCache
 from cac_explain.training import Trainer, preset_config
@@ -93,3 +103,45 @@ def test_panel_shows_weights_and_actions():
     assert image.size == (272, composer.height) and composer.height >= 48
     pixels = np.asarray(image)
     assert (pixels[:, 64:] != 255).any()  # something was drawn on the panel
+
+
+def _exported_text(path: Path) -> str:
+    """Every string an export holds, compressed or not, as one text to search."""
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    texts = []
+    for file in files:
+        data = file.read_bytes()
+        texts.append(data.decode("latin-1"))
+        if file.suffix == ".pdf":
+            for stream in re.findall(rb"stream\r?\n(.*?)\r?\nendstream", data, re.S):
+                with contextlib.suppress(zlib.error):
+                    texts.append(zlib.decompress(stream).decode("latin-1"))
+        elif file.suffix == ".parquet":
+            table = pq.read_table(file)
+            texts.append(str(table.schema.metadata) + table.to_pandas().to_csv())
+        elif file.suffix == ".rrd":
+            chunks = RrdReader(file).store().stream()
+            texts.extend(str(chunk.to_record_batch().to_pydict()) for chunk in chunks)
+    return "\n".join(texts)
+
+
+EVERY_EXPORT = [(what, fmt) for what, formats in FORMATS.items() for fmt in formats]
+
+
+@pytest.mark.parametrize(("what", "fmt"), EVERY_EXPORT, ids=[f"{w}.{f}" for w, f in EVERY_EXPORT])
+def test_no_export_holds_a_path_of_the_machine_that_made_it(run, tmp_path, what, fmt):
+    written = export(run, what, fmt, tmp_path / f"{what}.{fmt}")
+    text = _exported_text(Path(written))
+    for local in {str(run.path.parent), str(run.path.parent.resolve())}:
+        assert local not in text
+
+
+def test_no_comparison_export_holds_a_path_of_the_machine_that_made_it(run, tmp_path):
+    written = export_comparison(
+        compare_runs([run.path], reps=10), tmp_path, table_formats=TABLE_FORMATS,
+        figure_formats=FIGURE_FORMATS,
+    )  # fmt: skip
+    assert len(written) >= len(COMPARISON_TABLES) * len(TABLE_FORMATS)
+    for path in written:
+        text = _exported_text(path)
+        assert str(run.path.parent) not in text and str(run.path.parent.resolve()) not in text

@@ -90,10 +90,11 @@ def _finite(value: Any) -> Any:
 
 
 def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> ComparisonView:
-    ids_by_path = {str(path): run_id for run_id, path, _ in selected}
+    ids_by_path = {path.resolve(): run_id for run_id, path, _ in selected}
     record = comparison.summary_record()
     runs = [
-        {**row, "run_id": ids_by_path.get(row["path"])} for row in comparison.table_records("runs")
+        {**row, "run_id": ids_by_path.get(path)}
+        for row, path in zip(comparison.table_records("runs"), comparison.run_paths, strict=True)
     ]
     curves = []
     for (task_id, variant, metric), group in comparison.curves.groupby(
