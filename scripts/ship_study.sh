@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Ship the hammer study (scripts/hammer_study.sh) into checkpoints/hammer-study/: each run with
-# policy-only fp16 checkpoints and its README (scripts/ship_run.py), then the interventional
-# check of every seed at every stage start stored in the runs (cac-explain stage-checks), then
-# the size of what is shipped (the issue allows 60 MB for the study in all).
-# Usage: scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR] [RUN_GLOB]   (RUN_GLOB: e.g. "*-s0")
+# policy-only fp16 checkpoints and its README (scripts/ship_run.py), then the size of what is
+# shipped (at most 60 MB for the study in all). With STAGE_CHECKS=1, then the interventional
+# check of every seed at every stage start, stored in the runs (cac-explain stage-checks: about
+# an hour of rollouts for the whole study, so it runs once, when the last pair is shipped).
+# Usage: [STAGE_CHECKS=1] scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR] [RUN_GLOB]
+#        (RUN_GLOB: e.g. "*-s0")
 set -euo pipefail
 cd "$(dirname "$0")/.."
 sweep=${1:-sweeps/hammer-study}
@@ -25,5 +27,7 @@ for run in "$sweep"/$pattern/; do
 SAC of one seed side by side)"
     .venv/bin/python scripts/ship_run.py "$run" "$dest/$name" --command "$command"
 done
-.venv/bin/cac-explain stage-checks "$dest"
+if [ "${STAGE_CHECKS:-0}" = 1 ]; then
+    .venv/bin/cac-explain stage-checks "$dest"
+fi
 du -sh "$dest"
