@@ -27,7 +27,7 @@ const elements = {
   observationsTitle: $("observations-title"),
   slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
   position: $("position"), sentence: $("stage-sentence"), notice: $("notice"),
-  exportMenu: $("export-menu"),
+  exportMenu: $("export-menu"), welcome: $("welcome"), pickerLabel: $("run-picker").closest("label"),
   weights: $("weights-plot"), observations: $("observations-plot"), facts: $("interval-facts"),
 };
 
@@ -113,6 +113,19 @@ function renderMeta() {
   else recheckRunsLater.cancel();
 }
 
+// A folder with no run yet shows one card that says how to fill it; every control that needs a
+// run is hidden and disabled, and nothing is asked of the server about a run.
+function renderEmpty() {
+  const empty = !state.runs.length;
+  document.body.classList.toggle("no-runs", empty);
+  elements.welcome.hidden = !empty;
+  elements.exportMenu.hidden = empty;
+  elements.pickerLabel.hidden = empty;
+  for (const control of [elements.slider, elements.play, elements.prevStage, elements.nextStage,
+    elements.showSignals]) control.disabled = empty;
+  if (empty) elements.meta.textContent = "";
+}
+
 function renderPicker() {
   // A sweep's runs are grouped under its name; runs outside any sweep come first.
   const picker = elements.picker;
@@ -143,9 +156,10 @@ async function loadRuns() {
   // Grouped runs are listed together, each group in the order the server found its runs.
   const order = (run) => (state.sweepOf.has(run.id) ? 1 : 0);
   state.runs.sort((a, b) => order(a) - order(b) || String(state.sweepOf.get(a.id) ?? "").localeCompare(String(state.sweepOf.get(b.id) ?? "")));
+  renderEmpty();
   renderPicker();
   renderMeta();
-  await groupPanel.refresh();
+  if (state.runs.length) await groupPanel.refresh();
 }
 
 async function loadRunData() {
@@ -279,7 +293,7 @@ async function showPosition(index) {
   renderPosition(view);
   drawWeights(elements.weights, view, state.weightRange);
   elements.observationsTitle.textContent = view.top_effects?.length
-    ? `Top observation → reward effects (standardized${view.ci_level ? `, ${Math.round(100 * view.ci_level)}% CI` : ""})`
+    ? `Top observation → reward effects (standardized${view.ci_level ? `, ${Math.round(100 * view.ci_level)}% CI of ${view.n_resamples ?? "?"} resamples` : ""})`
     : "Top observation → reward coefficients (raw, not standardized)";
   drawObservations(elements.observations, view);
   for (const panel of panels) panel.show(view.checkpoint_step);
@@ -392,7 +406,7 @@ function listen() {
 async function onRunsChanged() {
   // Runs joined, or the stream (re)connected and may have missed growth: catch up.
   await loadRuns();
-  comparePanel.scheduleRefresh();
+  if (state.runs.length) comparePanel.scheduleRefresh();
   const current = state.runs.find((r) => r.id === state.runId);
   if (!state.runId && state.runs.length) {
     await openFromHash(hashParams()); // the first run in a folder watched from empty
@@ -447,13 +461,11 @@ async function main() {
       steps()[state.index] ?? 0, elements.showSignals.checked), "timeline"));
   await loadRuns();
   listen();
-  if (!state.runs.length) {
-    // A watched folder may be empty at first: the first run that starts there opens itself.
-    elements.meta.textContent = "no runs yet: runs that start training in the served folders appear here";
-  } else {
+  // A watched folder may be empty at first: the first run that starts there opens itself.
+  if (state.runs.length) {
     await openFromHash(hashParams());
+    comparePanel.refresh();
   }
-  comparePanel.refresh();
   document.body.dataset.ready = "true";
 }
 

@@ -88,15 +88,28 @@ function stageShapes(stages) {
   });
 }
 
-function stageLabels(stages) {
-  // Narrow stages get their number only, so neighbouring labels do not run into each other.
-  const span = stages.length ? stages.at(-1).end_step - stages[0].start_step : 1;
-  return stages.map((stage, i) => ({
-    x: (stage.start_step + stage.end_step) / 2, xref: "x", y: 1.0, yref: "paper",
-    yanchor: "bottom", showarrow: false,
-    text: (stage.end_step - stage.start_step) / span < 0.08 ? `${i + 1}` : `stage ${i + 1}`,
-    font: { size: 11, color: "#6b7385" },
-  }));
+// Stage labels that fit: "stage N" where the stage is wide enough on screen, "N" where only the
+// number fits, none where even that would run into its neighbour (the sentence under the
+// slider names every stage). `pxPerStep`: the step axis's scale on screen.
+function stageLabels(stages, pxPerStep) {
+  const CHAR_PX = 6.5;
+  const GAP_PX = 6;
+  let freeFrom = -Infinity; // the pixel where the last label placed ends
+  const labels = [];
+  stages.forEach((stage, i) => {
+    const width = (stage.end_step - stage.start_step) * pxPerStep;
+    const center = ((stage.start_step + stage.end_step) / 2) * pxPerStep;
+    const text = [`stage ${i + 1}`, `${i + 1}`].find((t) => t.length * CHAR_PX + GAP_PX <= width)
+      ?? `${i + 1}`;
+    const half = (text.length * CHAR_PX) / 2;
+    if (center - half < freeFrom + GAP_PX) return;
+    freeFrom = center + half;
+    labels.push({
+      x: (stage.start_step + stage.end_step) / 2, xref: "x", y: 1.0, yref: "paper",
+      yanchor: "bottom", showarrow: false, text, font: { size: 11, color: "#6b7385" },
+    });
+  });
+  return labels;
 }
 
 export function cursorShape(step) {
@@ -110,7 +123,7 @@ export function cursorShape(step) {
 function stepPlotLayout(stages, cursorStep, top) {
   return {
     font: FONT,
-    margin: { l: 56, r: 120, t: top, b: 30 },
+    margin: { l: 56, r: 56, t: top, b: 30 },
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "#fff",
     hovermode: "x unified",
@@ -118,12 +131,23 @@ function stepPlotLayout(stages, cursorStep, top) {
   };
 }
 
-export function timelineLayout(stages, cursorStep, hasSuccess) {
+// The timeline's margins: the weights' axis on the left, success and return axes on the right.
+const TIMELINE_MARGIN = { l: 56, r: 64 };
+// Room between the plot and the return axis for the success axis's ticks and title.
+const SUCCESS_AXIS_PX = 58;
+
+export function timelineLayout(stages, cursorStep, hasSuccess, widthPx) {
+  const plotPx = Math.max(widthPx - TIMELINE_MARGIN.l - TIMELINE_MARGIN.r, 100);
+  const end = 1 - SUCCESS_AXIS_PX / plotPx; // the step axis's share of the plot's width
+  const first = stages.length ? stages[0].start_step : 0;
+  const last = stages.length ? stages.at(-1).end_step : 1;
+  const base = stepPlotLayout(stages, cursorStep, 22);
   return {
-    ...stepPlotLayout(stages, cursorStep, 22),
+    ...base,
+    margin: { ...base.margin, ...TIMELINE_MARGIN },
     showlegend: true,
     legend: { orientation: "h", x: 0, y: -0.2, font: { size: 11 }, traceorder: "normal" },
-    xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
+    xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, end], gridcolor: "#eef0f3", zeroline: false },
     yaxis: { title: { text: "causal weight" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
       title: { text: hasSuccess ? "success rate" : "progress" }, automargin: true, overlaying: "y", side: "right",
@@ -133,7 +157,7 @@ export function timelineLayout(stages, cursorStep, hasSuccess) {
       title: { text: "return", font: { color: "#888" } }, overlaying: "y", side: "right",
       anchor: "free", position: 1.0, showgrid: false, zeroline: false, tickfont: { color: "#888" },
     },
-    annotations: stageLabels(stages),
+    annotations: stageLabels(stages, (plotPx * end) / Math.max(last - first, 1)),
     uirevision: "timeline",
   };
 }
@@ -143,7 +167,7 @@ export function drawTimeline(element, timeline, metrics, stages, cursorStep, sho
   return Plotly.react(
     element,
     timelineTraces(timeline, metrics, showSignals),
-    timelineLayout(stages, cursorStep, hasSuccess),
+    timelineLayout(stages, cursorStep, hasSuccess, element.clientWidth),
     PLOT_CONFIG,
   );
 }
@@ -151,6 +175,18 @@ export function drawTimeline(element, timeline, metrics, stages, cursorStep, sho
 export function moveCursor(element, stages, step) {
   if (!element.data) return Promise.resolve(); // not drawn yet
   return Plotly.relayout(element, { shapes: [...stageShapes(stages), cursorShape(step)] });
+}
+
+// Category tick labels on two lines ("end-effector<br>dx") where one line would run into its
+// neighbour: `widthPx` is the axis's length on screen.
+export function categoryTicks(names, widthPx) {
+  const CHAR_PX = 6.8;
+  const longest = Math.max(...names.map((name) => name.length), 1);
+  const wrap = (widthPx / Math.max(names.length, 1)) < longest * CHAR_PX + 10;
+  return {
+    tickmode: "array", tickvals: names,
+    ticktext: wrap ? names.map((name) => name.replace(" ", "<br>")) : names,
+  };
 }
 
 export function drawWeights(element, view, weightRange) {
@@ -168,17 +204,18 @@ export function drawWeights(element, view, weightRange) {
   };
   const layout = {
     font: FONT,
-    margin: { l: 48, r: 12, t: 16, b: 48 },
+    margin: { l: 48, r: 52, t: 16, b: 48 },
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "#fff",
     yaxis: { title: { text: "weight" }, range: weightRange, gridcolor: "#eef0f3", zeroline: false },
-    xaxis: { automargin: true },
+    xaxis: { automargin: true, ...categoryTicks(names, element.clientWidth - 100) },
     shapes: [{
       type: "line", xref: "paper", x0: 0, x1: 1, y0: 1, y1: 1,
       line: { color: "#888", width: 1, dash: "dash" },
     }],
+    // Right of the plot, where no bar's value label can run into it.
     annotations: [{
-      xref: "paper", x: 1, y: 1, yanchor: "bottom", xanchor: "right", text: "uniform",
+      xref: "paper", x: 1, y: 1, xanchor: "left", text: "uniform",
       showarrow: false, font: { size: 10, color: "#888" },
     }],
     bargap: 0.35,
@@ -255,12 +292,12 @@ export function explorationTraces(exploration) {
 export function explorationLayout(stages, cursorStep) {
   return {
     ...stepPlotLayout(stages, cursorStep, 10),
-    legend: { orientation: "h", x: 0, y: -0.18, font: { size: 11 }, entrywidth: 170 },
-    xaxis: { domain: [0, 0.92], gridcolor: "#eef0f3", zeroline: false },
+    legend: { orientation: "h", x: 0, y: -0.2, font: { size: 10 } },
+    xaxis: { gridcolor: "#eef0f3", zeroline: false },
     yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
       title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
-      zeroline: false,
+      zeroline: false, automargin: true,
     },
     uirevision: "exploration",
   };
@@ -295,11 +332,12 @@ function drawEffects(element, view) {
   };
   const layout = {
     font: FONT,
-    margin: { l: 190, r: 16, t: 16, b: 40 },
+    margin: { l: 16, r: 16, t: 16, b: 40 },
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "#fff",
+    // What the bars' unit is; the card's title says it is standardized and which interval.
     xaxis: {
-      title: { text: `standardized effect on reward (sd of r per sd), ${level} of ${view.n_resamples ?? "?"} resamples`, standoff: 2 },
+      title: { text: "effect on reward (sd of r per sd)", standoff: 2 },
       gridcolor: "#eef0f3", zerolinecolor: "#999",
     },
     yaxis: { automargin: true },

@@ -105,8 +105,11 @@ export class ComparePanel extends Panel {
   drawAggregates() {
     const colors = this.colors();
     const traces = [];
+    // Four panels side by side where they fit, two by two on a narrow screen.
+    const narrow = this.aggregates.clientWidth < 520;
     const layout = { font: FONT, margin: { l: 90, r: 10, t: 30, b: 30 }, showlegend: false,
-      grid: { rows: 1, columns: AGGREGATES.length, pattern: "independent" }, annotations: [] };
+      grid: { rows: narrow ? 2 : 1, columns: narrow ? 2 : AGGREGATES.length, pattern: "independent",
+        ygap: 0.45 }, annotations: [] };
     AGGREGATES.forEach((metric, panel) => {
       const axis = panel === 0 ? "" : String(panel + 1);
       const rows = this.view.aggregates.filter((a) => a.metric === metric);
@@ -122,7 +125,7 @@ export class ComparePanel extends Panel {
           hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${count(r.n_tasks, "task")}, ${count(r.n_runs, "run")}</extra>`,
         });
       }
-      layout[`yaxis${axis}`] = { showticklabels: panel === 0, automargin: true };
+      layout[`yaxis${axis}`] = { showticklabels: narrow ? panel % 2 === 0 : panel === 0, automargin: true };
       layout[`xaxis${axis}`] = {};
       layout.annotations.push({ text: `${metric} ${metric === "Optimality Gap" ? "↓" : "↑"}`, showarrow: false,
         xref: `x${axis} domain`, yref: `y${axis} domain`, x: 0.5, y: 1.12, font: { size: 12 } });
@@ -135,17 +138,21 @@ export class ComparePanel extends Panel {
 
   drawTime() {
     const colors = this.colors();
+    // In the unit that keeps the numbers readable: a test run takes seconds, a study hours.
+    const longest = Math.max(0, ...this.view.compute_time.map((t) => t.wall_hours ?? 0));
+    const [unit, perHour] = longest >= 1 ? ["hours", 1] : longest * 60 >= 1 ? ["minutes", 60] : ["seconds", 3600];
     const traces = this.view.variants.map((variant) => {
       const rows = this.view.compute_time.filter((t) => t.variant === variant);
       return {
         type: "bar", name: variant, x: rows.map((r) => r.task_id.split("/").pop()),
-        y: rows.map((r) => r.wall_hours), marker: { color: colors.get(variant) },
-        error_y: { type: "data", array: rows.map((r) => r.wall_hours_std ?? 0), visible: true },
-        hovertemplate: rows.map((r) => `${variant}: %{y:.2f} h<extra>${r.n_runs} runs, ${formatStep(Math.round(r.steps))} steps</extra>`),
+        y: rows.map((r) => r.wall_hours * perHour), marker: { color: colors.get(variant) },
+        error_y: { type: "data", array: rows.map((r) => (r.wall_hours_std ?? 0) * perHour), visible: true },
+        hovertemplate: rows.map((r) => `${variant}: %{y:.3g} ${unit}<extra>${r.n_runs} runs, ${formatStep(Math.round(r.steps))} steps</extra>`),
       };
     });
     const layout = { font: FONT, margin: { l: 55, r: 10, t: 35, b: 40 }, barmode: "group",
-      yaxis: { title: { text: "training time (hours)" } }, legend: { orientation: "h", y: 1.2 } };
+      yaxis: { title: { text: `training time (${unit})` }, automargin: true, exponentformat: "none" },
+      legend: { orientation: "h", y: 1.2 } };
     Plotly.react(this.time, traces, layout, PLOT_CONFIG);
   }
 

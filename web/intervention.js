@@ -3,7 +3,7 @@
 // in return beside that stage's causal weights, with their Spearman rank correlation.
 
 import { getJSON, runPath } from "./api.js";
-import { FONT, PLOT_CONFIG } from "./charts.js";
+import { FONT, PLOT_CONFIG, categoryTicks } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 import { Panel } from "./panel.js";
 import { debounce } from "./timers.js";
@@ -117,28 +117,31 @@ export class InterventionPanel extends Panel {
     this.status.textContent = `Spearman ρ(weight, |Δ return|) = ${rho} · ${stage} · ${result.settings.episodes} episodes, ${formatNumber(result.seconds, 2)} s${stored}`;
     this.plot.hidden = false;
     const colors = names.map((_, i) => dimensionColor(i));
+    // Two panels over one dimension axis, each on its own scale: weights near 1 and effects of
+    // hundreds of return never share an axis. Each panel's title says what it shows.
     const traces = [{
-      type: "bar", name: "causal weight (solid)", x: names, y: result.weights ?? names.map(() => null),
-      marker: { color: colors }, offsetgroup: "w", hovertemplate: "%{x}: weight %{y:.3f}<extra></extra>",
+      type: "bar", x: names, y: result.weights ?? names.map(() => null), marker: { color: colors },
+      hovertemplate: "%{x}: weight %{y:.3f}<extra></extra>",
     }, {
-      type: "bar", name: "Δ return, 95% CI (hatched)", x: names, y: result.return_effects, yaxis: "y2", offsetgroup: "e",
-      marker: { color: colors, opacity: 0.45, line: { color: colors, width: 1.5 }, pattern: { shape: "/" } },
-      error_y: { type: "data", symmetric: false,
+      type: "bar", x: names, y: result.return_effects, xaxis: "x2", yaxis: "y2",
+      marker: { color: colors, opacity: 0.55, line: { color: colors, width: 1.5 } },
+      error_y: { type: "data", symmetric: false, color: "#444",
         array: result.return_ci.map(([, high], i) => high - result.return_effects[i]),
         arrayminus: result.return_ci.map(([low], i) => result.return_effects[i] - low) },
       hovertemplate: "%{x}: Δ return %{y:.1f}<extra></extra>",
     }];
-    // Both axes put zero at the same height: the weights' top over the effects' range.
-    const effects = result.return_ci.flat().concat(result.return_effects).filter(Number.isFinite);
-    const low = Math.min(0, ...effects), high = Math.max(0, ...effects);
-    const weightTop = Math.max(1.2, ...(result.weights ?? []).filter(Number.isFinite)) * 1.1;
-    const span = high - low || 1;
-    const share = high > 0 ? high / span : 1; // the share of the axis above zero
+    const weightsShown = result.weights_applied ? "causal weight" : "causal weight (not applied)";
     const layout = {
-      font: FONT, margin: { l: 50, r: 60, t: 10, b: 40 }, barmode: "group", showlegend: true,
-      legend: { orientation: "h", y: 1.15 },
-      yaxis: { title: { text: "causal weight" }, range: [-weightTop * (1 - share) / share, weightTop], zeroline: true, automargin: true },
-      yaxis2: { title: { text: "Δ return when perturbed" }, overlaying: "y", side: "right", zeroline: true, range: [low * 1.1, high * 1.1 || 1], automargin: true },
+      font: FONT, margin: { l: 56, r: 12, t: 22, b: 10 }, showlegend: false, bargap: 0.35,
+      grid: { rows: 2, columns: 1, pattern: "independent", roworder: "top to bottom", ygap: 0.28 },
+      xaxis: { showticklabels: false, matches: "x2" },
+      xaxis2: { automargin: true, ...categoryTicks(names, this.plot.clientWidth - 80) },
+      yaxis: { rangemode: "tozero", zeroline: true, automargin: true, nticks: 4 },
+      yaxis2: { zeroline: true, zerolinecolor: "#888", automargin: true, nticks: 5 },
+      annotations: [
+        { text: weightsShown, xref: "paper", yref: "paper", x: 0, y: 1, yanchor: "bottom", xanchor: "left", showarrow: false, font: { size: 11 } },
+        { text: "Δ return when the dimension is perturbed (95% CI)", xref: "paper", yref: "y2 domain", x: 0, y: 1, yanchor: "bottom", xanchor: "left", showarrow: false, font: { size: 11 } },
+      ],
     };
     Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
   }

@@ -12,6 +12,7 @@ import { showPlayState } from "./icons.js";
 const POLL_MS = 500;
 const FRAME_MS = 50;
 const SHOW_3D_KEY = "cac-explain.show-3d";
+const VISER_PAGE_WIDTH = 640; // the width the Viser client lays its page out for (style.css)
 
 // WebGL drawn by the CPU (SwiftShader, llvmpipe: a machine without a GPU, CI) holds the whole
 // page back; the 3D view then starts off until the user turns it on.
@@ -34,6 +35,7 @@ export class Scene extends Panel {
     this.status = card.querySelector("#scene-status");
     this.title = card.querySelector("#scene-title");
     this.exports = card.querySelector("#scene-exports");
+    this.plot = card.querySelector("#rollout-plot"); // the rollout's actions and reward per frame
     this.runId = null;
     this.step = undefined;
     this.frame = 0;
@@ -44,6 +46,11 @@ export class Scene extends Panel {
     // One Viser client for the page's lifetime: its iframe is never moved or re-created, so a
     // new checkpoint updates the scene instead of reloading the Viser app.
     this.viser = card.querySelector("#viser-frame");
+    this.viserBox = card.querySelector("#viser-box");
+    new ResizeObserver(() => {
+      const scale = this.viserBox.clientWidth / VISER_PAGE_WIDTH;
+      this.viserBox.style.setProperty("--viser-scale", String(scale));
+    }).observe(this.viserBox);
     this.show3d = card.querySelector("#show-3d");
     this.note3d = card.querySelector("#scene-3d-note");
     const remembered = localStorage.getItem(SHOW_3D_KEY);
@@ -54,7 +61,7 @@ export class Scene extends Panel {
     this.show3d.addEventListener("change", () => {
       localStorage.setItem(SHOW_3D_KEY, this.show3d.checked ? "on" : "off");
       this.note3d.textContent = "";
-      this.viser.hidden = !this.show3d.checked || !this.rollout;
+      this.viserBox.hidden = !this.show3d.checked || !this.rollout;
       if (this.show3d.checked && this.rollout) this.syncViser(this.frame);
     });
   }
@@ -68,9 +75,15 @@ export class Scene extends Panel {
   message(text) {
     this.stopFrames();
     this.rollout = null;
-    this.viser.hidden = true;
+    this.viserBox.hidden = true;
+    this.hidePlot();
     this.body.className = "scene-body empty";
     this.body.textContent = text;
+  }
+
+  hidePlot() {
+    Plotly.purge(this.plot);
+    this.plot.hidden = true;
   }
 
   async show(step) {
@@ -131,6 +144,7 @@ export class Scene extends Panel {
 
   showProgress(job) {
     this.stopFrames();
+    this.hidePlot();
     this.body.className = "scene-body empty";
     this.body.innerHTML = "";
     const label = document.createElement("span");
@@ -201,10 +215,9 @@ export class Scene extends Panel {
     this.frameLabel.className = "muted";
     controls.append(this.playButton, this.frameInput, this.frameLabel);
     box.append(this.image, controls);
-    this.plot = document.createElement("div");
-    this.plot.className = "plot small rollout-plot";
-    this.body.append(box, this.plot);
-    this.viser.hidden = !this.show3d.checked;
+    this.body.append(box);
+    this.viserBox.hidden = !this.show3d.checked;
+    this.plot.hidden = false; // drawn once shown: plotly sizes a plot by its box
     this.drawPlot();
   }
 
@@ -218,13 +231,14 @@ export class Scene extends Panel {
     const ticket = this.latest.join();
     try {
       const shown = await getJSON(this.url(`/viser/${frame}`), { method: "POST" });
-      const src = `${location.protocol}//${location.hostname}:${shown.port}/`;
+      // Through this server's own port: one forwarded port (SSH) carries the 3D view too.
+      const src = shown.page;
       if (this.latest.isCurrent(ticket) && this.viser.dataset.src !== src) {
         this.viser.dataset.src = src; // set once: later checkpoints pose the same client
         this.viser.src = src;
       }
     } catch (error) {
-      this.viser.hidden = true;
+      this.viserBox.hidden = true;
       this.note3d.textContent = `(unavailable: ${error.message})`;
     } finally {
       this.viserBusy = false;
@@ -250,15 +264,23 @@ export class Scene extends Panel {
     });
     const layout = {
       font: { family: "system-ui, DejaVu Sans, sans-serif", size: 11 },
-      margin: { l: 40, r: 48, t: 10, b: 34 },
+      margin: { l: 40, r: 48, t: 10, b: 30 },
       paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
-      legend: { orientation: "h", y: -0.22, font: { size: 10 } },
-      xaxis: { title: { text: "frame", standoff: 2 }, gridcolor: "#eef0f3" },
-      yaxis: { title: { text: "action" }, range: [-1.05, 1.05], gridcolor: "#eef0f3", zeroline: false },
-      yaxis2: { title: { text: "reward" }, overlaying: "y", side: "right", showgrid: false, zeroline: false },
+      legend: { orientation: "h", y: -0.3, font: { size: 10 } },
+      xaxis: { title: { text: "frame", standoff: 4 }, gridcolor: "#eef0f3", automargin: true },
+      // The actions' bounds inside the axis, so "−1" stays clear of the frame axis's "0".
+      yaxis: {
+        title: { text: "action" }, range: [-1.35, 1.35], tickvals: [-1, 0, 1], gridcolor: "#eef0f3",
+        zeroline: false, automargin: true,
+      },
+      yaxis2: {
+        title: { text: "reward" }, overlaying: "y", side: "right", showgrid: false, zeroline: false,
+        automargin: true, nticks: 4,
+      },
       shapes: [this.cursor(0)],
     };
     Plotly.react(this.plot, traces, layout, PLOT_CONFIG_BARE);
+    this.plot.removeAllListeners("plotly_click"); // the element outlives its rollouts
     this.plot.on("plotly_click", (event) => {
       if (event.points?.length) this.setFrame(event.points[0].x);
     });

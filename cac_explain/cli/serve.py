@@ -13,6 +13,8 @@ from cac_explain.cli._help import DefaultsHelpFormatter
 # With no argument: the shipped demo runs, in checkpoints/ of the clone it runs in (the README's
 # `make serve` runs from there); an installed tool elsewhere is told what to pass.
 DEFAULT_RUNS = Path("checkpoints")
+# A rendered checkpoint of a 500-step Meta-World episode is about 25 MB of frames.
+DEFAULT_RENDER_CACHE_MB = 300.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,14 +53,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(default: one per core beyond the first, at most 3; 0: none)",
     )
     parser.add_argument(
-        "--viser-port",
-        type=_non_negative,
-        default=0,
-        metavar="PORT",
-        help="port of the 3D view's Viser server, started on the first 3D request (0: any free "
-        "one); fix it to forward it beside --port, e.g. over SSH from a cluster",
+        "--render-cache-mb",
+        type=_megabytes,
+        default=DEFAULT_RENDER_CACHE_MB,
+        metavar="MB",
+        help="megabytes of rendered scene frames each run may hold; past it the oldest renders "
+        "are deleted, their recorded episodes kept (the default holds about a dozen "
+        "checkpoints; 0: no limit)",
     )
     parser.set_defaults(handler=run)
+
+
+def _megabytes(text: str) -> float:
+    value = float(text)
+    if not 0 <= value < float("inf"):  # NaN too
+        raise argparse.ArgumentTypeError(f"must be a number of megabytes >= 0, got {text}")
+    return value
 
 
 def _non_negative(text: str) -> int:
@@ -141,10 +151,9 @@ def run(args: argparse.Namespace) -> int:
     config = uvicorn.Config(
         create_app(
             sources,
-            host=args.host,
             warm_cache=args.warm_cache,
             render_helpers=args.render_helpers,
-            viser_port=args.viser_port,
+            render_cache_mb=args.render_cache_mb or None,
         ),
         log_level="warning",
         timeout_graceful_shutdown=1,

@@ -77,6 +77,8 @@ class RolloutCache:
     a share of every render's frames in other processes; None draws them all here.
     `renderers` keeps each task's renderer between renders (`drawing.KeptRenderers`; only for a
     cache used from the thread that owns them); None builds them for each render.
+    `frames_budget`: bytes of rendered frames the run may hold; after each render the oldest
+    renders of other checkpoints are deleted (`evict_frames`) until the rest fit. None: no limit.
     """
 
     def __init__(
@@ -87,17 +89,21 @@ class RolloutCache:
         mesh_cells: int | None = DEFAULT_MESH_CELLS,
         helpers: RenderHelpers | None = None,
         renderers: KeptRenderers | None = None,
+        frames_budget: int | None = None,
     ) -> None:
         from cac_explain.runs import open_run
 
         if episode < 0:
             raise ValueError(f"episode must be >= 0, got {episode}")
+        if frames_budget is not None and frames_budget < 0:
+            raise ValueError(f"the frames budget must be >= 0 bytes, got {frames_budget}")
         self.run = open_run(run_path)
         self.run_path = Path(self.run.path).resolve()
         self.episode = episode
         self.mesh_cells = mesh_cells
         self.helpers = helpers
         self.renderers = renderers
+        self.frames_budget = frames_budget
 
     # ------------------------------------------------------------------------------ paths
 
@@ -224,7 +230,31 @@ class RolloutCache:
             discard_dir(staging)
         if rollout.length and not self.thumbnail_path(step).exists():
             self._write_thumbnail(step, target / frame_name(rollout.length - 1))
+        if self.frames_budget is not None:
+            self.evict_frames(self.frames_budget, keep=target)
         return target
+
+    def evict_frames(self, budget: int, keep: Path | None = None) -> list[Path]:
+        """Delete the run's oldest rendered frames (by when they were rendered; the recorded
+        rollouts and thumbnails stay, so a checkpoint renders again without re-running its
+        policy) until the rest take at most ``budget`` bytes; ``keep`` is never deleted.
+        Returns the frame folders deleted."""
+        rendered = []
+        for info in (self.run_path / ROLLOUTS_DIR).glob(f"policy-*/frames-*/{FRAMES_INFO}"):
+            folder = info.parent
+            size = sum(f.stat().st_size for f in folder.iterdir() if f.is_file())
+            rendered.append((info.stat().st_mtime, str(folder), folder, size))
+        total = sum(size for *_, size in rendered)
+        deleted = []
+        for *_, folder, size in sorted(rendered):
+            if total <= budget:
+                break
+            if keep is not None and folder == Path(keep):
+                continue
+            discard_dir(self._inside_run(folder))
+            total -= size
+            deleted.append(folder)
+        return deleted
 
     def frame_jpeg(
         self,

@@ -51,9 +51,17 @@ class RenderWorker:
     it. Jobs never raise into the caller: a failure is `state="failed"` with the error text. The
     same request submitted again returns the same id: a queued one moves to the front, a failed
     one is retried. `helpers`: helper processes drawing a share of each render's frames
-    (default: one per core beyond the first; 0: none)."""
+    (default: one per core beyond the first; 0: none). `frames_budget`: bytes of rendered frames
+    each run may hold, the oldest renders evicted past it (`RolloutCache`; None: no limit)."""
 
-    def __init__(self, *, niceness: int = WORKER_NICENESS, helpers: int | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        niceness: int = WORKER_NICENESS,
+        helpers: int | None = None,
+        frames_budget: int | None = None,
+    ) -> None:
+        self._frames_budget = frames_budget
         self._helpers = RenderHelpers(helpers, niceness=niceness)
         # Used by the queue's thread only, which owns their GL contexts and closes them.
         self._renderers = KeptRenderers()
@@ -160,6 +168,7 @@ class RenderWorker:
             episode=request.episode,
             helpers=self._helpers,
             renderers=self._renderers,
+            frames_budget=self._frames_budget,
         )
         self._queue.report(job, phase="recording")
         cache.get_or_record(

@@ -33,6 +33,7 @@ from cac_explain.server.routers import (
     scene,
     stage_checks,
     timeline,
+    viser,
 )
 from cac_explain.server.scene_service import SceneService
 
@@ -62,18 +63,18 @@ def create_app(
     run_paths: Sequence[str | Path],
     *,
     poll_interval: float = 0.5,
-    host: str = "127.0.0.1",
     warm_cache: bool = True,
     render_helpers: int | None = None,
-    viser_port: int = 0,
+    render_cache_mb: float | None = None,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
-    ``host`` is where the embedded Viser scene listens: the dashboard's own address.
     ``warm_cache``: render a few checkpoints of runs that have none rendered, in the background
     (`SceneService.warm`). ``render_helpers``: processes drawing a share of each render's
-    frames (`rendering.helper_pool`; None: one per core beyond the first). ``viser_port``: the
-    3D view's port (0: any free one).
+    frames (`rendering.helper_pool`; None: one per core beyond the first).
+    ``render_cache_mb``: megabytes of rendered frames each run may hold, the oldest renders
+    deleted past it (None: no limit). The 3D view's Viser server listens on 127.0.0.1 and is
+    reached through this app's own port (`routers.viser`).
     """
 
     @asynccontextmanager
@@ -82,7 +83,8 @@ def create_app(
         registry = await asyncio.to_thread(RunRegistry, run_paths, poll_interval=poll_interval)
         app.state.registry = registry
         app.state.scenes = SceneService(
-            viser_host=host, viser_port=viser_port, render_helpers=render_helpers
+            render_helpers=render_helpers,
+            frames_budget=None if render_cache_mb is None else int(render_cache_mb * 1e6),
         )
         app.state.interventions = InterventionService()
         app.state.comparisons = ComparisonService()
@@ -122,6 +124,7 @@ def create_app(
     app.include_router(interventions.router)
     app.include_router(stage_checks.router)
     app.include_router(events.router)
+    app.include_router(viser.router)
     # plotly.min.js is 4.8 MB and the JSON of a long run several hundred kB: compressed, they
     # load in a fraction of the time (event streams are left uncompressed by the middleware).
     app.add_middleware(GZipMiddleware, minimum_size=2048, compresslevel=6)

@@ -207,13 +207,14 @@ class RolloutData(BaseModel):
 
 
 class ViserScene(BaseModel):
-    port: int = Field(description="the Viser server's port, on the dashboard's host name")
+    page: str = Field(description="the 3D view's page on this server (its websocket beside it)")
     checkpoint_step: int
     frame: int
 
 
 class ComparedRun(BaseModel):
     run_id: str | None = Field(description="the run's id on this server")
+    run: str = Field(description="its folder, with as many parents as tell the compared runs apart")
     task_id: str
     variant: str = Field(description="the algorithm and the hyperparameters its runs differ in")
     algo: str

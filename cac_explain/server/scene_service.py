@@ -32,17 +32,12 @@ class RenderingUnavailable(Exception):
 
 
 class SceneService:
-    """Rollout caches per run, one render worker, and the Viser scene (all made on first use)."""
+    """Rollout caches per run, one render worker, and the Viser scene (all made on first use).
+    `frames_budget`: bytes of rendered frames each run may hold (`RolloutCache`)."""
 
-    def __init__(
-        self,
-        viser_host: str = "127.0.0.1",
-        render_helpers: int | None = None,
-        viser_port: int = 0,
-    ) -> None:
-        self.viser_host = viser_host
-        self.viser_port = viser_port
+    def __init__(self, render_helpers: int | None = None, frames_budget: int | None = None) -> None:
         self.render_helpers = render_helpers
+        self.frames_budget = frames_budget
         self._lock = threading.Lock()
         self._caches: dict[Path, tuple[RolloutCache, threading.Lock]] = {}
         self._worker: RenderWorker | None = None
@@ -61,7 +56,9 @@ class SceneService:
             self._unavailable = f"scene rendering is not available here: {error}"
             raise RenderingUnavailable(self._unavailable) from error
         if self._worker is None:
-            self._worker = RenderWorker(helpers=self.render_helpers)
+            self._worker = RenderWorker(
+                helpers=self.render_helpers, frames_budget=self.frames_budget
+            )
 
     def worker(self) -> RenderWorker:
         with self._lock:
@@ -97,22 +94,29 @@ class SceneService:
                 self._scene_reasons[task_id] = _scene_reason(task_id)
             return self._scene_reasons[task_id]
 
-    def show_in_viser(self, run_path: Path, step: int, frame: int) -> tuple[int, int]:
+    @property
+    def viser_port(self) -> int | None:
+        """The port on 127.0.0.1 of the Viser server (reached through `routers.viser`); None
+        before the first 3D request starts it."""
+        with self._viser_lock:
+            return None if self._viser is None else self._viser.port
+
+    def show_in_viser(self, run_path: Path, step: int, frame: int) -> int:
         """Pose the shared Viser scene as frame ``frame`` of checkpoint ``step``'s rollout;
-        returns (viser port, frame shown). One scene for every page: the newest call wins."""
+        returns the frame shown. One scene for every page: the newest call wins."""
         with self._lock:
             self._load()
         with self._viser_lock:
             if self._viser is None:
                 from cac_explain.rendering.scene import SceneServer
 
-                self._viser = SceneServer(self.viser_host, port=self.viser_port)
+                self._viser = SceneServer("127.0.0.1")
             shown = self._viser.shown
             if shown is None or (shown["run"], shown["step"]) != (str(run_path), step):
                 self._viser.show(run_path, step, frame=frame)
             else:
                 self._viser.set_frame(frame)
-            return self._viser.port, int(self._viser.frame or 0)
+            return int(self._viser.frame or 0)
 
     def warm(self, runs: Iterable[ServedRun]) -> int:
         """Queue background renders of a few checkpoints (`warming_steps`) of every run with a

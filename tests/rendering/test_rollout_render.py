@@ -158,3 +158,30 @@ def test_locomotion_camera_follows_the_body_and_stays_upright(task_id):
         assert isinstance(renderer.camera, mujoco.MjvCamera)
         np.testing.assert_allclose(renderer.render(task.data).shape, (72, 96, 3))
         np.testing.assert_allclose(renderer.camera.lookat, task.data.subtree_com[1])
+
+
+def test_a_frames_budget_deletes_the_oldest_renders_and_keeps_their_episodes(tmp_path):
+    from rendering_runs import CHECKPOINT_STEPS, write_run
+
+    run = write_run(tmp_path / "run")
+    first, second = CHECKPOINT_STEPS
+    cache = RolloutCache(run)
+    for step in CHECKPOINT_STEPS:
+        cache.record(step, max_steps=4)
+    cache.render(first, 32, 24)
+    cache.render(first, 48, 36)  # the same checkpoint at a second size: two renders of it
+    one_render = sum(f.stat().st_size for f in cache.frames_dir(first, 48, 36).iterdir())
+    # Room for about one render: rendering the second checkpoint evicts the first's two.
+    budgeted = RolloutCache(run, frames_budget=int(1.5 * one_render))
+    kept = budgeted.render(second, 48, 36)
+    assert kept.is_dir()
+    assert not cache.frames_dir(first, 32, 24).exists()
+    assert not cache.frames_dir(first, 48, 36).exists()
+    assert cache.get(first) is not None  # the recorded episode stays: it renders again
+    assert cache.status(first, 48, 36)["rendered"] is False
+    # Within the budget nothing goes; a budget of 0 keeps only the render just made.
+    assert budgeted.evict_frames(10**9) == []
+    assert RolloutCache(run, frames_budget=0).render(first, 32, 24).is_dir()
+    assert not kept.exists()
+    with pytest.raises(ValueError, match="budget"):
+        RolloutCache(run, frames_budget=-1)

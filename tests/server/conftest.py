@@ -23,18 +23,8 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
-def viser_port() -> int:
-    """The 3D view's port, fixed as a user forwarding it over SSH fixes it (`--viser-port`)."""
-    import socket
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-@pytest.fixture(scope="session")
-def server(trained_run: Path, viser_port: int) -> Iterator[Server]:
-    with Server(trained_run, "--viser-port", str(viser_port)) as started:
+def server(trained_run: Path) -> Iterator[Server]:
+    with Server(trained_run) as started:
         yield started
 
 

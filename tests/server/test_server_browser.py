@@ -65,6 +65,65 @@ DOWNLOAD_ALL = """async (selector) => {
 }"""
 
 
+def _only_this_machine(page) -> list[str]:
+    """Blocks every request of the page and its frames that leaves 127.0.0.1, as a machine
+    without a network would; the URLs it blocked."""
+    from urllib.parse import urlsplit
+
+    blocked: list[str] = []
+
+    def route(route) -> None:
+        url = route.request.url
+        if url.startswith(("data:", "blob:")) or urlsplit(url).hostname == "127.0.0.1":
+            route.continue_()
+        else:
+            blocked.append(url)
+            route.abort()
+
+    page.context.route("**/*", route)
+    return blocked
+
+
+# Pairs of a plot's texts (axis titles, tick labels, annotations such as the stage labels,
+# legend entries) that overlap, and texts cut by their plot's edge, in every plot on screen.
+TEXT_COLLISIONS = """() => {
+  const texts = ['.xtitle', '.ytitle', '.y2title', '.x2title', '.y3title', '.xtick text',
+    '.ytick text', '.y2tick text', '.x2tick text', '.y3tick text', '.annotation-text',
+    '.legendtext', '.gtitle'].join(',');
+  const found = [];
+  for (const plot of document.querySelectorAll('.js-plotly-plot')) {
+    if (!plot.offsetParent) continue;
+    const edge = plot.getBoundingClientRect();
+    const boxes = [...plot.querySelectorAll(texts)]
+      .filter((el) => el.textContent.trim())
+      .map((el) => [el.textContent.trim(), el.getBoundingClientRect()])
+      .filter(([, r]) => r.width > 0 && r.height > 0);
+    for (const [text, r] of boxes) {
+      const cut = r.left < edge.left - 1 || r.right > edge.right + 1;
+      if (cut) found.push(`${plot.id}: "${text}" cut`);
+    }
+    boxes.forEach(([a, ra], i) => boxes.slice(i + 1).forEach(([b, rb]) => {
+      const w = Math.min(ra.right, rb.right) - Math.max(ra.left, rb.left);
+      const h = Math.min(ra.bottom, rb.bottom) - Math.max(ra.top, rb.top);
+      if (w > 1 && h > 1) found.push(`${plot.id}: "${a}" on "${b}"`);
+    }));
+  }
+  return found;
+}"""
+
+
+def _inside_window(page, selector: str) -> bool:
+    box = page.locator(selector).bounding_box()
+    size = page.viewport_size
+    return (
+        box is not None
+        and 0 <= box["y"]
+        and box["y"] + box["height"] <= size["height"]
+        and 0 <= box["x"]
+        and box["x"] + box["width"] <= size["width"]
+    )
+
+
 def _problems(page) -> list[str]:
     """What a page gets wrong from here on: uncaught errors, console errors, failed requests and
     answers of 400 or more."""
@@ -84,11 +143,23 @@ def _position_is(page, step: int) -> None:
     )
 
 
-def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
-    page, server, trained_run, viser_port
-):
+def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, trained_run):
+    """The walk, on a machine without a network (every request off 127.0.0.1 blocked), at
+    1400x900: the scene beside the weights and the slider on the first screen, the 3D view
+    through the dashboard's own port, the API docs from installed files."""
     from cac_explain import open_run
 
+    blocked = _only_this_machine(page)
+    sockets: dict[str, int] = {}  # websocket URL -> frames received
+
+    def count_frames(socket) -> None:
+        sockets.setdefault(socket.url, 0)
+        socket.on(
+            "framereceived", lambda _: sockets.__setitem__(socket.url, sockets[socket.url] + 1)
+        )
+
+    page.on("websocket", count_frames)
+    page.set_viewport_size({"width": 1400, "height": 900})
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.goto(server.url + "/")
@@ -122,8 +193,11 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
     assert bands == 2 * len(names)
     _position_is(page, 400)
     last_weights = _weights(page)
-    # Not rendered yet: a background job renders it while the page stays usable.
+    # Not rendered yet: a background job renders it while the page stays usable. Once there, the
+    # frame and the slider are both on the first screen, unscrolled.
     page.wait_for_function(FRAME_LOADED, arg=400, timeout=180_000)
+    assert page.evaluate("() => window.scrollY") == 0
+    assert _inside_window(page, "#scene-frame") and _inside_window(page, "#slider")
     # Export menu (every item a download link) and the rendered rollout's own downloads.
     page.wait_for_function(
         "() => document.querySelectorAll('#export-menu a[download]').length >= 13"
@@ -140,7 +214,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
         "() => { const f = document.getElementById('viser-frame'); f.dataset.mark = 'kept';"
         " return f.dataset.src; }"
     )
-    assert f":{viser_port}" in viser_src  # the port `serve --viser-port` fixed
+    assert viser_src == "/viser/"  # on the dashboard's own port: one forwarded port is enough
 
     page.locator("#slider").focus()
     page.keyboard.press("Home")
@@ -164,7 +238,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
     page.wait_for_function(FRAME_LOADED, arg=200)
     kept = page.evaluate(
         "() => { const f = document.getElementById('viser-frame');"
-        " return [f.dataset.mark, f.dataset.src, f.hidden]; }"
+        " return [f.dataset.mark, f.dataset.src, document.getElementById('viser-box').hidden]; }"
     )
     assert kept == ["kept", viser_src, False]
     page.wait_for_timeout(1500)  # let the Viser iframe draw before the picture
@@ -172,7 +246,18 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(
     viser = page.frame_locator("#viser-frame")
     assert viser.locator("canvas").count() > 0
     assert viser.get_by_text("Software WebGL rendering detected").count() == 0
+    # Laid out as on a desktop (no phone layout whose control panel covers the scene), scaled.
+    (client,) = [frame for frame in page.frames if "/viser/" in frame.url]
+    assert client.evaluate("() => window.innerWidth") == 640
+    # Its websocket too goes through the main port, and carries the scene.
+    assert set(sockets) == {server.url.replace("http://", "ws://") + "/viser"}, sockets
+    assert min(sockets.values()) > 0, sockets
     page.screenshot(path=str(SCREENSHOT), full_page=True)
+
+    page.goto(server.url + "/docs")
+    page.wait_for_selector(".opblock", timeout=30_000)
+    assert page.locator(".opblock").count() >= 20  # every operation, drawn offline
+    assert not blocked, blocked
     assert not errors, errors
 
 
@@ -238,17 +323,19 @@ def test_the_interventional_check_runs_from_the_page(page, server):
         "() => document.getElementById('intervention-status').innerText.includes('Spearman')",
         timeout=240_000,
     )
+    # Weights and effects in two panels over the same dimensions, each on its own axis.
     traces = page.evaluate(
-        "() => document.getElementById('intervention-plot').data.map(t => [t.name, t.x.length])"
+        "() => document.getElementById('intervention-plot').data"
+        ".map(t => [t.x.length, t.xaxis ?? 'x', t.yaxis ?? 'y'])"
     )
-    assert traces == [["causal weight (solid)", 4], ["Δ return, 95% CI (hatched)", 4]]
-    # The two axes put zero at the same height.
-    ranges = page.evaluate(
-        "() => { const l = document.getElementById('intervention-plot').layout;"
-        " return [l.yaxis.range, l.yaxis2.range]; }"
+    assert traces == [[4, "x", "y"], [4, "x2", "y2"]]
+    domains = page.evaluate(
+        "() => { const l = document.getElementById('intervention-plot')._fullLayout;"
+        " return [l.yaxis.domain, l.yaxis2.domain, l.xaxis.matches]; }"
     )
-    (low, high), (low2, high2) = ranges
-    assert low / (high - low) == pytest.approx(low2 / (high2 - low2), abs=1e-6)
+    (low, _), (_, high2), matches = domains
+    assert high2 < low and matches == "x2"  # effects below weights, the dimensions aligned
+    assert page.evaluate(TEXT_COLLISIONS) == []
     assert "3 episodes" in page.locator("#intervention-status").inner_text()
     assert not errors, errors
 
@@ -293,15 +380,55 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
 
 
 @pytest.mark.parametrize("width", [480, 800, 1400])
-def test_the_page_fits_the_screen_without_sideways_scrolling(page, server, width):
+def test_the_page_fits_the_screen_without_overlapping_labels(page, server, width):
     page.set_viewport_size({"width": width, "height": 900})
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_function("() => document.getElementById('compare-card').dataset.ready")
+    page.wait_for_timeout(500)  # plotly's resize after the last card filled
     overflow = page.evaluate("() => document.documentElement.scrollWidth - window.innerWidth")
     assert overflow <= 0, f"{overflow} px wider than a {width} px screen"
     # The header's links stay on screen.
     box = page.locator("a.docs").bounding_box()
     assert box is not None and box["x"] + box["width"] <= width
+    # No axis title, tick label, stage label or legend entry runs into another or off its plot.
+    assert page.evaluate(TEXT_COLLISIONS) == []
+    assert _inside_window(page, "#slider")  # the slider is on screen at any width
+
+
+def test_an_empty_folder_welcomes_and_asks_nothing_about_runs(page, start_server, tmp_path):
+    """No run yet: one card says how to train one into the folder; every run control is off;
+    the page asks nothing about a run and logs nothing; a run that starts there opens."""
+    from support.runs import short_config
+
+    from cac_explain.training import Trainer
+
+    (tmp_path / "empty").mkdir()
+    server = start_server(tmp_path / "empty")
+    problems = _problems(page)
+    blocked = _only_this_machine(page)
+    requests: list[str] = []
+    page.on("request", lambda request: requests.append(request.url))
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_timeout(1000)
+    assert page.locator("#welcome").is_visible()
+    assert "cac-explain train" in page.locator("#welcome").inner_text()
+    for control in ("#slider", "#play", "#prev-stage", "#next-stage", "#intervention-run"):
+        assert page.locator(control).is_disabled(), control
+    for hidden in ("#timeline-plot", "#scene-card", "#slider", "#compare-card", "#export-menu"):
+        assert page.locator(hidden).is_hidden(), hidden
+    asked = [url for url in requests if "/api/" in url]
+    assert sorted({url.split("/api/")[1] for url in asked}) == ["events", "runs", "sweeps"]
+    assert not problems and not blocked, (problems, blocked)
+
+    Trainer(short_config(), tmp_path / "empty" / "reach-cac").run()
+    page.wait_for_function(
+        "() => document.getElementById('position').innerText.startsWith('step 400 ')",
+        timeout=30_000,
+    )
+    assert page.locator("#welcome").is_hidden() and page.locator("#slider").is_enabled()
+    assert not problems, problems
 
 
 def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
@@ -440,6 +567,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     one_render = time.monotonic() - started
 
     problems = _problems(page)
+    page.set_viewport_size({"width": 1400, "height": 900})
     page.goto(f"{server.url}/#run={cac}")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     intervals = int(page.locator("#slider").get_attribute("max"))
@@ -456,6 +584,13 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
     # About one render (measured here: 4.2 s against 3.5 s); the slack is the page's polling.
     assert stop_to_frame < 1.2 * one_render + 2, (stop_to_frame, one_render)
+    # The slider and the scene it stopped on share the first screen; the scene plays.
+    assert _inside_window(page, "#slider") and _inside_window(page, "#scene-frame")
+    page.locator("#scene-body .frame-controls button").click()
+    page.wait_for_function(
+        f"() => /scenes\\/{shown}\\/frames\\/([1-9]\\d*)$/.test("
+        "document.getElementById('scene-frame').src)"
+    )
     # The shipped runs carry their stage checks: the check card shows the run's own.
     page.wait_for_function(
         "() => document.getElementById('intervention-group-plot').data?.length > 0"
@@ -493,4 +628,61 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     page.keyboard.press("Home")
     page.wait_for_timeout(1000)
     assert "no physics simulator" in page.locator("#scene-body").inner_text()
+    assert not problems, problems
+
+
+def test_every_place_that_shows_a_stage_numbers_it_alike(page, start_server, tmp_path):
+    """One run with its stage checks stored: the timeline's stage labels, the sentence under the
+    slider, the check card and the stages export all number the run's stages (/stages) 1..n
+    over the same spans."""
+    import csv
+    import io
+
+    from support.runs import checked_study
+
+    checked_study(tmp_path / "study", seeds=1)
+    server = start_server(tmp_path / "study")
+    problems = _problems(page)
+    stages = server.get("/api/runs/hammer-cac-s0/stages").json()["stages"]
+    assert len(stages) >= 3
+    page.goto(f"{server.url}/#run=hammer-cac-s0&step=1")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+
+    labels = page.evaluate(
+        "() => document.getElementById('timeline-plot').layout.annotations.map(a => [a.text, a.x])"
+    )
+    assert [text.removeprefix("stage ") for text, _ in labels] == [
+        str(i + 1) for i in range(len(stages))
+    ]
+    for (_, x), stage in zip(labels, stages, strict=True):
+        assert stage["start_step"] <= x <= stage["end_step"]
+
+    page.locator("#slider").focus()
+    page.keyboard.press("Home")
+    for number, stage in enumerate(stages, start=1):
+        if number > 1:
+            page.keyboard.press("PageDown")
+        page.wait_for_function(
+            "(n) => document.getElementById('stage-sentence').innerText.startsWith(`Stage ${n} `)",
+            arg=number,
+        )
+        sentence = page.locator("#stage-sentence").inner_text()
+        assert sentence.startswith(f"Stage {number} of {len(stages)}: "), sentence
+        step = int(page.locator("#position").inner_text().split()[1].replace(",", ""))
+        assert stage["start_step"] < step <= stage["end_step"]
+
+    page.wait_for_function(
+        "() => document.getElementById('intervention-group-plot').data?.length > 0"
+    )
+    categories = page.evaluate(
+        "() => document.getElementById('intervention-group-plot').layout.xaxis.categoryarray"
+    )
+    assert categories == [
+        f"stage {i + 1} · {s['start_step']:,}-{s['end_step']:,}" for i, s in enumerate(stages)
+    ]
+    table = server.get("/api/runs/hammer-cac-s0/exports/stages.csv").body.decode()
+    rows = list(csv.DictReader(io.StringIO(table)))
+    assert [(int(r["stage"]), int(r["start_step"]), int(r["end_step"])) for r in rows] == [
+        (i + 1, s["start_step"], s["end_step"]) for i, s in enumerate(stages)
+    ]
     assert not problems, problems

@@ -65,3 +65,11 @@ def test_helper_pool_must_be_a_count(trained_run, capsys):
         main(["serve", str(trained_run), "--render-helpers", "-1"])
     assert exit_info.value.code == 2
     assert "--render-helpers: must be >= 0, got -1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("value", ["-1", "nan", "inf", "lots"])
+def test_the_render_cache_budget_must_be_megabytes(trained_run, capsys, value):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["serve", str(trained_run), "--render-cache-mb", value])
+    assert exit_info.value.code == 2
+    assert "--render-cache-mb" in capsys.readouterr().err

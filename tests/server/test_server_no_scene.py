@@ -21,3 +21,26 @@ def test_a_task_without_a_simulator_has_no_scene_and_says_why(tmp_path, start_se
     # The rest of the run serves as usual; the exploration says SAC does not apply its weights.
     exploration = server.get("/api/runs/pendulum/exploration").json()
     assert exploration["algo"] == "sac" and exploration["weights_applied"] is False
+
+
+def test_the_3d_views_websocket_before_any_scene_says_when_to_come_back(tmp_path, start_server):
+    import asyncio
+
+    import pytest
+    import websockets
+
+    Trainer(tiny_pendulum_config(), tmp_path / "pendulum").run()
+    server = start_server(tmp_path / "pendulum")
+    page = server.get("/viser/")
+    assert page.status == 200 and page.headers["content-type"].startswith("text/html")
+
+    async def connect() -> websockets.ConnectionClosed:
+        url = server.url.replace("http://", "ws://") + "/viser"
+        async with websockets.connect(url, open_timeout=10) as socket:
+            with pytest.raises(websockets.ConnectionClosed) as closed:
+                await socket.recv()
+        return closed.value
+
+    closed = asyncio.run(connect())
+    assert closed.rcvd is not None and closed.rcvd.code == 1013
+    assert "POST /api/runs/{id}/scenes/{step}/viser/{frame}" in closed.rcvd.reason

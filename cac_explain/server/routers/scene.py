@@ -20,6 +20,7 @@ from cac_explain.server.models import (
     ViserScene,
 )
 from cac_explain.server.registry import ServedRun
+from cac_explain.server.routers.viser import VISER_PAGE
 from cac_explain.server.scene_service import RenderingUnavailable, SceneService
 
 router = APIRouter(prefix="/api/runs/{run_id}/scenes/{step}", tags=["scene"])
@@ -145,7 +146,7 @@ def show_in_viser(
         raise HTTPException(409, f"the rollout of step {step} is not recorded yet; POST render")
     try:
         with rendering_errors():
-            port, frame = service.show_in_viser(entry.path, step, index)
+            frame = service.show_in_viser(entry.path, step, index)
     except RenderingUnavailable as error:
         raise HTTPException(404, str(error)) from error
-    return ViserScene(port=port, checkpoint_step=step, frame=frame)
+    return ViserScene(page=VISER_PAGE, checkpoint_step=step, frame=frame)
