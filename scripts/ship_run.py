@@ -78,7 +78,8 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
             f"; best {best['success_rate']} at {best['step']:,} steps." if best is not None else "."
         ),
         f"- Evaluations: {len(success)}; mean return over them "
-        f"{np.nanmean([r for r in returns if r is not None]) if returns else float('nan'):.1f}.",
+        f"{np.nanmean([r for r in returns if r is not None]) if returns else float('nan'):.1f}."
+        + _repeated_episodes_note(evaluations, config.get("eval_episodes")),
         f"- Shipped: `run.json`, the timeline ({len(run.records('timeline'))} intervals), "
         f"evaluations and training scalars up to {last_step:,} steps, {n_checkpoints} "
         f"policy-only checkpoints ({dtype} safetensors)"
@@ -87,6 +88,19 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> str:
+    """Under one fixed task configuration a deterministic policy plays the same episode at every
+    seed: an evaluation's episodes are then one episode repeated, and its success rate 0 or 1."""
+    spreads = [r.get("std_return") for r in evaluations]
+    if not spreads or any(s is None or s > 1e-6 for s in spreads):
+        return ""
+    return (
+        f" Its {episodes} episodes are one episode repeated in every evaluation (task variation "
+        f"`fixed`, a deterministic policy; largest spread of returns {max(spreads):.1e}): each "
+        "evaluation's success rate is 0 or 1, not an average over episodes."
+    )
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ import pytest
 from cac_explain import __version__
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED_RUN = ROOT / "checkpoints" / "hammer-v3-cac-s0"
+SHIPPED_RUN = ROOT / "checkpoints" / "hammer-study" / "hammer-v3-cac-s0"
 OPTIONAL = {"ray": "sweep", "pybullet": "panda", "panda-gym": "panda", "dagma": "dagma"}
 
 

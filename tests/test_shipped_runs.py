@@ -1,42 +1,48 @@
-"""The hammer runs shipped in checkpoints/: complete, consistent, and every checkpoint acts."""
-
-from pathlib import Path
+"""The hammer study shipped in checkpoints/: complete, consistent, and every checkpoint acts."""
 
 import numpy as np
 import pytest
+from support.runs import SHIPPED_STUDY, shipped_run
 
 from cac_explain import open_run
 from cac_explain.agents import Policy
 from cac_explain.envs import make
 
-CHECKPOINTS = Path(__file__).resolve().parents[1] / "checkpoints"
-RUNS = {"cac": CHECKPOINTS / "hammer-v3-cac-s0", "sac": CHECKPOINTS / "hammer-v3-sac-s0"}
+# Every seed shipped so far; the study grows a CAC and SAC pair at a time.
+SEEDS = sorted({int(path.name.rsplit("-s", 1)[1]) for path in SHIPPED_STUDY.glob("hammer-v3-*")})
+RUNS = {(algo, seed): shipped_run(algo, seed) for seed in SEEDS for algo in ("cac", "sac")}
+BUDGET = 500_000
 
 
-@pytest.fixture(scope="module", params=sorted(RUNS))
+@pytest.fixture(scope="module", params=sorted(RUNS), ids=lambda key: f"{key[0]}-s{key[1]}")
 def shipped(request):
-    return request.param, open_run(RUNS[request.param], strict=True)
+    return request.param[0], open_run(RUNS[request.param], strict=True)
 
 
-def test_both_runs_are_the_same_experiment_but_for_the_algorithm():
-    cac, sac = (open_run(RUNS[a], strict=True) for a in ("cac", "sac"))
-    assert (cac.algo, sac.algo) == ("cac", "sac")
-    assert cac.task_id == sac.task_id == "metaworld/hammer-v3"
-    differing = {k for k in cac.config if cac.config[k] != sac.config.get(k)}
-    assert differing == {"algo"}
-    assert [s for s, _ in cac.checkpoints] == [s for s, _ in sac.checkpoints]
+def test_the_study_ships_cac_and_sac_pairs_of_the_same_experiment():
+    assert SEEDS and SEEDS == list(range(len(SEEDS)))
+    first = open_run(RUNS[("cac", 0)], strict=True)
+    for (algo, seed), path in RUNS.items():
+        run = open_run(path, strict=True)
+        assert (run.algo, run.seed, run.task_id) == (algo, seed, "metaworld/hammer-v3")
+        differing = {k for k in run.config if run.config[k] != first.config.get(k)}
+        assert differing <= {"algo"}, differing
+        # ACE's settings: one configuration per seed, 10k random steps, and the full budget.
+        assert run.train_config.task_variation == "fixed"
+        assert run.train_config.random_steps == 10_000
+        assert run.timeline["step"].iloc[-1] == BUDGET
+        assert [s for s, _ in run.checkpoints] == [s for s, _ in first.checkpoints]
 
 
 def test_one_timeline_record_per_interval(shipped):
     algo, run = shipped
     interval = run.config["causal_interval"]
-    last = run.checkpoints[-1][0]
-    assert run.timeline["step"].tolist() == list(range(interval, last + 1, interval))
+    assert run.timeline["step"].tolist() == list(range(interval, BUDGET + 1, interval))
     weights = run.timeline[[f"weights[{name}]" for name in run.action_names]].to_numpy()
     np.testing.assert_allclose(weights.mean(axis=1), 1.0, atol=1e-9)
     assert run.timeline["applied"].all() == (algo == "cac")
     every = run.config["eval_every"]
-    assert run.metrics["step"].tolist() == list(range(every, last + 1, every))
+    assert run.metrics["step"].tolist() == list(range(every, BUDGET + 1, every))
     assert run.metrics["success_rate"].between(0, 1).all()
 
 
@@ -60,24 +66,13 @@ def test_every_checkpoint_loads_and_acts_in_the_task(shipped):
     assert np.ptp(np.array(actions), axis=0).max() > 1e-3
 
 
-def test_shipped_runs_are_compact():
+def test_the_shipped_study_is_compact():
     shipped_files = [
-        f for run in RUNS.values() for f in [*run.glob("*.json*"), *(run / "checkpoints").iterdir()]
-    ]  # rollouts/ is a local render cache, ignored by git
+        f
+        for run in RUNS.values()
+        for f in [*run.glob("*.json*"), *run.glob("*.md"), *(run / "checkpoints").iterdir()]
+    ]  # fmt: skip  (rollouts/ is a local render cache, ignored by git)
     assert sum(f.stat().st_size for f in shipped_files) <= 60 * 2**20
     for run in RUNS.values():
         assert not (run / "resume").exists()  # no optimiser state or replay buffer in the repo
-
-
-def test_a_run_from_before_the_task_variation_replays_its_per_episode_draws(shipped):
-    from cac_explain.envs.seeding import episode_seed
-    from cac_explain.rendering import record_rollout
-
-    _, run = shipped
-    assert "task_variation" not in run.config  # trained before the field: opens as per-episode
-    step = run.checkpoints[0][0]
-    first, second = (record_rollout(run.path, step, episode=e, max_steps=2) for e in (0, 1))
-    seed = episode_seed(run.seed, 0, evaluation=True)
-    task = make(run.task_id, seed=seed, task_variation="per-episode")
-    np.testing.assert_array_equal(first.observations[0], task.reset(seed=seed)[0])
-    assert not np.array_equal(first.observations[0], second.observations[0])
+        assert (run / "README.md").is_file()

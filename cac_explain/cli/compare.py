@@ -88,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def summary(comparison: Comparison) -> str:
     """The comparison as plain-text tables."""
     import pandas as pd
@@ -115,7 +119,7 @@ def summary(comparison: Comparison) -> str:
     ]
     with pd.option_context("display.width", 160, "display.max_columns", 20, "display.precision", 3):
         parts = [
-            f"{len(runs)} runs, {len(comparison.tasks)} tasks, variants: "
+            f"{_count(len(runs), 'run')}, {_count(len(comparison.tasks), 'task')}, variants: "
             + ", ".join(comparison.variants),
             f"\nfinal {metric} (mean over the last 10% of each task's budget, {budget} steps):",
             per_group.to_string(),

@@ -133,12 +133,12 @@ def test_compute_time_from_wall_seconds_or_integrated_throughput(tmp_path):
     assert table.loc["cac", "wall_hours_per_1m_steps"] == pytest.approx(1e6 / 50 / 3600)
 
 
-def test_the_shipped_hammer_runs_compare():
+def test_the_shipped_hammer_study_compares():
     comparison = compare_runs(["checkpoints"], reps=200)
     assert comparison.variants == ["cac", "sac"] and comparison.budget_steps == {
-        "metaworld/hammer-v3": 330_000
+        "metaworld/hammer-v3": 500_000
     }
-    assert comparison.curves.query("metric == 'success_rate'")["step"].max() == 330_000
+    assert comparison.curves.query("metric == 'success_rate'")["step"].max() == 500_000
     hours = comparison.compute_time.set_index("variant")["wall_hours"]
     assert 0.1 < hours["cac"] < 24 and 0.1 < hours["sac"] < 24
     record = comparison.to_record()

@@ -1,18 +1,19 @@
 """The interventional check on the shipped hammer-v3 CAC run (short episodes to stay fast)."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from support.runs import shipped_run
 
 from cac_explain.cli import main
 from cac_explain.explain.intervention import intervention_check, spearman, stage_record
 from cac_explain.rendering import NoCheckpointError
 from cac_explain.runs import open_run
 
-RUN = Path(__file__).resolve().parents[2] / "checkpoints" / "hammer-v3-cac-s0"
-STEP = 80_000  # mid-training, the run's best evaluation
+RUN = shipped_run("cac")
+# A checkpoint mid-training (the study's checkpoints fall on causal intervals).
+STEP = open_run(RUN).checkpoints[len(open_run(RUN).checkpoints) // 2][0]
 
 
 @pytest.fixture(scope="module")

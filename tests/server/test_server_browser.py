@@ -265,10 +265,12 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
                                                                    trained_run):  # fmt: skip
     import shutil
 
+    from support.runs import shipped_run
+
     from cac_explain.runs.sweep_manifest import write_sweep
 
-    for name in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
-        shutil.copytree(Path("checkpoints") / name, tmp_path / "served" / name)
+    for algo in ("cac", "sac"):
+        shutil.copytree(shipped_run(algo), tmp_path / "served" / f"hammer-v3-{algo}-s0")
     shutil.copytree(trained_run, tmp_path / "served" / "sweep" / "reach-cac-s0")
     trial = {"trial_id": "reach-cac-s0", "task_id": "metaworld/reach-v3", "algo": "cac",
              "seed": 0, "overrides": {}, "total_steps": 400, "run_dir": "reach-cac-s0"}  # fmt: skip
@@ -542,14 +544,15 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     import shutil
     import time
 
-    from support.runs import tiny_pendulum_config
+    from support.runs import shipped_run, tiny_pendulum_config
 
     from cac_explain.training import Trainer
 
-    shipped = Path(__file__).resolve().parents[2] / "checkpoints"
-    for run in ("hammer-v3-cac-s0", "hammer-v3-sac-s0"):
+    for algo in ("cac", "sac"):
         shutil.copytree(
-            shipped / run, tmp_path / "runs" / run, ignore=shutil.ignore_patterns("rollouts")
+            shipped_run(algo),
+            tmp_path / "runs" / f"hammer-v3-{algo}-s0",
+            ignore=shutil.ignore_patterns("rollouts"),
         )
     Trainer(tiny_pendulum_config(), tmp_path / "runs" / "pendulum").run()
     server = start_server(tmp_path / "runs")

@@ -5,6 +5,7 @@ import shutil
 
 import pandas as pd
 import pytest
+from support.runs import shipped_run
 from support.server import Server
 
 from cac_explain.runs.sweep_manifest import mark_trial_failed, write_sweep
@@ -15,8 +16,8 @@ def sweep_folder(tmp_path_factory, trained_run):
     """A sweep of two trials: the trained reach run (finished) and one that failed to start;
     the shipped hammer runs beside it, outside the sweep."""
     folder = tmp_path_factory.mktemp("served")
-    shutil.copytree("checkpoints/hammer-v3-cac-s0", folder / "hammer-v3-cac-s0")
-    shutil.copytree("checkpoints/hammer-v3-sac-s0", folder / "hammer-v3-sac-s0")
+    for algo in ("cac", "sac"):
+        shutil.copytree(shipped_run(algo), folder / f"hammer-v3-{algo}-s0")
     sweep = folder / "reach-sweep"
     shutil.copytree(trained_run, sweep / "reach-cac-s0")
     trials = [
@@ -47,7 +48,7 @@ def test_the_comparison_groups_every_served_run(compare_server):
     assert {run["run_id"] for run in view["runs"]} == set(view["run_ids"])
     curve = next(c for c in view["curves"] if c["task_id"] == "metaworld/hammer-v3"
                  and c["variant"] == "sac" and c["metric"] == "success_rate")  # fmt: skip
-    assert curve["steps"][-1] == 330_000 and len(curve["mean"]) == len(curve["steps"])
+    assert curve["steps"][-1] == 500_000 and len(curve["mean"]) == len(curve["steps"])
     # sac never ran reach, so the aggregates keep hammer only and say why.
     assert {a["n_tasks"] for a in view["aggregates"]} == {1}
     assert any("left out: metaworld/reach-v3" in w for w in view["warnings"])

@@ -29,6 +29,15 @@ HAMMER_STAGE_WEIGHTS = np.array(
         [0.7, 0.7, 0.8, 1.8],
     ]
 )
+# The hammer study the repository ships (scripts/hammer_study.sh, scripts/ship_study.sh).
+SHIPPED_STUDY = Path(__file__).resolve().parents[2] / "checkpoints" / "hammer-study"
+
+
+def shipped_run(algo: str, seed: int = 0) -> Path:
+    """A shipped run of the hammer study (`make serve` opens these)."""
+    return SHIPPED_STUDY / f"hammer-v3-{algo}-s{seed}"
+
+
 # The agent of the untrained policies `RunBuilder.policy` saves: small, so saving one is cheap.
 SMALL_AGENT = SACConfig(hidden_sizes=(32, 32))
 
