@@ -17,7 +17,7 @@ ESLINT := node_modules/.bin/eslint
 test: setup
 	$(BIN)/ruff check cac_explain tests benchmarks scripts
 	@if [ -x $(ESLINT) ]; then $(ESLINT) web; else echo "eslint skipped: npm is not installed"; fi
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n 2 $(PYTEST_ARGS)
 
 test-slow: setup
 	$(BIN)/python -m pytest -m slow $(PYTEST_ARGS)
