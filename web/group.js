@@ -146,14 +146,14 @@ export class GroupPanel extends Panel {
     return Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
   }
 
-  // A run in no group: its own stage checks, when some are stored in it (one seed's stages).
-  // Each check names its stage by its index in the run's /stages.
+  // A run in no group: its own stage checks (one seed's stages), or one line saying none are
+  // stored and how to store them. Each check names its stage by its index in the run's /stages.
   async showRunChecks(runId, ticket) {
     this.checksBox.hidden = true;
     const [own, { stages }] = await Promise.all([
       getJSON(`${runPath(runId)}/stage-checks`), runStages.get(runId),
     ]);
-    if (!this.latest.isCurrent(ticket) || own.checks.done === 0) return;
+    if (!this.latest.isCurrent(ticket) || own.checks.expected === 0) return;
     this.checksBox.hidden = false;
     await this.drawChecks(own.checks, stages, "this run's stages, one seed");
   }
@@ -162,8 +162,8 @@ export class GroupPanel extends Panel {
     this.checksTitle.textContent = title +
       (checks.weights_applied === false ? " · weights recorded, not applied" : "");
     if (checks.done === 0) {
-      this.checksSentence.textContent = `no stage checks stored in these runs (${checks.expected} ` +
-        "(seed, stage) pairs): `cac-explain stage-checks` runs and stores them";
+      this.checksSentence.textContent = `no stage checks stored yet (${checks.expected} ` +
+        "(seed, stage) pairs to check): `cac-explain stage-checks FOLDER` runs and stores them";
       this.checksPlot.hidden = true;
       return Promise.resolve();
     }

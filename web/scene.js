@@ -88,6 +88,7 @@ export class Scene extends Panel {
 
   async show(step) {
     if (step === this.step) return;
+    this.stopFrames(); // a playing rollout stops when the slider moves to another checkpoint
     this.step = step;
     const ticket = this.latest.begin();
     this.exports.replaceChildren();
@@ -230,7 +231,8 @@ export class Scene extends Panel {
     this.viserBusy = true;
     const ticket = this.latest.join();
     try {
-      const shown = await getJSON(this.url(`/viser/${frame}`), { method: "POST" });
+      const checkpoint = this.rollout?.checkpoint_step ?? this.step;
+      const shown = await getJSON(`${runPath(this.runId)}/scenes/${checkpoint}/viser/${frame}`, { method: "POST" });
       // Through this server's own port: one forwarded port (SSH) carries the 3D view too.
       const src = shown.page;
       if (this.latest.isCurrent(ticket) && this.viser.dataset.src !== src) {
@@ -296,7 +298,8 @@ export class Scene extends Panel {
   setFrame(frame) {
     if (!this.rollout) return;
     this.frame = Math.min(Math.max(frame, 0), this.rollout.n_frames - 1);
-    this.image.src = this.url(`/frames/${this.frame}`);
+    // The shown rollout's own checkpoint: this.step may already name the next one.
+    this.image.src = `${runPath(this.runId)}/scenes/${this.rollout.checkpoint_step}/frames/${this.frame}`;
     this.frameInput.value = String(this.frame);
     const reward = this.rollout.rewards[this.frame];
     this.frameLabel.textContent = `frame ${this.frame} · reward ${formatNumber(reward, 3)}`;
@@ -312,6 +315,9 @@ export class Scene extends Panel {
     if (this.frame >= this.rollout.n_frames - 1) this.setFrame(0);
     showPlayState(this.playButton, true);
     this.playTimer = setInterval(() => {
+      // Playback waits for the frame on screen: on a busy server it slows down rather than
+      // queue (and abort) requests for frames it never shows.
+      if (!this.image.complete) return;
       if (this.frame >= this.rollout.n_frames - 1) this.stopFrames();
       else this.setFrame(this.frame + 1);
     }, FRAME_MS);

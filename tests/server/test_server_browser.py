@@ -589,16 +589,26 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     assert stop_to_frame < 1.2 * one_render + 2, (stop_to_frame, one_render)
     # The slider and the scene it stopped on share the first screen; the scene plays.
     assert _inside_window(page, "#slider") and _inside_window(page, "#scene-frame")
-    page.locator("#scene-body .frame-controls button").click()
+    play = page.locator("#scene-body .frame-controls button")
+    play.click()
     page.wait_for_function(
         f"() => /scenes\\/{shown}\\/frames\\/([1-9]\\d*)$/.test("
         "document.getElementById('scene-frame').src)"
     )
-    # The shipped runs carry their stage checks: the check card shows the run's own.
-    page.wait_for_function(
-        "() => document.getElementById('intervention-group-plot').data?.length > 0"
-    )
-    assert "(seed, stage) pairs" in page.locator("#intervention-group-sentence").inner_text()
+    play.click()  # paused, its frame on screen, before the walk goes on
+    page.wait_for_function("() => document.getElementById('scene-frame').complete")
+    # The check card shows the run's own stage checks where the study stored them, and says how
+    # to make them where it has not yet (they run once its last seed pair is shipped).
+    if (shipped_run("cac") / "checks").is_dir():
+        page.wait_for_function(
+            "() => document.getElementById('intervention-group-plot').data?.length > 0"
+        )
+        assert "(seed, stage) pairs" in page.locator("#intervention-group-sentence").inner_text()
+    else:
+        page.wait_for_function(
+            "() => document.getElementById('intervention-group-sentence').innerText"
+            ".includes('no stage checks stored yet')"
+        )
 
     page.locator("#show-signals").check()
     page.wait_for_function(
