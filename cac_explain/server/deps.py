@@ -8,6 +8,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Path, Request, Response
 from pydantic import BaseModel
+from starlette.requests import HTTPConnection
 
 from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.intervention_service import InterventionService
@@ -29,8 +30,9 @@ def get_registry(request: Request) -> RunRegistry:
 Registry = Annotated[RunRegistry, Depends(get_registry)]
 
 
-def get_scenes(request: Request) -> SceneService:
-    return request.app.state.scenes
+def get_scenes(connection: HTTPConnection) -> SceneService:
+    # A connection, not a request: the 3D view's websocket needs the scenes too.
+    return connection.app.state.scenes
 
 
 def get_interventions(request: Request) -> InterventionService:

@@ -21,6 +21,8 @@ from fastapi.responses import FileResponse
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 from websockets.asyncio.client import ClientConnection, connect
 
+from cac_explain.server.deps import Scenes
+
 router = APIRouter(tags=["scene"])
 
 VISER_PAGE = "/viser/"
@@ -44,8 +46,8 @@ def viser_page() -> FileResponse:
 
 
 @router.websocket(VISER_PAGE.rstrip("/"))
-async def viser_socket(websocket: WebSocket) -> None:
-    port = websocket.app.state.scenes.viser_port
+async def viser_socket(websocket: WebSocket, scenes: Scenes) -> None:
+    port = scenes.viser_port
     if port is None:
         # Accepted, then closed with a reason: a handshake refused outright says nothing.
         await websocket.accept()
