@@ -3,7 +3,8 @@
 ``detect_stages(run)`` splits the timeline at change points of the weight vector (see
 ``changepoints``) and describes each stage by its mean weights, what changed against the stage
 before, the dimensions it favours, and what the task's progress signals (success rate, reward
-components, return) did meanwhile, read from the evaluation records.
+components, return) did meanwhile, read from the evaluation records, and how many of the stage's
+training episodes succeeded, read from the train records.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ if TYPE_CHECKING:
 MIN_WEIGHT_CHANGE = 0.05
 # A progress signal is mentioned when it moved by at least this share of its range over the run.
 MIN_PROGRESS_SHARE = 0.05
-# A rate (success, or a reward term that lives in [0, 1]) moves only by at least this much: with
-# 10 evaluation episodes, 0.0 -> 0.02 is no event, whatever share of a flat range it is.
+# A rate (a reward term that lives in [0, 1]) moves only by at least this much: with 10
+# evaluation episodes, 0.0 -> 0.02 is no event, whatever share of a flat range it is.
 MIN_RATE_CHANGE = 0.05
 MAX_DIMENSIONS_IN_SENTENCE = 2
 # "Above average" means by more than this: weights of 1.0004 against 0.9996 favour nothing.
@@ -53,6 +54,11 @@ class Stage(ExplainResult):
     compares against uniform weights, the agent's weights before its first causal step.
     ``progress`` maps each progress signal to (its value at the last evaluation at or before
     ``start_step``, or the stage's first evaluation, -> its last evaluation in the stage).
+    Success is also counted over the whole stage, because one evaluation at a stage's end is a
+    poor witness of it (under a fixed task configuration a deterministic policy repeats one
+    episode, so each evaluation's rate is 0 or 1): ``evaluation_success`` is the mean success
+    rate of the stage's evaluations and their number, ``training_success`` the training episodes
+    that succeeded and the training episodes that ended in the stage.
     """
 
     index: int = Field(description="the stage's position in the run's stages, from 0")
@@ -71,6 +77,16 @@ class Stage(ExplainResult):
         default_factory=dict,
         description="half-width of each change's interval at the run's bootstrap level (empty: "
         "the run recorded no bootstrap intervals)",
+    )
+    evaluation_success: tuple[float, int] | None = Field(
+        default=None,
+        description="(mean success rate of the stage's evaluations, how many there were); None: "
+        "the suite has no success signal or the stage no evaluation",
+    )
+    training_success: tuple[int, int] | None = Field(
+        default=None,
+        description="(training episodes that succeeded, training episodes that ended) in the "
+        "stage; None: the run's train records count no successes",
     )
 
 
@@ -212,6 +228,49 @@ def _stage_progress(
     return progress
 
 
+def _evaluation_success(
+    metrics: pd.DataFrame, start_step: int, end_step: int
+) -> tuple[float, int] | None:
+    if SUCCESS_SIGNAL not in metrics:
+        return None
+    inside = metrics[(metrics["step"] > start_step) & (metrics["step"] <= end_step)]
+    rates = pd.to_numeric(inside[SUCCESS_SIGNAL], errors="coerce").dropna()
+    return (float(rates.mean()), len(rates)) if len(rates) else None
+
+
+def training_episode_outcomes(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, counts): the step of each train record that counts ended episodes with their
+    success, and its (successes, episodes ended). A record's ``episode_success`` is the mean
+    over the episodes that ended since the record before, whose number its running ``episodes``
+    counter gives. None where no record counts successes (a suite without a success signal, or
+    a run that logged no episode outcomes)."""
+    steps, successes, episodes, ended_before = [], [], [], 0
+    for record in run.records("train"):
+        ended = record.get("episodes")
+        if ended is None:
+            continue
+        new = int(ended) - ended_before
+        ended_before = int(ended)
+        rate = record.get("episode_success")
+        if new > 0 and rate is not None and np.isfinite(rate):
+            steps.append(int(record["step"]))
+            successes.append(round(float(rate) * new))
+            episodes.append(new)
+    if not steps:
+        return None
+    return np.asarray(steps), np.column_stack([successes, episodes])
+
+
+def _training_success(
+    outcomes: tuple[np.ndarray, np.ndarray] | None, start_step: int, end_step: int
+) -> tuple[int, int] | None:
+    if outcomes is None:
+        return None
+    steps, counts = outcomes
+    inside = counts[(steps > start_step) & (steps <= end_step)]
+    return (int(inside[:, 0].sum()), int(inside[:, 1].sum())) if len(inside) else None
+
+
 def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float]:
     ranges = {}
     for signal in signals:
@@ -221,13 +280,11 @@ def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float
 
 
 def _rates(metrics: pd.DataFrame, signals: list[str]) -> set[str]:
-    """The signals that are rates: the success rate, and the terms whose every value lies in
-    [0, 1]."""
+    """The signals that are rates: those whose every value lies in [0, 1]."""
     return {
         signal
         for signal in signals
-        if signal == SUCCESS_SIGNAL
-        or pd.to_numeric(metrics[signal], errors="coerce").dropna().between(0.0, 1.0).all()
+        if pd.to_numeric(metrics[signal], errors="coerce").dropna().between(0.0, 1.0).all()
     }
 
 
@@ -265,10 +322,30 @@ def _weight_clause(
     return ", ".join(parts)
 
 
+def _success_clause(
+    evaluation: tuple[float, int] | None,
+    evaluation_before: tuple[float, int] | None,
+    training: tuple[int, int] | None,
+) -> str | None:
+    """The stage's success over all its evaluations and training episodes, not at its ends."""
+    parts = []
+    if evaluation is not None:
+        rate, count = evaluation
+        text = f"success rate averaged {format_value(rate)} over {count} evaluation"
+        text += "s" if count != 1 else ""
+        if evaluation_before is not None:
+            text += f" ({format_value(evaluation_before[0])} in the stage before)"
+        parts.append(text)
+    if training is not None:
+        succeeded, ended = training
+        parts.append(f"{succeeded} of {ended} training episodes succeeded")
+    return ", ".join(parts) or None
+
+
 def _progress_clause(
     progress: dict[str, tuple[float, float]], ranges: dict[str, float], rates: set[str]
 ) -> str | None:
-    """Success rate if the suite has one, plus the signal that moved most for its range."""
+    """The signal other than success that moved most for its range."""
 
     def share(signal: str) -> float:
         before, after = progress[signal]
@@ -276,25 +353,16 @@ def _progress_clause(
             return 0.0
         return abs(after - before) / ranges[signal] if ranges[signal] > 0 else 0.0
 
-    chosen = [SUCCESS_SIGNAL] if SUCCESS_SIGNAL in progress else []
     others = [s for s in progress if s != SUCCESS_SIGNAL and share(s) >= MIN_PROGRESS_SHARE]
     components = [s for s in others if s.startswith(REWARD_COMPONENT_PREFIX)]
     # A named reward component says more than the return it sums into.
     candidates = components or others
-    if candidates:
-        chosen.append(max(candidates, key=share))
-    if not chosen:
+    if not candidates:
         return None
-    parts = []
-    for signal in chosen:
-        before, after = progress[signal]
-        label = signal_label(signal)
-        if share(signal) < MIN_PROGRESS_SHARE:
-            parts.append(f"{label} held at {format_value(after)}")
-        else:
-            verb = "rose" if after > before else "fell"
-            parts.append(f"{label} {verb} {format_value(before)} -> {format_value(after)}")
-    return " and ".join(parts)
+    signal = max(candidates, key=share)
+    before, after = progress[signal]
+    verb = "rose" if after > before else "fell"
+    return f"{signal_label(signal)} {verb} {format_value(before)} -> {format_value(after)}"
 
 
 def _sentence(
@@ -305,6 +373,7 @@ def _sentence(
     progress: dict[str, tuple[float, float]],
     ranges: dict[str, float],
     uncertainty: dict[str, float],
+    success: str | None,
     *,
     rates: set[str],
     tested: bool,
@@ -317,9 +386,9 @@ def _sentence(
     if not tested and not weights.startswith("weights steady"):
         weights += " (untested against noise: the run recorded no intervals)"
     sentence = f"{span}: {weights}"
-    progress_clause = _progress_clause(progress, ranges, rates)
-    if progress_clause:
-        sentence += f" while {progress_clause}"
+    clauses = [c for c in (success, _progress_clause(progress, ranges, rates)) if c]
+    if clauses:
+        sentence += " while " + " and ".join(clauses)
     return sentence
 
 
@@ -380,6 +449,8 @@ def detect_stages(
     previous_means = np.full(len(names), float(np.mean(weights)))
     previous_se = np.zeros(len(names))
     start_step = _first_window_start(run, steps)
+    outcomes = training_episode_outcomes(run)
+    evaluation_before = None
 
     stages = []
     for first, stop in itertools.pairwise(bounds):
@@ -406,6 +477,8 @@ def detect_stages(
             for name, before, after in zip(names, previous_means, means, strict=True)
         }
         progress = _stage_progress(metrics, signals, start_step, end_step) if signals else {}
+        evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
+        training = _training_success(outcomes, start_step, end_step)
         stages.append(
             Stage(
                 index=len(stages),
@@ -423,14 +496,18 @@ def detect_stages(
                     progress,
                     ranges,
                     uncertainty,
+                    _success_clause(evaluation, evaluation_before, training),
                     rates=rates,
                     tested=noise is not None,
                     not_applied=not_applied,
                 ),
                 change_uncertainty=uncertainty,
+                evaluation_success=evaluation,
+                training_success=training,
             )
         )
         previous_means = means
+        evaluation_before = evaluation
         start_step = end_step
     return stages
 

@@ -62,7 +62,9 @@ def metrics_table(run: Run, layout: Layout = "long") -> pd.DataFrame:
 
 def stages_table(run: Run) -> pd.DataFrame:
     """One row per stage: span, sentence, dominant dimensions (``; ``-joined), per dimension its
-    mean weight and previous mean, per progress signal its start and end value."""
+    mean weight and previous mean, per progress signal its start and end value, and the stage's
+    success counted over all its evaluations and training episodes (NaN where the run has
+    none)."""
     from cac_explain.explain import detect_stages
 
     rows = []
@@ -80,6 +82,11 @@ def stages_table(run: Run) -> pd.DataFrame:
         for signal, (start, end) in stage.progress.items():
             row[f"start[{signal}]"] = start
             row[f"end[{signal}]"] = end
+        row["evaluation_success"], row["evaluations"] = stage.evaluation_success or (None, None)
+        row["training_successes"], row["training_episodes"] = stage.training_success or (
+            None,
+            None,
+        )
         rows.append(row)
     return pd.DataFrame(rows, columns=None if rows else ["stage", "start_step", "end_step"])
 

@@ -121,33 +121,55 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     sentences = describe_stages(write_staged_run(tmp_path / "run"))
     assert len(sentences) == 3
     assert sentences[0].startswith("0-40k steps: gripper effort up 1.0 -> 1.7")
-    # Success moved 0.001 -> 0.051: under MIN_RATE_CHANGE, so it held.
-    progress = "while success rate held at 0.05 and grasp success (reward term) rose 0.06 -> 0.45"
+    # Success over the stage's four evaluations: 0.001, 0.009, 0.026, 0.051.
+    progress = (
+        "while success rate averaged 0.02 over 4 evaluations"
+        " and grasp success (reward term) rose 0.06 -> 0.45"
+    )
     assert progress in sentences[0]
     assert sentences[1].startswith("40k-110k steps: gripper effort down 1.7 -> 0.6")
     assert "near object" not in " ".join(sentences)  # it never moved
     assert sentences[2].startswith(
         "110k-160k steps: gripper effort up 0.62 -> 1.8, end-effector dx down"
     )
-    assert sentences[2].endswith("while success rate rose 0.46 -> 1.0 and return rose 1936 -> 4100")
+    assert sentences[2].endswith(
+        "while success rate averaged 0.77 over 5 evaluations (0.25 in the stage before)"
+        " and return rose 1936 -> 4100"
+    )
 
 
 def test_sentences_say_what_the_weights_did_not_do(tmp_path):
-    """SAC's recorded weights are said to be unapplied; a shift no interval tested says so; a
-    rate that moved by 0.02 held."""
+    """SAC's recorded weights are said to be unapplied; a shift no interval tested says so."""
     sac = describe_stages(write_staged_run(tmp_path / "sac", applied=False, interval_sd=0.01))
     assert all("steps (weights recorded, not applied): " in sentence for sentence in sac)
     cac = describe_stages(write_staged_run(tmp_path / "cac", applied=True, interval_sd=0.01))
     assert not any("not applied" in s or "untested" in s for s in cac)
     untested = describe_stages(write_staged_run(tmp_path / "plain"))
     assert "(untested against noise: the run recorded no intervals) while" in untested[1]
+
+
+def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
+    """A stage that fails for five evaluations and succeeds at its last (one repeated episode,
+    as a fixed task configuration evaluates) did not see success rise from 0 to 1: it averaged
+    0.17 over six evaluations. Training episodes are counted from each record's running
+    episode counter and its mean success over the episodes that ended since the record before."""
     names = {"action_names": ["a", "b"], "observation_names": []}
-    with RunBuilder(tmp_path / "flat", config={"causal_interval": 5000}, **names) as run:
+    with RunBuilder(tmp_path / "run", config={"causal_interval": 5000}, **names) as run:
         for i, weights in enumerate(np.repeat([[1.3, 0.7], [0.7, 1.3]], 6, axis=0)):
-            run.interval((i + 1) * 5000, weights)
-            run.evaluation((i + 1) * 5000, mean_return=1.0, success_rate=0.02 * (i >= 6))
-    _, second = describe_stages(tmp_path / "flat")
-    assert "success rate held at 0.02" in second and "rose" not in second
+            step = (i + 1) * 5000
+            run.interval(step, weights)
+            run.evaluation(step, mean_return=1.0, success_rate=float(i in (5, 11)))
+            # Four episodes end per record, one or none of them a success.
+            run.train(step, episodes=4 * (i + 1), episode_success=0.25 * (i % 3 == 0))
+        run.train(61_000, episodes=48)  # no episode ended since: counts nothing
+    first, second = detect_stages(tmp_path / "run")
+    assert first.evaluation_success == pytest.approx((1 / 6, 6))
+    assert first.training_success == (2, 24) and second.training_success == (2, 24)
+    assert first.progress["success_rate"] == (0.0, 1.0)  # what the sentence no longer says
+    assert first.sentence.endswith(
+        "while success rate averaged 0.17 over 6 evaluations, 2 of 24 training episodes succeeded"
+    )
+    assert "(0.17 in the stage before)" in second.sentence and "rose" not in second.sentence
 
 
 def test_a_stage_record_is_plain_json(tmp_path):
@@ -157,7 +179,7 @@ def test_a_stage_record_is_plain_json(tmp_path):
     assert decoded["changes"]["gripper effort"] == list(stage.changes["gripper effort"])
     assert set(decoded) == {
         "index", "start_step", "end_step", "mean_weights", "changes", "dominant", "progress",
-        "sentence", "change_uncertainty",
+        "sentence", "change_uncertainty", "evaluation_success", "training_success",
     }  # fmt: skip
     with pytest.raises(pydantic.ValidationError, match="frozen"):
         stage.start_step = 1

@@ -82,6 +82,9 @@ def test_stages_in_every_format(run):
     table = pd.read_csv(io.BytesIO(export_stages(run, "csv")))
     assert list(table["stage"]) == [1, 2, 3]
     assert "weight[gripper effort]" in table.columns and "end[success_rate]" in table.columns
+    counted = [stage["evaluation_success"][1] for stage in document["stages"]]
+    assert table["evaluations"].tolist() == counted and sum(counted) == len(run.metrics)
+    assert table["training_episodes"].isna().all()  # the run logged no training episodes
     lines = export_stages(run, "txt").decode().splitlines()
     assert lines == [stage["sentence"] for stage in document["stages"]]
 
