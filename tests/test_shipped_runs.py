@@ -44,6 +44,9 @@ def test_one_timeline_record_per_interval(shipped):
     every = run.config["eval_every"]
     assert run.metrics["step"].tolist() == list(range(every, BUDGET + 1, every))
     assert run.metrics["success_rate"].between(0, 1).all()
+    # Every training episode is counted once: as many as the last record's running counter.
+    episodes = run.training_episodes()
+    assert episodes["episodes"].sum() == run.records("train")[-1]["episodes"] > 0
 
 
 def test_every_checkpoint_loads_and_acts_in_the_task(shipped):

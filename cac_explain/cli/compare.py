@@ -104,8 +104,16 @@ def summary(comparison: Comparison) -> str:
     metric = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
     runs = comparison.runs
     per_group = runs.groupby(["task_id", "variant"]).agg(
-        seeds=("seed", "size"), score=("score", "mean"), final_return=("final_return", "mean")
+        seeds=("seed", "size"),
+        score=("score", "mean"),
+        final_return=("final_return", "mean"),
+        training_success=("final_training_success", "mean"),
     )
+    window = f"mean over the last 10% of each task's budget, {budget} steps"
+    if per_group["training_success"].isna().all():
+        per_group = per_group.drop(columns="training_success")
+    else:
+        window += "; training_success: the training episodes that succeeded there"
     cells = comparison.aggregates.assign(
         cell=[
             f"{row.estimate:.3f} [{row.low:.3f}, {row.high:.3f}]"
@@ -121,7 +129,7 @@ def summary(comparison: Comparison) -> str:
         parts = [
             f"{_count(len(runs), 'run')}, {_count(len(comparison.tasks), 'task')}, variants: "
             + ", ".join(comparison.variants),
-            f"\nfinal {metric} (mean over the last 10% of each task's budget, {budget} steps):",
+            f"\nfinal {metric} ({window}):",
             per_group.to_string(),
             "\naggregates over tasks (rliable, stratified bootstrap):",
             aggregates.to_string() if not aggregates.empty else "(none: no task every variant ran)",

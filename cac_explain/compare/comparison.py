@@ -270,6 +270,19 @@ def final_score(run: Run, metric: str, budget_step: int) -> float:
     return float(window[metric].mean())
 
 
+def final_training_success(run: Run, budget_step: int) -> float:
+    """The share of the run's training episodes that succeeded among those that ended in the last
+    ``FINAL_WINDOW`` of the budget; NaN when it counted none there. Hundreds of episodes against
+    a handful of evaluations, which under a fixed task configuration each repeat one episode;
+    but episodes of the exploring policy, not the evaluated deterministic one."""
+    episodes = run.training_episodes()
+    window = episodes[
+        (episodes["step"] > budget_step * (1 - FINAL_WINDOW)) & (episodes["step"] <= budget_step)
+    ]
+    ended = int(window["episodes"].sum())
+    return int(window["successes"].sum()) / ended if ended else math.nan
+
+
 def _score_metric(runs: Sequence[Run], metric: str) -> str:
     if metric == "auto":
         has_success = all(_evaluations(run, "success_rate").size for run in runs)
@@ -308,6 +321,7 @@ def score_table(
             "last_eval_step": None if last is None else int(last),
             "final_success_rate": final_score(run, "success_rate", budget_steps[run.task_id]),
             "final_return": final_score(run, "mean_return", budget_steps[run.task_id]),
+            "final_training_success": final_training_success(run, budget_steps[run.task_id]),
         })  # fmt: skip
     table = pd.DataFrame(rows)
     if score_metric == "success_rate":

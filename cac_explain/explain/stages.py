@@ -238,37 +238,13 @@ def _evaluation_success(
     return (float(rates.mean()), len(rates)) if len(rates) else None
 
 
-def training_episode_outcomes(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
-    """(steps, counts): the step of each train record that counts ended episodes with their
-    success, and its (successes, episodes ended). A record's ``episode_success`` is the mean
-    over the episodes that ended since the record before, whose number its running ``episodes``
-    counter gives. None where no record counts successes (a suite without a success signal, or
-    a run that logged no episode outcomes)."""
-    steps, successes, episodes, ended_before = [], [], [], 0
-    for record in run.records("train"):
-        ended = record.get("episodes")
-        if ended is None:
-            continue
-        new = int(ended) - ended_before
-        ended_before = int(ended)
-        rate = record.get("episode_success")
-        if new > 0 and rate is not None and np.isfinite(rate):
-            steps.append(int(record["step"]))
-            successes.append(round(float(rate) * new))
-            episodes.append(new)
-    if not steps:
-        return None
-    return np.asarray(steps), np.column_stack([successes, episodes])
-
-
 def _training_success(
-    outcomes: tuple[np.ndarray, np.ndarray] | None, start_step: int, end_step: int
+    episodes: pd.DataFrame, start_step: int, end_step: int
 ) -> tuple[int, int] | None:
-    if outcomes is None:
+    inside = episodes[(episodes["step"] > start_step) & (episodes["step"] <= end_step)]
+    if inside.empty:
         return None
-    steps, counts = outcomes
-    inside = counts[(steps > start_step) & (steps <= end_step)]
-    return (int(inside[:, 0].sum()), int(inside[:, 1].sum())) if len(inside) else None
+    return int(inside["successes"].sum()), int(inside["episodes"].sum())
 
 
 def _signal_ranges(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float]:
@@ -449,7 +425,7 @@ def detect_stages(
     previous_means = np.full(len(names), float(np.mean(weights)))
     previous_se = np.zeros(len(names))
     start_step = _first_window_start(run, steps)
-    outcomes = training_episode_outcomes(run)
+    episodes = run.training_episodes()
     evaluation_before = None
 
     stages = []
@@ -478,7 +454,7 @@ def detect_stages(
         }
         progress = _stage_progress(metrics, signals, start_step, end_step) if signals else {}
         evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
-        training = _training_success(outcomes, start_step, end_step)
+        training = _training_success(episodes, start_step, end_step)
         stages.append(
             Stage(
                 index=len(stages),

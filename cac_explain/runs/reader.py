@@ -211,6 +211,24 @@ class Run(RunInfoFields):
         ``log_std_per_dim[<action>]``."""
         return self._cached_frame("train", {key: self.action_names for key in TRAIN_ACTION_FIELDS})
 
+    def training_episodes(self) -> pd.DataFrame:
+        """The training episodes' outcomes, one row per train record that counts ended episodes
+        with their success: ``step``, ``episodes`` (ended since the record before) and
+        ``successes``. A record's ``episode_success`` is the mean over those episodes, whose
+        number the difference of its running ``episodes`` counter and the record before's
+        gives, so every training episode is counted once. Empty where no record counts
+        successes (a suite without a success signal, or a run that logged no episodes)."""
+        rows, ended_before = [], 0
+        for record in self._tails["train"].records:
+            ended = record.get("episodes")
+            if not isinstance(ended, int) or isinstance(ended, bool):
+                continue
+            new, ended_before = ended - ended_before, ended
+            rate = record.get("episode_success")
+            if new > 0 and isinstance(rate, int | float) and 0.0 <= rate <= 1.0:
+                rows.append((int(record["step"]), new, round(float(rate) * new)))
+        return pd.DataFrame(rows, columns=["step", "episodes", "successes"], dtype="int64")
+
     def timeline_long(self) -> pd.DataFrame:
         """The timeline with one row per (step, dimension): step, dimension, kind, weight,
         coefficient, and where the run recorded them the bootstrap interval of each

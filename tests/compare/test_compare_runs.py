@@ -173,6 +173,17 @@ def test_runs_are_named_by_the_shortest_tail_that_tells_them_apart(tmp_path):
     ]
 
 
+def test_the_final_training_success_counts_the_training_episodes_of_the_last_tenth(tmp_path):
+    with RunBuilder(tmp_path / "run", task_id="metaworld/reach-v3") as run:
+        for step in range(1000, 10_001, 1000):
+            run.train(step, episodes=step // 200, episode_success=0.2 * (step >= 9000))
+            run.evaluation(step, mean_return=1.0, success_rate=0.0)
+    runs = compare_runs([tmp_path], reps=10).runs
+    # The last tenth of 10k steps is the one record at 10k: 1 of its 5 episodes succeeded.
+    assert runs["final_training_success"].tolist() == [0.2]
+    assert runs["final_success_rate"].tolist() == [0.0]
+
+
 def test_foreign_streams_with_missing_or_odd_values_still_compare(tmp_path):
     with RunBuilder(tmp_path / "odd", task_id="metaworld/reach-v3") as run:
         run.train(100, loss=1.0)  # no throughput, no wall time

@@ -113,11 +113,32 @@ def test_dataframes_spread_dimensions_into_named_columns(tmp_path):
     assert hand_y.kind == "observation" and math.isnan(hand_y.weight) and hand_y.coefficient == 0.3
 
 
+def test_training_episodes_are_counted_once_from_the_running_counter(tmp_path):
+    """Each record's episode_success is the mean over the episodes that ended since the record
+    before; records that end no episode, carry no success or odd values count nothing."""
+    writer = new_writer(tmp_path / "run")
+    for step, fields in [
+        (1000, {"episodes": 4, "episode_success": 0.25}),
+        (2000, {"episodes": 4}),  # no episode ended
+        (3000, {"episodes": 9, "episode_success": 0.4}),
+        (4000, {"loss": 1.0}),  # a record without the counter
+        (5000, {"episodes": 10, "episode_success": 2.0}),  # not a rate: skipped
+        (6000, {"episodes": 12, "episode_success": 1.0}),
+    ]:
+        writer.append_train({"step": step, **fields})
+    writer.close()
+    episodes = open_run(tmp_path / "run").training_episodes()
+    assert episodes.to_dict("list") == {
+        "step": [1000, 3000, 6000], "episodes": [4, 5, 2], "successes": [1, 2, 2],
+    }  # fmt: skip
+
+
 def test_an_empty_run_has_empty_frames_with_the_weight_columns(tmp_path):
     new_writer(tmp_path / "run").close()
     run = open_run(tmp_path / "run")
     assert run.timeline.empty and "weights[gripper effort]" in run.timeline.columns
     assert run.metrics.empty and run.timeline_long().empty and run.checkpoints == []
+    assert run.training_episodes().empty
 
 
 def test_numpy_values_are_stored_as_plain_json_and_nan_as_null(tmp_path):
