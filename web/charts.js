@@ -48,6 +48,16 @@ export function timelineTraces(timeline, metrics, showSignals) {
       hovertemplate: "success rate: %{y:.2f}<extra>step %{x:,}</extra>",
     });
   }
+  if (metrics.training_success.some((value) => value !== null)) {
+    // The exploring policy's training episodes since the evaluation before: many episodes per
+    // point where an evaluation under a fixed task configuration repeats one.
+    traces.push({
+      type: "scatter", mode: "lines", name: "training-episode success", x: metrics.steps,
+      y: metrics.training_success, yaxis: "y2", legendgroup: "eval", customdata: metrics.training_episodes,
+      line: { color: "#222", width: 1.2, shape: "vh" }, opacity: 0.55,
+      hovertemplate: "training-episode success: %{y:.2f} of %{customdata} episodes<extra>step %{x:,}</extra>",
+    });
+  }
   traces.push({
     type: "scatter", mode: "lines+markers", name: "return", x: metrics.steps,
     y: metrics.mean_return, yaxis: "y3", legendgroup: "eval",

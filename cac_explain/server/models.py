@@ -71,6 +71,13 @@ class EvalMetrics(BaseModel):
     reward_components: dict[str, list[float | None]] = Field(
         description="progress signal name -> mean over the evaluation episodes"
     )
+    training_episodes: list[int] = Field(
+        description="training episodes that ended after the evaluation before, up to this one"
+    )
+    training_success: list[float | None] = Field(
+        description="the share of those training episodes that succeeded; null where none ended "
+        "or the suite has no success"
+    )
 
 
 class Exploration(BaseModel):

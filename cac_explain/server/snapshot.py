@@ -96,6 +96,7 @@ class Snapshot:
     eval_steps: np.ndarray
     checkpoint_steps: tuple[int, ...]
     train_records: tuple[dict[str, Any], ...]
+    training_episodes: np.ndarray  # `Run.training_episodes()`: rows of step, episodes, successes
     last_train_step: int | None
     stages: tuple[Stage, ...]
     stage_reason: str | None
@@ -123,6 +124,7 @@ class Snapshot:
             eval_steps=np.array([record["step"] for record in evaluations], dtype=np.int64),
             checkpoint_steps=tuple(step for step, _ in run.checkpoints),
             train_records=tuple(train),
+            training_episodes=run.training_episodes().to_numpy(dtype=np.int64).reshape(-1, 3),
             last_train_step=train[-1]["step"] if train else None,
             stages=tuple(stages),
             stage_reason=stage_reason,

@@ -51,6 +51,33 @@ def test_metrics_are_column_oriented_evaluations(server, trained_run):
     assert metrics["reward_components"]["grasp_success"] == pytest.approx(
         frame["reward_components[grasp_success]"].tolist()
     )
+    # One 200-step training episode ends before each evaluation.
+    assert metrics["training_episodes"] == [1, 1]
+    assert all(value in (0.0, 1.0) for value in metrics["training_success"])
+
+
+def test_each_evaluation_gets_the_training_episodes_since_the_one_before(tmp_path):
+    from support.runs import RunBuilder
+
+    from cac_explain.server.routers.metrics import eval_metrics
+    from cac_explain.server.snapshot import Snapshot
+
+    with RunBuilder(tmp_path / "run", task_id="metaworld/reach-v3") as run:
+        for step, ended, success in [
+            (500, 2, 0.5),
+            (1000, 5, 1.0),
+            (1500, 5, None),
+            (2500, 9, 0.25),
+        ]:
+            run.train(
+                step, episodes=ended, **({} if success is None else {"episode_success": success})
+            )
+        for step in (1000, 2000, 3000):
+            run.evaluation(step, mean_return=1.0, success_rate=0.0)
+    metrics = eval_metrics(Snapshot.of(open_run(tmp_path / "run"), version=0))
+    # Up to 1000: 2 + 3 episodes, 1 + 3 successes; up to 2000: none; up to 3000: 4, 1 success.
+    assert metrics.training_episodes == [5, 0, 4]
+    assert metrics.training_success == [0.8, None, 0.25]
 
 
 def test_timeline_and_intervals_carry_the_bootstrap_intervals(server, trained_run):

@@ -170,6 +170,12 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         ".filter(t => t.legendgroup === 'weights').map(t => t.name)"
     )
     assert names == open_run(trained_run).action_names
+    # Success twice over: the evaluations', and the training episodes' since each evaluation.
+    successes = page.evaluate(
+        "() => document.getElementById('timeline-plot').data"
+        ".filter(t => t.legendgroup === 'eval' && t.yaxis === 'y2').map(t => [t.name, t.customdata])"
+    )
+    assert successes == [["success rate", None], ["training-episode success", [1, 1]]]
     # Per-dimension exploration under the timeline, one entropy line per action, and the note
     # that this CAC run applies its weights.
     entropy_names = page.evaluate(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from fastapi import APIRouter, Request, Response
 
 from cac_explain.server.deps import Entry, cached_json
@@ -25,6 +26,14 @@ def _optional_float(value: object) -> float | None:
 def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
     records = snapshot.eval_records
     components = snapshot.reward_component_names()
+    # Each evaluation's training episodes: those that ended since the evaluation before, so the
+    # exploring policy's success is read beside the evaluated one's at the same steps.
+    outcomes = snapshot.training_episodes
+    ended, succeeded = (np.concatenate([[0], np.cumsum(outcomes[:, i])]) for i in (1, 2))
+    upto = np.searchsorted(outcomes[:, 0], snapshot.eval_steps, side="right")
+    since = np.concatenate([[0], upto])[: len(upto)]
+    episodes = (ended[upto] - ended[since]).tolist()
+    successes = (succeeded[upto] - succeeded[since]).tolist()
     return EvalMetrics(
         steps=[record["step"] for record in records],
         mean_return=[_optional_float(record.get("mean_return")) for record in records],
@@ -36,6 +45,8 @@ def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
             ]
             for name in components
         },
+        training_episodes=episodes,
+        training_success=[k / n if n else None for k, n in zip(successes, episodes, strict=True)],
     )
 
 
