@@ -19,6 +19,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import torch
 
 from cac_explain.explain.stage_checks import CHECKS_DIR
@@ -80,6 +81,7 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         f"- Evaluations: {len(success)}; mean return over them "
         f"{np.nanmean([r for r in returns if r is not None]) if returns else float('nan'):.1f}."
         + _repeated_episodes_note(evaluations, config.get("eval_episodes")),
+        *_training_episodes_line(run, last_step),
         f"- Shipped: `run.json`, the timeline ({len(run.records('timeline'))} intervals), "
         f"evaluations and training scalars up to {last_step:,} steps, {n_checkpoints} "
         f"policy-only checkpoints ({dtype} safetensors)"
@@ -101,6 +103,24 @@ def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> st
         f"`fixed`, a deterministic policy; largest spread of returns {max(spreads):.1e}): each "
         "evaluation's success rate is 0 or 1, not an average over episodes."
     )
+
+
+def _training_episodes_line(run: Run, last_step: int) -> list[str]:
+    """How many training episodes (the exploring policy) succeeded, over the run and in the last
+    tenth of its steps (the window `cac-explain compare` scores)."""
+    episodes = run.training_episodes()
+    if episodes.empty:
+        return []
+    last = episodes[episodes["step"] > 0.9 * last_step]
+
+    def share(frame: pd.DataFrame) -> str:
+        k, n = int(frame["successes"].sum()), int(frame["episodes"].sum())
+        return f"{k:,} of {n:,} ({k / n:.1%})" if n else "none"
+
+    return [
+        f"- Training episodes that succeeded: {share(episodes)}; in the last 10 % of the steps "
+        f"{share(last)}."
+    ]
 
 
 def main() -> None:
