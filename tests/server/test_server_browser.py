@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tempfile
 from pathlib import Path
 
@@ -173,7 +174,8 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     # Success twice over: the evaluations', and the training episodes' since each evaluation.
     successes = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
-        ".filter(t => t.legendgroup === 'eval' && t.yaxis === 'y2').map(t => [t.name, t.customdata])"
+        ".filter(t => t.legendgroup === 'eval' && t.yaxis === 'y2')"
+        ".map(t => [t.name, t.customdata])"
     )
     assert successes == [["success rate", None], ["training-episode success", [1, 1]]]
     # Per-dimension exploration under the timeline, one entropy line per action, and the note
@@ -541,25 +543,25 @@ def test_the_check_card_shows_a_groups_stage_checks_and_a_stored_check(
 
 @pytest.mark.slow
 def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
-    """What a newcomer does on the shipped hammer runs (copies, so their renders stay out of the
+    """What a newcomer does on the shipped hammer study (copies, so their renders stay out of the
     repository): drag the slider across many un-rendered checkpoints and stop; the frame of the
-    checkpoint stopped on comes within about the time one render takes; toggle the progress
+    checkpoint stopped on comes within about the time one render takes; read the seeds card
+    (band, seed picker, "in k of n seeds") once the study has two seeds; toggle the progress
     signals; switch runs while the scene loads; download every item of the export menu and of
     the compare card; open a run whose task has no scene. No console errors, no failed
     requests."""
     import shutil
     import time
 
-    from support.runs import shipped_run, tiny_pendulum_config
+    from support.runs import SHIPPED_STUDY, shipped_run, tiny_pendulum_config
 
     from cac_explain.training import Trainer
 
-    for algo in ("cac", "sac"):
-        shutil.copytree(
-            shipped_run(algo),
-            tmp_path / "runs" / f"hammer-v3-{algo}-s0",
-            ignore=shutil.ignore_patterns("rollouts"),
-        )
+    study = sorted(SHIPPED_STUDY.glob("hammer-v3-*"))
+    for path in study:
+        copy = tmp_path / "runs" / path.name
+        shutil.copytree(path, copy, ignore=shutil.ignore_patterns("rollouts"))
+    seeds = len(study) // 2
     Trainer(tiny_pendulum_config(), tmp_path / "runs" / "pendulum").run()
     server = start_server(tmp_path / "runs")
     runs = {run["name"]: run["id"] for run in server.get("/api/runs").json()}
@@ -615,6 +617,50 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
             "() => document.getElementById('intervention-group-sentence').innerText"
             ".includes('no stage checks stored yet')"
         )
+
+    if seeds >= 2:
+        # The seeds card: each dimension's mean over seeds with its band, a legend entry and a
+        # picker entry per seed, and every group stage counted over the seeds.
+        page.wait_for_function("() => document.getElementById('group-plot').data?.length > 0")
+        assert f"{seeds} seeds" in page.locator("#group-title").inner_text()
+        bands = page.evaluate(
+            "() => document.getElementById('group-plot').data"
+            ".filter(t => t.fill === 'tonexty').length"
+        )
+        assert bands == 4
+        seed_entries = page.evaluate(
+            "() => document.getElementById('group-plot').data"
+            ".filter(t => t.showlegend !== false && t.name.startsWith('seed ')).map(t => t.name)"
+        )
+        assert seed_entries == [f"seed {seed}" for seed in range(seeds)]
+        picker = page.locator("#group-seed option").all_inner_texts()
+        assert len(picker) == seeds
+        stages = page.locator("#group-stages li").all_inner_texts()
+        assert stages and all(
+            re.search(rf"in [0-{seeds}] of {seeds} seeds$", stage) for stage in stages[1:]
+        ), stages
+        # Another seed, picked on the card, opens with its own scene, which plays.
+        other = runs["hammer-v3-cac-s1"]
+        page.select_option("#group-seed", other)
+        page.wait_for_function(f"() => location.hash.includes('run={other}')")
+        view = page.evaluate("() => document.getElementById('position').innerText")
+        step = int(view.split()[1].replace(",", ""))
+        checkpoint = max(c for c in checkpoints if c <= step)  # the seeds share the schedule
+        page.wait_for_function(
+            "([run, checkpoint]) => { const image = document.getElementById('scene-frame');"
+            " return image.complete && image.naturalWidth > 0"
+            " && image.src.includes(`/runs/${run}/scenes/${checkpoint}/frames/`); }",
+            arg=[other, checkpoint],
+            timeout=180_000,
+        )
+        play.click()
+        page.wait_for_function(
+            f"() => /{other}\\/scenes\\/{checkpoint}\\/frames\\/([1-9]\\d*)$/.test("
+            "document.getElementById('scene-frame').src)",
+            timeout=60_000,
+        )
+        play.click()
+        page.wait_for_function("() => document.getElementById('scene-frame').complete")
 
     page.locator("#show-signals").check()
     page.wait_for_function(
