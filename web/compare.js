@@ -9,6 +9,13 @@ import { Panel } from "./panel.js";
 import { coalesce } from "./timers.js";
 
 const AGGREGATES = ["Median", "IQM", "Mean", "Optimality Gap"];
+// The learning curves /api/comparison draws, in panel order; every one but the return is a rate.
+const CURVE_TITLES = {
+  success_rate: "success rate", training_success: "training-episode success", mean_return: "return",
+};
+// Below this width the curve panels stack, each at its own height.
+const STACK_BELOW_PX = 720;
+const STACKED_PANEL_PX = 230;
 // A training run reports every 0.5 s; a comparison re-reads every run, so it follows more slowly.
 const REFRESH_DELAY_MS = 5000;
 
@@ -73,7 +80,7 @@ export class ComparePanel extends Panel {
     if (!this.view) return;
     const colors = this.colors();
     const mine = this.view.curves.filter((c) => c.task_id === this.task.value);
-    const metrics = ["success_rate", "mean_return"].filter((m) => mine.some((c) => c.metric === m));
+    const metrics = Object.keys(CURVE_TITLES).filter((m) => mine.some((c) => c.metric === m));
     const traces = [];
     metrics.forEach((metric, panel) => {
       const axis = panel === 0 ? "" : String(panel + 1);
@@ -89,15 +96,19 @@ export class ComparePanel extends Panel {
         });
       }
     });
+    const panels = Math.max(metrics.length, 1);
+    const stacked = this.curves.clientWidth < STACK_BELOW_PX;
     const layout = {
       font: FONT, margin: { l: 55, r: 15, t: 30, b: 40 }, hovermode: "x unified",
-      legend: { orientation: "h", y: 1.15 }, grid: { rows: 1, columns: Math.max(metrics.length, 1), pattern: "independent" },
+      legend: { orientation: "h", y: stacked ? 1 + 40 / (STACKED_PANEL_PX * panels) : 1.15 },
+      grid: { rows: stacked ? panels : 1, columns: stacked ? 1 : panels, pattern: "independent", ygap: 0.35 },
+      ...(stacked ? { height: STACKED_PANEL_PX * panels } : {}),
     };
     metrics.forEach((metric, panel) => {
       const axis = panel === 0 ? "" : String(panel + 1);
       layout[`xaxis${axis}`] = { title: { text: "environment steps" } };
-      layout[`yaxis${axis}`] = { title: { text: metric === "success_rate" ? "success rate" : "return" },
-        ...(metric === "success_rate" ? { range: [-0.05, 1.05] } : {}) };
+      layout[`yaxis${axis}`] = { title: { text: CURVE_TITLES[metric] },
+        ...(metric === "mean_return" ? {} : { range: [-0.05, 1.05] }) };
     });
     Plotly.react(this.curves, traces, layout, PLOT_CONFIG);
   }

@@ -27,10 +27,17 @@ from cac_explain.compare.aggregates import (
     probability_of_improvement,
 )
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
+from cac_explain.runs.episodes import success_between
 
 # Hyperparameters that name a run rather than a variant: they never split a group.
 IDENTITY_KEYS = frozenset({"task_id", "algo", "seed", "total_steps", "device", "torch_threads"})
-CURVE_METRICS = {"success_rate": "success rate", "mean_return": "return"}
+CURVE_METRICS = {
+    "success_rate": "success rate",
+    # The training episodes that succeeded since the evaluation before (`runs.episodes`).
+    "training_success": "training-episode success",
+    "mean_return": "return",
+}
+RATE_METRICS = ("success_rate", "training_success")
 # The final score of a run averages its evaluations in the last 10% of its task's step budget,
 # so one lucky evaluation does not decide a comparison.
 FINAL_WINDOW = 0.1
@@ -196,8 +203,15 @@ def _plain(value: Any) -> str:
 
 # ------------------------------------------------------------------------------ curves
 def _evaluations(run: Run, metric: str) -> pd.DataFrame:
+    """``metric`` at the run's evaluation steps, where it has a number."""
     frame = run.metrics
-    if frame.empty or metric not in frame.columns:
+    if frame.empty:
+        return pd.DataFrame({"step": [], metric: []})
+    if metric == "training_success":
+        steps = frame["step"].to_numpy(dtype=np.int64)
+        values = success_between(run.training_episodes(), steps)
+        return pd.DataFrame({"step": steps, metric: values}).dropna().reset_index(drop=True)
+    if metric not in frame.columns:
         return pd.DataFrame({"step": [], metric: []})
     # Streams may be hand-edited or foreign: a value that is not a number counts as missing.
     values = pd.to_numeric(frame[metric], errors="coerce").astype(float)

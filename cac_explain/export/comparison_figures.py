@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from cac_explain.compare.aggregates import AGGREGATES, HIGHER_IS_BETTER
-from cac_explain.compare.comparison import CURVE_METRICS, TABLES
+from cac_explain.compare.comparison import CURVE_METRICS, RATE_METRICS, TABLES
 from cac_explain.explain.stages import format_step
 from cac_explain.export.figures import (
     FIGURE_FORMATS,
@@ -66,7 +66,8 @@ def _new_figure(width: float, height: float) -> Figure:
 
 
 def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Figure:
-    """One row per task, a column per metric the runs report (success rate, return)."""
+    """One row per task, a column per metric the runs report (success rate, training-episode
+    success, return)."""
     curves = comparison.curves
     if curves.empty:
         raise NothingToDraw("the compared runs have no evaluations to draw")
@@ -89,7 +90,7 @@ def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Fi
                                       alpha=BAND_ALPHA, linewidth=0)  # fmt: skip
                 axes.set_title(task_id, loc="left")
                 axes.set_ylabel(CURVE_METRICS[metric])
-                if metric == "success_rate":
+                if metric in RATE_METRICS:
                     axes.set_ylim(-0.05, 1.05)
                 step_axis(axes, bins=5)
                 if mine.empty:

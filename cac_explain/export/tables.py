@@ -82,11 +82,10 @@ def stages_table(run: Run) -> pd.DataFrame:
         for signal, (start, end) in stage.progress.items():
             row[f"start[{signal}]"] = start
             row[f"end[{signal}]"] = end
-        row["evaluation_success"], row["evaluations"] = stage.evaluation_success or (None, None)
-        row["training_successes"], row["training_episodes"] = stage.training_success or (
-            None,
-            None,
-        )
+        evaluation = stage.evaluation_success or (None, None)
+        training = stage.training_success or (None, None)
+        row["evaluation_success"], row["evaluations"] = evaluation
+        row["training_successes"], row["training_episodes"] = training
         rows.append(row)
     return pd.DataFrame(rows, columns=None if rows else ["stage", "start_step", "end_step"])
 

@@ -229,6 +229,10 @@ class ComparedRun(BaseModel):
     last_eval_step: int | None
     final_success_rate: float | None
     final_return: float | None
+    final_training_success: float | None = Field(
+        description="the share of the training episodes that ended in the same window that "
+        "succeeded"
+    )
     score: float | None = Field(description="what the aggregates score, in [0, 1]")
 
 
@@ -237,7 +241,7 @@ class ComparisonCurve(BaseModel):
 
     task_id: str
     variant: str
-    metric: Literal["success_rate", "mean_return"]
+    metric: Literal["success_rate", "training_success", "mean_return"]
     n_seeds: int
     steps: list[int]
     mean: list[float | None]

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from cac_explain.explain.stages import Stage, detect_stages, weight_noise
 from cac_explain.runs import Run
@@ -96,7 +97,7 @@ class Snapshot:
     eval_steps: np.ndarray
     checkpoint_steps: tuple[int, ...]
     train_records: tuple[dict[str, Any], ...]
-    training_episodes: np.ndarray  # `Run.training_episodes()`: rows of step, episodes, successes
+    training_episodes: pd.DataFrame  # `Run.training_episodes()`
     last_train_step: int | None
     stages: tuple[Stage, ...]
     stage_reason: str | None
@@ -124,7 +125,7 @@ class Snapshot:
             eval_steps=np.array([record["step"] for record in evaluations], dtype=np.int64),
             checkpoint_steps=tuple(step for step, _ in run.checkpoints),
             train_records=tuple(train),
-            training_episodes=run.training_episodes().to_numpy(dtype=np.int64).reshape(-1, 3),
+            training_episodes=run.training_episodes(),
             last_train_step=train[-1]["step"] if train else None,
             stages=tuple(stages),
             stage_reason=stage_reason,

@@ -178,10 +178,14 @@ def test_the_final_training_success_counts_the_training_episodes_of_the_last_ten
         for step in range(1000, 10_001, 1000):
             run.train(step, episodes=step // 200, episode_success=0.2 * (step >= 9000))
             run.evaluation(step, mean_return=1.0, success_rate=0.0)
-    runs = compare_runs([tmp_path], reps=10).runs
+    comparison = compare_runs([tmp_path], reps=10)
     # The last tenth of 10k steps is the one record at 10k: 1 of its 5 episodes succeeded.
-    assert runs["final_training_success"].tolist() == [0.2]
-    assert runs["final_success_rate"].tolist() == [0.0]
+    assert comparison.runs["final_training_success"].tolist() == [0.2]
+    assert comparison.runs["final_success_rate"].tolist() == [0.0]
+    # Its curve: at each evaluation, the training episodes since the evaluation before.
+    curve = comparison.curves[comparison.curves["metric"] == "training_success"]
+    assert curve["step"].tolist() == list(range(1000, 10_001, 1000))
+    assert curve["mean"].tolist() == pytest.approx([0.0] * 8 + [0.2, 0.2])
 
 
 def test_foreign_streams_with_missing_or_odd_values_still_compare(tmp_path):

@@ -295,6 +295,13 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
         "() => document.getElementById('compare-curves').data.filter(t => t.name).map(t => t.name)"
     )
     assert sorted(set(curve_names)) == ["cac (n=1)", "sac (n=1)"]
+    # Per task, evaluation success, training-episode success and return, each on its own axis.
+    titles = page.evaluate(
+        "() => { const layout = document.getElementById('compare-curves').layout;"
+        " return Object.keys(layout).filter(k => k.startsWith('yaxis')).sort()"
+        ".map(k => layout[k].title.text); }"
+    )
+    assert titles == ["success rate", "training-episode success", "return"]
     aggregates = page.evaluate(
         "() => document.getElementById('compare-aggregates').data"
         ".map(t => [t.xaxis, t.marker.color, t.error_x.color])"

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from fastapi import APIRouter, Request, Response
 
+from cac_explain.runs.episodes import episodes_between
 from cac_explain.server.deps import Entry, cached_json
 from cac_explain.server.models import ErrorMessage, EvalMetrics, Exploration
 from cac_explain.server.registry import ServedRun
@@ -28,12 +28,7 @@ def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
     components = snapshot.reward_component_names()
     # Each evaluation's training episodes: those that ended since the evaluation before, so the
     # exploring policy's success is read beside the evaluated one's at the same steps.
-    outcomes = snapshot.training_episodes
-    ended, succeeded = (np.concatenate([[0], np.cumsum(outcomes[:, i])]) for i in (1, 2))
-    upto = np.searchsorted(outcomes[:, 0], snapshot.eval_steps, side="right")
-    since = np.concatenate([[0], upto])[: len(upto)]
-    episodes = (ended[upto] - ended[since]).tolist()
-    successes = (succeeded[upto] - succeeded[since]).tolist()
+    episodes, successes = episodes_between(snapshot.training_episodes, snapshot.eval_steps)
     return EvalMetrics(
         steps=[record["step"] for record in records],
         mean_return=[_optional_float(record.get("mean_return")) for record in records],
@@ -45,8 +40,10 @@ def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
             ]
             for name in components
         },
-        training_episodes=episodes,
-        training_success=[k / n if n else None for k, n in zip(successes, episodes, strict=True)],
+        training_episodes=episodes.tolist(),
+        training_success=[
+            int(k) / int(n) if n else None for k, n in zip(successes, episodes, strict=True)
+        ],
     )
 
 
