@@ -98,11 +98,12 @@ export class ComparePanel extends Panel {
     });
     const panels = Math.max(metrics.length, 1);
     const stacked = this.curves.clientWidth < STACK_BELOW_PX;
+    // The plot's box grows with its stacked panels (the page's layout, not only the drawing).
+    this.curves.style.height = stacked ? `${STACKED_PANEL_PX * panels}px` : "";
     const layout = {
       font: FONT, margin: { l: 55, r: 15, t: 30, b: 40 }, hovermode: "x unified",
       legend: { orientation: "h", y: stacked ? 1 + 40 / (STACKED_PANEL_PX * panels) : 1.15 },
       grid: { rows: stacked ? panels : 1, columns: stacked ? 1 : panels, pattern: "independent", ygap: 0.35 },
-      ...(stacked ? { height: STACKED_PANEL_PX * panels } : {}),
     };
     metrics.forEach((metric, panel) => {
       const axis = panel === 0 ? "" : String(panel + 1);
@@ -137,7 +138,8 @@ export class ComparePanel extends Panel {
         });
       }
       layout[`yaxis${axis}`] = { showticklabels: narrow ? panel % 2 === 0 : panel === 0, automargin: true };
-      layout[`xaxis${axis}`] = {};
+      // Few ticks, upright: four narrow panels otherwise rotate theirs and cut them at the bottom.
+      layout[`xaxis${axis}`] = { nticks: 4, tickangle: 0, automargin: true };
       layout.annotations.push({ text: `${metric} ${metric === "Optimality Gap" ? "↓" : "↑"}`, showarrow: false,
         xref: `x${axis} domain`, yref: `y${axis} domain`, x: 0.5, y: 1.12, font: { size: 12 } });
     });

@@ -100,7 +100,8 @@ TEXT_COLLISIONS = """() => {
       .map((el) => [el.textContent.trim(), el.getBoundingClientRect()])
       .filter(([, r]) => r.width > 0 && r.height > 0);
     for (const [text, r] of boxes) {
-      const cut = r.left < edge.left - 1 || r.right > edge.right + 1;
+      const cut = r.left < edge.left - 1 || r.right > edge.right + 1
+        || r.top < edge.top - 1 || r.bottom > edge.bottom + 1;
       if (cut) found.push(`${plot.id}: "${text}" cut`);
     }
     boxes.forEach(([a, ra], i) => boxes.slice(i + 1).forEach(([b, rb]) => {
@@ -287,6 +288,7 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     page.on("console", lambda m: errors.append(m.text) if m.type in ("error", "warning") else None)
+    page.set_viewport_size({"width": 1400, "height": 900})
     page.goto(server.url + "/")
     page.wait_for_selector("#compare-card[data-ready=true]", state="attached", timeout=60_000)
     status = page.locator("#compare-status").inner_text()
@@ -311,6 +313,10 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     assert all(marker == bar and bar.startswith("#") for _, marker, bar in aggregates)
     bars = page.evaluate("() => document.getElementById('compare-time').data.map(t => t.name)")
     assert bars == ["cac", "sac"]
+    # On the study's numbers too, no label runs into another or off its plot (the aggregates'
+    # ticks once rotated and were cut at the bottom).
+    page.wait_for_timeout(500)
+    assert page.evaluate(TEXT_COLLISIONS) == []
     assert page.locator("#compare-files a[download]").count() >= 20
     grouped = page.evaluate(
         "() => [...document.querySelectorAll('#run-picker optgroup')]"
