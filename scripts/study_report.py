@@ -1,0 +1,126 @@
+"""The hammer study's numbers as markdown, for docs/study.md and the README.
+
+Per algorithm and seed: the evaluations that succeeded, the final evaluation success and return
+(the last 10 % of the budget, as `cac-explain compare` scores them), the training episodes that
+succeeded over the run and in that window (95 % Wilson interval), the training-episode success
+per 50k-step window, the mean causal weights per window, each seed's stages, and the group's
+stages "in k of n seeds".
+Usage: python scripts/study_report.py [STUDY_DIR] (default checkpoints/hammer-study)
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from statistics import NormalDist
+
+import numpy as np
+import pandas as pd
+
+from cac_explain.compare.comparison import FINAL_WINDOW
+from cac_explain.explain.groups import group_stages, seed_series
+from cac_explain.explain.stages import detect_stages, format_step, weight_matrix
+from cac_explain.runs import Run, open_run
+
+WINDOW_STEPS = 50_000
+WEIGHT_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 400_000), (400_000, 500_000))
+
+
+def wilson(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a binomial proportion."""
+    z = NormalDist().inv_cdf(0.5 + level / 2)
+    share = successes / trials
+    centre = (share + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = (
+        z * np.sqrt(share * (1 - share) / trials + z * z / (4 * trials**2)) / (1 + z * z / trials)
+    )
+    return centre - half, centre + half
+
+
+def _counted(episodes: pd.DataFrame) -> tuple[int, int]:
+    return int(episodes["successes"].sum()), int(episodes["episodes"].sum())
+
+
+def seed_row(run: Run) -> dict[str, str]:
+    budget = run.total_steps
+    metrics, episodes = run.metrics, run.training_episodes()
+    final = metrics[metrics["step"] > budget * (1 - FINAL_WINDOW)]
+    succeeded = metrics.loc[metrics["success_rate"] > 0, "step"]
+    k, n = _counted(episodes)
+    k_last, n_last = _counted(episodes[episodes["step"] > budget * (1 - FINAL_WINDOW)])
+    low, high = wilson(k_last, n_last)
+    return {
+        "seed": str(run.seed),
+        "evaluations that succeeded": f"{len(succeeded)} of {len(metrics)}"
+        + (f" ({', '.join(format_step(int(s)) for s in succeeded)})" if len(succeeded) else ""),
+        "final evaluation success": f"{final['success_rate'].mean():.2f}",
+        "final return": f"{final['mean_return'].mean():.0f}",
+        "training episodes that succeeded": f"{k:,} of {n:,} ({k / n:.1%})",
+        "last 10 %": f"{k_last} of {n_last} ({k_last / n_last:.1%}, [{low:.1%}, {high:.1%}])",
+    }
+
+
+def windows_row(run: Run) -> list[str]:
+    episodes = run.training_episodes()
+    cells = []
+    for start in range(0, run.total_steps, WINDOW_STEPS):
+        inside = episodes[(episodes["step"] > start) & (episodes["step"] <= start + WINDOW_STEPS)]
+        k, n = _counted(inside)
+        cells.append(f"{k / n:.2f}" if n else "")
+    return cells
+
+
+def weights_rows(run: Run) -> list[list[str]]:
+    steps, weights = weight_matrix(run)
+    rows = []
+    for start, end in WEIGHT_WINDOWS:
+        inside = (steps > start) & (steps <= end)
+        means = weights[inside].mean(axis=0)
+        rows.append([f"{format_step(start)}-{format_step(end)}", *(f"{m:.2f}" for m in means)])
+    return rows
+
+
+def table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def report(study: Path) -> str:
+    parts = []
+    for algo in ("cac", "sac"):
+        runs = [open_run(path) for path in sorted(study.glob(f"*-{algo}-s*"))]
+        if not runs:
+            continue
+        parts.append(f"## {algo.upper()}: {len(runs)} seed{'s' if len(runs) > 1 else ''}")
+        rows = [seed_row(run) for run in runs]
+        parts.append(table(list(rows[0]), [list(row.values()) for row in rows]))
+        starts = range(0, runs[0].total_steps, WINDOW_STEPS)
+        header = ["seed", *(f"{format_step(s)}-{format_step(s + WINDOW_STEPS)}" for s in starts)]
+        parts.append("Training-episode success per window:\n\n" + table(
+            header, [[str(run.seed), *windows_row(run)] for run in runs]
+        ))  # fmt: skip
+        for run in runs:
+            parts.append(
+                f"Seed {run.seed}: mean weights per window\n\n"
+                + table(["steps", *run.action_names], weights_rows(run))
+            )
+            parts.append(
+                "\n".join(f"{i}. {stage.sentence}" for i, stage in enumerate(detect_stages(run), 1))
+            )
+        stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
+        parts.append(
+            "Group stages:\n\n" + "\n".join(f"{i}. {s.sentence}" for i, s in enumerate(stages, 1))
+        )
+    return "\n\n".join(parts) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("study", type=Path, nargs="?", default=Path("checkpoints/hammer-study"))
+    args = parser.parse_args()
+    print(report(args.study), end="")
+
+
+if __name__ == "__main__":
+    main()
