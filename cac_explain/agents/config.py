@@ -93,8 +93,9 @@ class SACConfig:
     bf16: bool = _field(
         True,
         "bf16 autocast for the hidden layers' matmuls where the hardware has bf16 (AMX or "
-        "AVX512-BF16 CPUs, CUDA); fp32 elsewhere, where bf16 is emulated and far slower. Master "
-        "weights, log-probabilities, entropies and losses stay fp32",
+        "AVX512-BF16 CPUs, CUDA); fp32 elsewhere, where bf16 is emulated and far slower (a "
+        "run's run.json records which). Master weights, log-probabilities, entropies and losses "
+        "stay fp32",
     )
     compile_losses: bool = _field(
         False,

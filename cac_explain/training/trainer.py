@@ -62,7 +62,6 @@ class Trainer:
         hooks: Sequence[TrainingHook] = (),
         _writer: RunWriter | None = None,
     ) -> None:
-        self.config = config
         self.hooks = list(hooks)
         self.device = resolve_device(config.device)
         if config.torch_threads and self.device.type == "cpu":
@@ -79,6 +78,7 @@ class Trainer:
             device=self.device,
             seed=config.seed,
         )
+        self.config = config = self._record_precision(config, resuming=_writer is not None)
         # The full capacity even for short runs (untouched pages cost no memory), so a resumed run
         # may extend its budget without re-laying the ring.
         self.replay = ReplayBuffer(config.replay_capacity, obs_dim, act_dim, self.device)
@@ -107,6 +107,22 @@ class Trainer:
         self.last_eval: dict[str, Any] | None = None
         self.last_checkpoint_step = -1
         self._stop_requested = False
+
+    def _record_precision(self, config: TrainConfig, *, resuming: bool) -> TrainConfig:
+        """The config with `agent.bf16` as the run trains, not as asked: a bf16 request runs in
+        fp32 where the hardware lacks bf16 (`native_bf16`), and run.json says so. A run keeps
+        its precision: one that trained in bf16 does not continue in fp32 on such a machine,
+        where its numerics would change mid-run without a trace in its configuration."""
+        agent_config = config.agent_config()
+        if agent_config.bf16 == self.agent.bf16:
+            return config
+        if resuming:
+            raise ValueError(
+                f"this run trained with bf16 matmuls (agent.bf16 in its run.json), and this "
+                f"{self.device.type} has no native bf16 (AMX, AVX512-BF16 or a bf16 CUDA GPU): "
+                "continued here it would switch to fp32 mid-run; resume it on a machine with bf16"
+            )
+        return dataclasses.replace(config, agent=dataclasses.replace(agent_config, bf16=False))
 
     def request_stop(self) -> None:
         """Stop after the current step, with a checkpoint; safe to call from a signal handler."""

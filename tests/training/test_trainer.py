@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+import torch
 
 from cac_explain import open_run
 from cac_explain.agents import Policy
@@ -143,6 +144,33 @@ def test_metaworld_run_names_its_dimensions(tmp_path):
     assert "weights[gripper effort]" in run.timeline.columns
     assert run.metrics["success_rate"].between(0, 1).all()
     assert run.timeline["dropped_columns"].map(len).min() > 0  # the absent second object
+
+
+def _bf16_hardware(monkeypatch, present):
+    # The CPU's bf16 probes, as on a machine with (AMX) or without (AVX2 only) native bf16.
+    for probe in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"):
+        monkeypatch.setattr(torch.cpu, probe, lambda: present)
+
+
+def test_a_run_records_the_precision_it_trains_in_and_keeps_it_on_resume(tmp_path, monkeypatch):
+    config = tiny_config(device="cpu")
+    assert config.agent.bf16  # asked for
+    _bf16_hardware(monkeypatch, False)
+    trainer = Trainer(config, tmp_path / "fp32")
+    trainer.writer.close()
+    assert not trainer.agent.bf16
+    assert open_run(tmp_path / "fp32").config["agent"]["bf16"] is False  # as it trains
+
+    _bf16_hardware(monkeypatch, True)
+    Trainer(tiny_config(device="cpu", total_steps=300), tmp_path / "bf16").run()
+    assert open_run(tmp_path / "bf16").config["agent"]["bf16"] is True
+    _bf16_hardware(monkeypatch, False)
+    with pytest.raises(ValueError, match="switch to fp32 mid-run"):
+        Trainer.resume(tmp_path / "bf16")
+    _bf16_hardware(monkeypatch, True)  # the refusal left the run as it was
+    trainer = Trainer.resume(tmp_path / "bf16", total_steps=600)
+    assert trainer.step == 300 and trainer.agent.bf16
+    trainer.writer.close()
 
 
 def test_resume_of_a_finished_run_extends_it(tmp_path):
