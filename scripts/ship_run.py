@@ -69,7 +69,8 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         f"variation `{config.get('task_variation', 'per-episode')}`, causal prior "
         f"`{config.get('causal_prior')}`. Every value is in `run.json`.",
         f"- Machine: {machine.get('cpu', 'not recorded')}, {machine.get('logical_cpus', '?')} "
-        f"logical CPUs, {machine.get('platform', '')}; wall time {wall / 3600:.2f} h of "
+        f"logical CPUs, {machine.get('platform', '')}; {_precision(train)}; wall time "
+        f"{wall / 3600:.2f} h of "
         f"training (median {np.median(rates) if rates else float('nan'):.0f} env steps/s).",
         f"- Evaluation: every {config.get('eval_every'):,} steps, "
         f"{config.get('eval_episodes')} deterministic episodes from fixed seeds. Final success "
@@ -90,6 +91,19 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _precision(train: list[dict]) -> str:
+    """The matmuls' precision as the run trained, from its train records (`bf16_matmuls`)."""
+    flags = [r["bf16_matmuls"] for r in train if r.get("bf16_matmuls") is not None]
+    if not flags:
+        return "matmul precision not recorded"
+    in_bf16 = sum(1 for flag in flags if flag)
+    if in_bf16 == len(flags):
+        return "matmuls in bf16 autocast"
+    if in_bf16 == 0:
+        return "matmuls in fp32"
+    return f"matmuls in bf16 autocast in {in_bf16} of {len(flags)} train records, fp32 in the rest"
 
 
 def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> str:

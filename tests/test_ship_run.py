@@ -46,6 +46,8 @@ def test_a_shipped_run_reads_as_the_run_it_came_from_without_its_resume_state(tm
     assert f"`{command}`" in readme
     machine = json.loads((source / "run.json").read_text())["machine"]
     assert machine["cpu"] in readme and "h of training" in readme
+    precision = "bf16 autocast" if shipped.config["agent"]["bf16"] else "fp32"
+    assert f"matmuls in {precision};" in readme
     assert "400 environment steps (of 400 planned)" in readme
     assert "3 policy-only checkpoints (float16 safetensors)" in readme
     assert "cannot be resumed" in readme

@@ -32,6 +32,9 @@ def test_the_study_ships_cac_and_sac_pairs_of_the_same_experiment():
         assert run.train_config.random_steps == 10_000
         assert run.timeline["step"].iloc[-1] == BUDGET
         assert [s for s, _ in run.checkpoints] == [s for s, _ in first.checkpoints]
+        # The same numerics too: run.json's precision is the one every train record ran in.
+        ran_in = {record["bf16_matmuls"] for record in run.records("train")}
+        assert ran_in == {float(run.config["agent"]["bf16"])}, ran_in
 
 
 def test_one_timeline_record_per_interval(shipped):
