@@ -23,7 +23,7 @@ for run in "$sweep"/$pattern/; do
         'import json, sys; print(json.load(open(sys.argv[1]))["config"]["total_steps"])' \
         "$run/run.json")
     command="cac-explain train metaworld/hammer-v3 --algo $algo --seed $seed --preset fast \
---steps $steps --torch-threads 1 --resume --run $sweep/$name (scripts/hammer_study.sh: CAC and \
+--bf16 --steps $steps --torch-threads 1 --resume --run $sweep/$name (scripts/hammer_study.sh: CAC and \
 SAC of one seed side by side)"
     .venv/bin/python scripts/ship_run.py "$run" "$dest/$name" --command "$command"
 done
