@@ -58,7 +58,9 @@ class Stage(ExplainResult):
     poor witness of it (under a fixed task configuration a deterministic policy repeats one
     episode, so each evaluation's rate is 0 or 1): ``evaluation_success`` is the mean success
     rate of the stage's evaluations and their number, ``training_success`` the training episodes
-    that succeeded and the training episodes that ended in the stage.
+    that succeeded and the training episodes that ended in the stage. The sentence reads the
+    other signals the same way: the stage's mean against the stage before's (the first stage:
+    against the run's first evaluation), not ``progress``'s two ends.
     """
 
     index: int = Field(description="the stage's position in the run's stages, from 0")
@@ -228,6 +230,29 @@ def _stage_progress(
     return progress
 
 
+def _stage_means(
+    metrics: pd.DataFrame, signals: list[str], start_step: int, end_step: int
+) -> dict[str, float]:
+    """Each signal's mean over the stage's evaluations: what the stage did, not two of them."""
+    inside = metrics[(metrics["step"] > start_step) & (metrics["step"] <= end_step)]
+    means = {}
+    for signal in signals:
+        values = pd.to_numeric(inside[signal], errors="coerce").dropna()
+        if len(values):
+            means[signal] = float(values.mean())
+    return means
+
+
+def _first_values(metrics: pd.DataFrame, signals: list[str]) -> dict[str, float]:
+    """Each signal at the run's first evaluation that has it: the first stage's baseline."""
+    first = {}
+    for signal in signals:
+        values = pd.to_numeric(metrics[signal], errors="coerce").dropna()
+        if len(values):
+            first[signal] = float(values.iloc[0])
+    return first
+
+
 def _evaluation_success(
     metrics: pd.DataFrame, start_step: int, end_step: int
 ) -> tuple[float, int] | None:
@@ -319,26 +344,35 @@ def _success_clause(
 
 
 def _progress_clause(
-    progress: dict[str, tuple[float, float]], ranges: dict[str, float], rates: set[str]
+    means: dict[str, float],
+    baseline: dict[str, float],
+    baseline_name: str,
+    ranges: dict[str, float],
+    rates: set[str],
 ) -> str | None:
-    """The signal other than success that moved most for its range."""
+    """The signal other than success whose stage mean moved most, for its range, from its
+    baseline (the stage before's mean, or the first evaluation for the first stage). Means, as
+    for success: under a fixed task configuration an evaluation is one episode, and two of
+    them (a stage's ends) rise from 0 to 1 in a stage that hardly ever succeeded."""
+    compared = [s for s in means if s in baseline and s != SUCCESS_SIGNAL]
 
     def share(signal: str) -> float:
-        before, after = progress[signal]
-        if signal in rates and abs(after - before) < MIN_RATE_CHANGE:
+        moved = abs(means[signal] - baseline[signal])
+        if signal in rates and moved < MIN_RATE_CHANGE:
             return 0.0
-        return abs(after - before) / ranges[signal] if ranges[signal] > 0 else 0.0
+        return moved / ranges[signal] if ranges[signal] > 0 else 0.0
 
-    others = [s for s in progress if s != SUCCESS_SIGNAL and share(s) >= MIN_PROGRESS_SHARE]
+    others = [s for s in compared if share(s) >= MIN_PROGRESS_SHARE]
     components = [s for s in others if s.startswith(REWARD_COMPONENT_PREFIX)]
     # A named reward component says more than the return it sums into.
     candidates = components or others
     if not candidates:
         return None
     signal = max(candidates, key=share)
-    before, after = progress[signal]
-    verb = "rose" if after > before else "fell"
-    return f"{signal_label(signal)} {verb} {format_value(before)} -> {format_value(after)}"
+    return (
+        f"{signal_label(signal)} averaged {format_value(means[signal])} "
+        f"({format_value(baseline[signal])} {baseline_name})"
+    )
 
 
 def _sentence(
@@ -346,12 +380,10 @@ def _sentence(
     end_step: int,
     changes: dict[str, tuple[float, float]],
     dominant: list[str],
-    progress: dict[str, tuple[float, float]],
-    ranges: dict[str, float],
     uncertainty: dict[str, float],
     success: str | None,
+    progress: str | None,
     *,
-    rates: set[str],
     tested: bool,
     not_applied: bool,
 ) -> str:
@@ -362,7 +394,7 @@ def _sentence(
     if not tested and not weights.startswith("weights steady"):
         weights += " (untested against noise: the run recorded no intervals)"
     sentence = f"{span}: {weights}"
-    clauses = [c for c in (success, _progress_clause(progress, ranges, rates)) if c]
+    clauses = [c for c in (success, progress) if c]
     if clauses:
         sentence += " while " + " and ".join(clauses)
     return sentence
@@ -427,10 +459,11 @@ def detect_stages(
     start_step = _first_window_start(run, steps)
     episodes = run.training_episodes()
     evaluation_before = None
+    means_before, baseline_name = _first_values(metrics, signals), "at the first evaluation"
 
     stages = []
     for first, stop in itertools.pairwise(bounds):
-        means = weights[first:stop].mean(axis=0)
+        weight_means = weights[first:stop].mean(axis=0)
         uncertainty: dict[str, float] = {}
         if noise is not None:
             _, se = _mean_and_se(weights[first:stop], noise[0][first:stop])
@@ -442,17 +475,18 @@ def detect_stages(
             }
             previous_se = se
         end_step = int(steps[stop - 1])
-        average = float(means.mean())
+        average = float(weight_means.mean())
         dominant = [
             names[i]
-            for i in np.argsort(-means, kind="stable")
-            if means[i] > average + DOMINANCE_MARGIN
+            for i in np.argsort(-weight_means, kind="stable")
+            if weight_means[i] > average + DOMINANCE_MARGIN
         ]
         changes = {
             name: (float(before), float(after))
-            for name, before, after in zip(names, previous_means, means, strict=True)
+            for name, before, after in zip(names, previous_means, weight_means, strict=True)
         }
         progress = _stage_progress(metrics, signals, start_step, end_step) if signals else {}
+        signal_means = _stage_means(metrics, signals, start_step, end_step) if signals else {}
         evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
         training = _training_success(episodes, start_step, end_step)
         stages.append(
@@ -460,7 +494,9 @@ def detect_stages(
                 index=len(stages),
                 start_step=start_step,
                 end_step=end_step,
-                mean_weights={name: float(value) for name, value in zip(names, means, strict=True)},
+                mean_weights={
+                    name: float(value) for name, value in zip(names, weight_means, strict=True)
+                },
                 changes=changes,
                 dominant=dominant,
                 progress=progress,
@@ -469,11 +505,9 @@ def detect_stages(
                     end_step,
                     changes,
                     dominant,
-                    progress,
-                    ranges,
                     uncertainty,
                     _success_clause(evaluation, evaluation_before, training),
-                    rates=rates,
+                    _progress_clause(signal_means, means_before, baseline_name, ranges, rates),
                     tested=noise is not None,
                     not_applied=not_applied,
                 ),
@@ -482,8 +516,12 @@ def detect_stages(
                 training_success=training,
             )
         )
-        previous_means = means
+        previous_means = weight_means
         evaluation_before = evaluation
+        if signal_means:
+            means_before, baseline_name = signal_means, "in the stage before"
+        elif baseline_name == "in the stage before":  # a stage without evaluations
+            baseline_name = "in an earlier stage"
         start_step = end_step
     return stages
 

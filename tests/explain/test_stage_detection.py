@@ -121,10 +121,11 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     sentences = describe_stages(write_staged_run(tmp_path / "run"))
     assert len(sentences) == 3
     assert sentences[0].startswith("0-40k steps: gripper effort up 1.0 -> 1.7")
-    # Success over the stage's four evaluations: 0.001, 0.009, 0.026, 0.051.
+    # The stage's four evaluations (intervals i = 1, 3, 5, 7 of 31): success (i/31)^2 is 0.001,
+    # 0.009, 0.026, 0.051; the grasp term min(1, 2i/31) is 0.06, 0.19, 0.32, 0.45, mean 0.26.
     progress = (
         "while success rate averaged 0.02 over 4 evaluations"
-        " and grasp success (reward term) rose 0.06 -> 0.45"
+        " and grasp success (reward term) averaged 0.26 (0.06 at the first evaluation)"
     )
     assert progress in sentences[0]
     assert sentences[1].startswith("40k-110k steps: gripper effort down 1.7 -> 0.6")
@@ -132,10 +133,25 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     assert sentences[2].startswith(
         "110k-160k steps: gripper effort up 0.62 -> 1.8, end-effector dx down"
     )
+    # The grasp term is 1 at i = 23..31, and 0.58, 0.71, 0.84, 0.97, 1, 1, 1 at i = 9..21.
     assert sentences[2].endswith(
         "while success rate averaged 0.77 over 5 evaluations (0.25 in the stage before)"
-        " and return rose 1936 -> 4100"
+        " and grasp success (reward term) averaged 1.0 (0.87 in the stage before)"
     )
+
+
+def test_the_return_speaks_where_no_reward_term_moved(tmp_path):
+    path = write_staged_run(tmp_path / "run")
+    for line in (path / "eval.jsonl").read_text().splitlines():
+        assert "reward_components" in json.loads(line)
+    flat = [
+        {k: v for k, v in json.loads(line).items() if k != "reward_components"}
+        for line in (path / "eval.jsonl").read_text().splitlines()
+    ]
+    (path / "eval.jsonl").write_text("".join(json.dumps(r) + "\n" for r in flat))
+    last = describe_stages(path)[2]
+    # 100 + 4000 (i/31)^2 at i = 23..31 (odd): mean 3167.6; at i = 9..21: mean 1103.1.
+    assert last.endswith("and return averaged 3168 (1103 in the stage before)"), last
 
 
 def test_sentences_say_what_the_weights_did_not_do(tmp_path):
@@ -158,7 +174,13 @@ def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
         for i, weights in enumerate(np.repeat([[1.3, 0.7], [0.7, 1.3]], 6, axis=0)):
             step = (i + 1) * 5000
             run.interval(step, weights)
-            run.evaluation(step, mean_return=1.0, success_rate=float(i in (5, 11)))
+            hit = float(i in (5, 11))
+            run.evaluation(
+                step,
+                mean_return=1.0,
+                success_rate=hit,
+                reward_components={"grasp_success": hit},
+            )
             # Four episodes end per record, one or none of them a success.
             run.train(step, episodes=4 * (i + 1), episode_success=0.25 * (i % 3 == 0))
         run.train(61_000, episodes=48)  # no episode ended since: counts nothing
@@ -168,8 +190,11 @@ def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
     assert first.progress["success_rate"] == (0.0, 1.0)  # what the sentence no longer says
     assert first.sentence.endswith(
         "while success rate averaged 0.17 over 6 evaluations, 2 of 24 training episodes succeeded"
+        " and grasp success (reward term) averaged 0.17 (0.0 at the first evaluation)"
     )
-    assert "(0.17 in the stage before)" in second.sentence and "rose" not in second.sentence
+    # The same rate as the stage before: success is said to average it, the grasp term not at all.
+    assert "(0.17 in the stage before)" in second.sentence and "grasp" not in second.sentence
+    assert "rose" not in first.sentence + second.sentence
 
 
 def test_a_stage_record_is_plain_json(tmp_path):
