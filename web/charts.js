@@ -6,6 +6,12 @@ export const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButton
 // A small plot (the scene's per-frame one) goes without the mode bar over it.
 export const PLOT_CONFIG_BARE = { ...PLOT_CONFIG, displayModeBar: false };
 export const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };
+// A label's width on screen in the plots' font, measured, not guessed from a character count.
+const measure = document.createElement("canvas").getContext("2d");
+function textPx(text, size = FONT.size) {
+  measure.font = `${size}px ${FONT.family}`;
+  return measure.measureText(text).width;
+}
 const STAGE_FILLS = ["rgba(47, 111, 222, 0.07)", "rgba(255, 160, 40, 0.08)"];
 const CURSOR_COLOR = "#2f6fde";
 
@@ -102,21 +108,21 @@ function stageShapes(stages) {
 // number fits, none where even that would run into its neighbour (the sentence under the
 // slider names every stage). `pxPerStep`: the step axis's scale on screen.
 function stageLabels(stages, pxPerStep) {
-  const CHAR_PX = 6.5;
+  const LABEL_SIZE = 11;
   const GAP_PX = 6;
   let freeFrom = -Infinity; // the pixel where the last label placed ends
   const labels = [];
   stages.forEach((stage, i) => {
     const width = (stage.end_step - stage.start_step) * pxPerStep;
     const center = ((stage.start_step + stage.end_step) / 2) * pxPerStep;
-    const text = [`stage ${i + 1}`, `${i + 1}`].find((t) => t.length * CHAR_PX + GAP_PX <= width)
-      ?? `${i + 1}`;
-    const half = (text.length * CHAR_PX) / 2;
+    const text = [`stage ${i + 1}`, `${i + 1}`]
+      .find((t) => textPx(t, LABEL_SIZE) + GAP_PX <= width) ?? `${i + 1}`;
+    const half = textPx(text, LABEL_SIZE) / 2;
     if (center - half < freeFrom + GAP_PX) return;
     freeFrom = center + half;
     labels.push({
       x: (stage.start_step + stage.end_step) / 2, xref: "x", y: 1.0, yref: "paper",
-      yanchor: "bottom", showarrow: false, text, font: { size: 11, color: "#6b7385" },
+      yanchor: "bottom", showarrow: false, text, font: { size: LABEL_SIZE, color: "#6b7385" },
     });
   });
   return labels;
@@ -190,9 +196,8 @@ export function moveCursor(element, stages, step) {
 // Category tick labels on two lines ("end-effector<br>dx") where one line would run into its
 // neighbour: `widthPx` is the axis's length on screen.
 export function categoryTicks(names, widthPx) {
-  const CHAR_PX = 6.8;
-  const longest = Math.max(...names.map((name) => name.length), 1);
-  const wrap = (widthPx / Math.max(names.length, 1)) < longest * CHAR_PX + 10;
+  const longest = Math.max(...names.map((name) => textPx(name)), 1);
+  const wrap = (widthPx / Math.max(names.length, 1)) < longest + 10;
   return {
     tickmode: "array", tickvals: names,
     ticktext: wrap ? names.map((name) => name.replace(" ", "<br>")) : names,
