@@ -128,6 +128,7 @@ def test_legacy_fields_reproduce_the_pytorch_sac_backbone():
 def test_old_policy_checkpoint_config_loads_as_relu_tanh():
     """Checkpoints from before this change carry one "activation" and no log_std_bounds."""
     old = make_agent("sac", OBS_DIM, ACT_DIM, SACConfig.from_dict({"hidden_sizes": [32, 32]}))
+    old.bf16 = False  # a restored Policy's forward is fp32; on bf16 hardware the agent's is not
     config = old.policy_config()
     config["activation"] = "relu"
     del config["activations"], config["log_std_bounds"]
