@@ -3,6 +3,7 @@ installed without -e into a fresh virtual environment that reuses this one's dep
 
 from __future__ import annotations
 
+import fcntl
 import json
 import re
 import subprocess
@@ -25,11 +26,15 @@ OPTIONAL = {"ray": "sweep", "pybullet": "panda", "panda-gym": "panda", "dagma": 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("dist")
-    # No isolation: the build backend (setuptools) is this environment's, there is no network.
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "-q", "-w", str(out), str(ROOT)], check=True)  # fmt: skip
-    subprocess.run([sys.executable, "-m", "build", "--sdist", "--no-isolation", "-o", str(out),
-                    str(ROOT)], check=True, capture_output=True)  # fmt: skip
+    # Builds write build/ and the egg-info into the tree: pytest-xdist workers (which share the
+    # parent of their base temp) take turns, or one reads the other's half-written files.
+    with open(tmp_path_factory.getbasetemp().parent / "build-tree.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        # No isolation: the build backend (setuptools) is this environment's, no network.
+        subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                        "-q", "-w", str(out), str(ROOT)], check=True)  # fmt: skip
+        subprocess.run([sys.executable, "-m", "build", "--sdist", "--no-isolation", "-o",
+                        str(out), str(ROOT)], check=True, capture_output=True)  # fmt: skip
     return {"wheel": next(out.glob("*.whl")), "sdist": next(out.glob("*.tar.gz"))}
 
 
