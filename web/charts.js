@@ -308,7 +308,11 @@ export function explorationLayout(stages, cursorStep) {
   return {
     ...stepPlotLayout(stages, cursorStep, 10),
     legend: { orientation: "h", x: 0, y: -0.2, font: { size: 10 } },
-    xaxis: { gridcolor: "#eef0f3", zeroline: false },
+    // Invisible outside ticks set the step labels below the corners, where both entropy axes'
+    // lowest labels reach under the plot.
+    xaxis: {
+      gridcolor: "#eef0f3", zeroline: false, ticks: "outside", ticklen: 6, tickcolor: "rgba(0,0,0,0)",
+    },
     yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
       title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
