@@ -139,9 +139,24 @@ def _problems(page) -> list[str]:
     return problems
 
 
+def _wait_for_frame(page, checkpoint: int, timeout: float = 180_000) -> None:
+    """Until the scene shows a loaded frame of `checkpoint`; past `timeout` (ms), fails with what
+    the scene panel said instead, so that a timeout on another machine says why."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    try:
+        page.wait_for_function(FRAME_LOADED, arg=checkpoint, timeout=timeout)
+    except PlaywrightTimeout:
+        panel = page.evaluate(
+            "() => ['scene-title', 'scene-body', 'scene-status']"
+            ".map(id => `${id}: ${document.getElementById(id)?.innerText ?? '(none)'}`)"
+        )
+        raise AssertionError(f"no frame of checkpoint {checkpoint}: {panel}") from None
+
+
 def _position_is(page, step: int) -> None:
     page.wait_for_function(
-        f"() => document.getElementById('position').innerText.startsWith('step {step} ')"
+        f"() => document.getElementById('position').innerText.startsWith('step {step:,} ')"
     )
 
 
@@ -204,7 +219,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     last_weights = _weights(page)
     # Not rendered yet: a background job renders it while the page stays usable. Once there, the
     # frame and the slider are both on the first screen, unscrolled.
-    page.wait_for_function(FRAME_LOADED, arg=400, timeout=180_000)
+    _wait_for_frame(page, 400)
     assert page.evaluate("() => window.scrollY") == 0
     assert _inside_window(page, "#scene-frame") and _inside_window(page, "#slider")
     # Export menu (every item a download link) and the rendered rollout's own downloads.
@@ -238,7 +253,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     cursor = page.evaluate("() => document.getElementById('exploration-plot').layout.shapes.at(-1)")
     assert cursor["x0"] == 100
     assert page.locator("#observations-plot .bars path").count() > 0
-    page.wait_for_function(FRAME_LOADED, arg=200, timeout=180_000)
+    _wait_for_frame(page, 200)
 
     page.keyboard.press("ArrowRight")
     _position_is(page, 200)
@@ -558,7 +573,7 @@ def test_the_check_card_shows_a_groups_stage_checks_and_a_stored_check(
 def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     """What a newcomer does on the shipped hammer study (copies, so their renders stay out of the
     repository): drag the slider across many un-rendered checkpoints and stop; the frame of the
-    checkpoint stopped on comes within about the time one render takes; read the seeds card
+    checkpoint stopped on comes next, before those the drag passed; read the seeds card
     (band, seed picker, "in k of n seeds") once the study has two seeds; toggle the progress
     signals; switch runs while the scene loads; download every item of the export menu and of
     the compare card; open a run whose task has no scene. No console errors, no failed
@@ -600,14 +615,20 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         page.locator("#slider").fill(str(index))
         page.wait_for_timeout(100)
     stopped = time.monotonic()
-    view = page.evaluate("() => document.getElementById('position').innerText")
-    step = int(view.split()[1].replace(",", ""))
+    # The address names the slider's step at once; the position line follows once the page has
+    # its interval (read before, on a busy machine it can still name a step the drag passed).
+    step = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
+    _position_is(page, step)
     shown = max(c for c in checkpoints if c <= step)
-    page.wait_for_function(FRAME_LOADED, arg=shown, timeout=180_000)
+    _wait_for_frame(page, shown)
     stop_to_frame = time.monotonic() - stopped
     print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
-    # About one render (measured here: 4.2 s against 3.5 s); the slack is the page's polling.
-    assert stop_to_frame < 1.2 * one_render + 2, (stop_to_frame, one_render)
+    # The checkpoint stopped on went next, before those the drag passed: at most the one being
+    # rendered as the drag reached it can have finished (a render takes seconds, these reads
+    # less). A bound on the time itself would measure the machine, not the queue.
+    passed = [c for c in checkpoints if c > shown]
+    finished = [c for c in passed if server.get(f"/api/runs/{cac}/scenes/{c}").json()["rendered"]]
+    assert len(finished) <= 1, (shown, finished, stop_to_frame, one_render)
     # The slider and the scene it stopped on share the first screen; the scene plays.
     assert _inside_window(page, "#slider") and _inside_window(page, "#scene-frame")
     play = page.locator("#scene-body .frame-controls button")
