@@ -677,8 +677,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         other = runs["hammer-v3-cac-s1"]
         page.select_option("#group-seed", other)
         page.wait_for_function(f"() => location.hash.includes('run={other}')")
-        view = page.evaluate("() => document.getElementById('position').innerText")
-        step = int(view.split()[1].replace(",", ""))
+        step = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
         checkpoint = max(c for c in checkpoints if c <= step)  # the seeds share the schedule
         page.wait_for_function(
             "([run, checkpoint]) => { const image = document.getElementById('scene-frame');"
