@@ -23,6 +23,7 @@ from cac_explain.explain.stages import detect_stages, format_step, weight_matrix
 from cac_explain.runs import Run, open_run
 
 WINDOW_STEPS = 50_000
+NOT_YET = "–"  # a window the run has not reached
 WEIGHT_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 400_000), (400_000, 500_000))
 
 
@@ -48,16 +49,40 @@ def seed_row(run: Run) -> dict[str, str]:
     succeeded = metrics.loc[metrics["success_rate"] > 0, "step"]
     k, n = _counted(episodes)
     k_last, n_last = _counted(episodes[episodes["step"] > budget * (1 - FINAL_WINDOW)])
-    low, high = wilson(k_last, n_last)
+    last = NOT_YET
+    if n_last:
+        low, high = wilson(k_last, n_last)
+        last = f"{k_last} of {n_last} ({k_last / n_last:.1%}, [{low:.1%}, {high:.1%}])"
     return {
         "seed": str(run.seed),
         "evaluations that succeeded": f"{len(succeeded)} of {len(metrics)}"
         + (f" ({', '.join(format_step(int(s)) for s in succeeded)})" if len(succeeded) else ""),
-        "final evaluation success": f"{final['success_rate'].mean():.2f}",
-        "final return": f"{final['mean_return'].mean():.0f}",
-        "training episodes that succeeded": f"{k:,} of {n:,} ({k / n:.1%})",
-        "last 10 %": f"{k_last} of {n_last} ({k_last / n_last:.1%}, [{low:.1%}, {high:.1%}])",
+        "final evaluation success": f"{final['success_rate'].mean():.2f}"
+        if len(final)
+        else NOT_YET,
+        "final return": f"{final['mean_return'].mean():.0f}" if len(final) else NOT_YET,
+        "training episodes that succeeded": f"{k:,} of {n:,} ({k / n:.1%})" if n else NOT_YET,
+        "last 10 %": last,
     }
+
+
+def _trained_to(run: Run) -> int:
+    records = run.records("train")
+    return int(records[-1]["step"]) if records else 0
+
+
+def still_training(runs: list[Run]) -> str | None:
+    """The sentence naming the runs short of their budget (a study read while it trains)."""
+    reached = {run.seed: _trained_to(run) for run in runs}
+    short = [run for run in runs if reached[run.seed] < run.total_steps]
+    if not short:
+        return None
+    named = ", ".join(
+        f"seed {run.seed} ({format_step(reached[run.seed])} of {format_step(run.total_steps)} "
+        "steps)"
+        for run in short
+    )
+    return f"Still training: {named}; its cells for steps not reached yet read {NOT_YET}."
 
 
 def windows_row(run: Run) -> list[str]:
@@ -66,7 +91,7 @@ def windows_row(run: Run) -> list[str]:
     for start in range(0, run.total_steps, WINDOW_STEPS):
         inside = episodes[(episodes["step"] > start) & (episodes["step"] <= start + WINDOW_STEPS)]
         k, n = _counted(inside)
-        cells.append(f"{k / n:.2f}" if n else "")
+        cells.append(f"{k / n:.2f}" if n else NOT_YET)
     return cells
 
 
@@ -75,8 +100,11 @@ def weights_rows(run: Run) -> list[list[str]]:
     rows = []
     for start, end in WEIGHT_WINDOWS:
         inside = (steps > start) & (steps <= end)
-        means = weights[inside].mean(axis=0)
-        rows.append([f"{format_step(start)}-{format_step(end)}", *(f"{m:.2f}" for m in means)])
+        window = f"{format_step(start)}-{format_step(end)}"
+        if not inside.any():
+            rows.append([window, *(NOT_YET for _ in run.action_names)])
+            continue
+        rows.append([window, *(f"{m:.2f}" for m in weights[inside].mean(axis=0))])
     return rows
 
 
@@ -93,6 +121,9 @@ def report(study: Path) -> str:
         if not runs:
             continue
         parts.append(f"## {algo.upper()}: {len(runs)} seed{'s' if len(runs) > 1 else ''}")
+        unfinished = still_training(runs)
+        if unfinished:
+            parts.append(unfinished)
         rows = [seed_row(run) for run in runs]
         parts.append(table(list(rows[0]), [list(row.values()) for row in rows]))
         starts = range(0, runs[0].total_steps, WINDOW_STEPS)

@@ -2,15 +2,17 @@
 and the group's stages counted over the seeds shipped."""
 
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-from support.runs import SHIPPED_STUDY
+from support.runs import SHIPPED_STUDY, shipped_run
 
 from cac_explain import open_run
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "study_report.py"
+_ROLLOUTS = shutil.ignore_patterns("rollouts")
 
 
 def test_the_report_counts_what_each_shipped_run_holds():
@@ -28,3 +30,42 @@ def test_the_report_counts_what_each_shipped_run_holds():
         assert f"| {run.seed} | " in report and f"{succeeded:,} of {ended:,} (" in report
     group_stages = re.findall(r"in (\d+) of (\d+) seeds", report)
     assert group_stages and all(int(n) == seeds and int(k) <= seeds for k, n in group_stages)
+
+
+def test_a_study_read_while_a_seed_trains_names_it_and_leaves_its_unreached_cells_empty(tmp_path):
+    """A seed pair cut at 150k of its 500k steps, as a study read mid-run holds it: the report
+    says which seed is short and how far it got, and the windows it has not reached read "–",
+    not a division by zero or a mean of nothing."""
+    import json
+
+    cut = 150_000
+    study = tmp_path / "hammer-study"
+    for algo in ("cac", "sac"):
+        shutil.copytree(shipped_run(algo), study / f"hammer-v3-{algo}-s0", ignore=_ROLLOUTS)
+        short = study / f"hammer-v3-{algo}-s1"
+        shutil.copytree(shipped_run(algo), short, ignore=_ROLLOUTS)
+        config = json.loads((short / "run.json").read_text())
+        config["seed"] = 1
+        (short / "run.json").write_text(json.dumps(config))
+        for stream in ("train", "eval", "timeline"):
+            path = short / f"{stream}.jsonl"
+            kept = [
+                line for line in path.read_text().splitlines() if json.loads(line)["step"] <= cut
+            ]
+            path.write_text("\n".join(kept) + "\n")
+        for checkpoint in (short / "checkpoints").glob("policy-*.safetensors"):
+            if int(checkpoint.stem.split("-")[1]) > cut:
+                checkpoint.unlink()
+
+    reply = subprocess.run(
+        [sys.executable, str(SCRIPT), str(study)], capture_output=True, text=True
+    )
+    assert reply.returncode == 0, reply.stderr
+    assert "nan" not in reply.stdout and "Warning" not in reply.stderr, reply.stderr
+    assert reply.stdout.count("Still training: seed 1 (150k of 500k steps)") == 2
+    seed_rows = re.findall(r"^\| 1 \| (.*) \|$", reply.stdout, flags=re.MULTILINE)
+    # Per algorithm: its summary row (the final window unreached), then its window row.
+    assert len(seed_rows) == 4
+    summary, windows = seed_rows[0].split(" | "), seed_rows[1].split(" | ")
+    assert summary[1:3] == ["–", "–"] and summary[-1] == "–" and " of 750 (" in summary[3]
+    assert windows[:3] != ["–"] * 3 and windows[3:] == ["–"] * 7
