@@ -48,10 +48,12 @@ def _weights(page) -> list[float]:
     return page.evaluate("() => document.getElementById('weights-plot').data[0].y.map(Number)")
 
 
-FRAME_LOADED = """(checkpoint) => {
+# A loaded frame of checkpoint `checkpoint` (of run `run`, where it is not null) on the scene card;
+# between checkpoints the card holds a progress bar and no frame at all.
+FRAME_LOADED = """([checkpoint, run]) => {
     const image = document.getElementById('scene-frame');
-    return image && image.complete && image.naturalWidth > 0
-        && image.src.includes(`/scenes/${checkpoint}/frames/`);
+    const path = `${run === null ? '' : `/runs/${run}`}/scenes/${checkpoint}/frames/`;
+    return image && image.complete && image.naturalWidth > 0 && image.src.includes(path);
 }"""
 
 
@@ -139,13 +141,16 @@ def _problems(page) -> list[str]:
     return problems
 
 
-def _wait_for_frame(page, checkpoint: int, timeout: float = 180_000) -> None:
-    """Until the scene shows a loaded frame of `checkpoint`; past `timeout` (ms), fails with what
-    the scene panel said instead, so that a timeout on another machine says why."""
+def _wait_for_frame(
+    page, checkpoint: int, run: str | None = None, timeout: float = 180_000
+) -> None:
+    """Until the scene shows a loaded frame of `checkpoint` (of `run`, where given); past
+    `timeout` (ms), fails with what the scene panel said instead, so that a timeout on another
+    machine says why."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
     try:
-        page.wait_for_function(FRAME_LOADED, arg=checkpoint, timeout=timeout)
+        page.wait_for_function(FRAME_LOADED, arg=[checkpoint, run], timeout=timeout)
     except PlaywrightTimeout:
         panel = page.evaluate(
             "() => ['scene-title', 'scene-body', 'scene-status']"
@@ -259,7 +264,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     _position_is(page, 200)
     page.locator("#scene-body input[type=range]").fill("120")
     page.wait_for_function("() => document.getElementById('scene-frame').src.endsWith('/120')")
-    page.wait_for_function(FRAME_LOADED, arg=200)
+    page.wait_for_function(FRAME_LOADED, arg=[200, None])
     kept = page.evaluate(
         "() => { const f = document.getElementById('viser-frame');"
         " return [f.dataset.mark, f.dataset.src, document.getElementById('viser-box').hidden]; }"
@@ -679,13 +684,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         page.wait_for_function(f"() => location.hash.includes('run={other}')")
         step = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
         checkpoint = max(c for c in checkpoints if c <= step)  # the seeds share the schedule
-        page.wait_for_function(
-            "([run, checkpoint]) => { const image = document.getElementById('scene-frame');"
-            " return image.complete && image.naturalWidth > 0"
-            " && image.src.includes(`/runs/${run}/scenes/${checkpoint}/frames/`); }",
-            arg=[other, checkpoint],
-            timeout=180_000,
-        )
+        _wait_for_frame(page, checkpoint, run=other)
         play.click()
         page.wait_for_function(
             f"() => /{other}\\/scenes\\/{checkpoint}\\/frames\\/([1-9]\\d*)$/.test("
@@ -699,7 +698,9 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     page.wait_for_function(
         "() => document.getElementById('timeline-plot').data.some(t => t.name === 'success rate')"
     )
-    page.locator("#slider").fill(str(intervals // 2))  # a new scene starts loading ...
+    # Half way along the run shown now (another seed's, where the seeds card picked one).
+    halfway = int(page.locator("#slider").get_attribute("max")) // 2
+    page.locator("#slider").fill(str(halfway))  # a new scene starts loading ...
     page.select_option("#run-picker", runs["hammer-v3-sac-s0"])  # ... and the run changes
     page.wait_for_function(
         "() => document.getElementById('run-picker').value.includes('sac')"
