@@ -10,6 +10,7 @@ import { Panel } from "./panel.js";
 import { showPlayState } from "./icons.js";
 
 const POLL_MS = 500;
+const RETRY_MS = 3000;
 const FRAME_MS = 50;
 const SHOW_3D_KEY = "cac-explain.show-3d";
 const VISER_PAGE_WIDTH = 640; // the width the Viser client lays its page out for (style.css)
@@ -103,12 +104,17 @@ export class Scene extends Panel {
   }
 
   // Asks where the checkpoint's rollout stands and follows it until it is shown.
+  // A lost connection or a server error (a restarted server, a full disk) can pass: the panel
+  // says so and asks again. A 4xx answer is about this request, and asking again cannot mend it.
   async poll(ticket, submitIfMissing) {
     if (!this.latest.isCurrent(ticket)) return;
     try {
       await this.follow(ticket, await getJSON(this.url("")), submitIfMissing);
     } catch (error) {
-      if (this.latest.isCurrent(ticket)) this.message(`Scene unavailable: ${error.message}`);
+      if (!this.latest.isCurrent(ticket)) return;
+      const passing = !(error instanceof ApiError) || error.status >= 500;
+      this.message(`Scene unavailable: ${error.message}${passing ? " (asking again)" : ""}`);
+      if (passing) setTimeout(() => this.poll(ticket, submitIfMissing), RETRY_MS);
     }
   }
 

@@ -422,6 +422,45 @@ def test_the_address_is_followed_and_what_the_page_chose_is_said(page, server):
     assert not problems, problems
 
 
+def test_the_scene_asks_again_after_a_lost_answer_but_not_after_a_refusal(page, server):
+    """The answer about a checkpoint's scene is lost twice (a dropped connection, a restarting
+    server): the panel says so, asks again and shows the frame. An answer of 409 is about the
+    request itself: the panel shows its message and does not ask again."""
+    import json
+
+    asked = {200: 0, 400: 0}
+
+    def lose_two(route) -> None:
+        asked[200] += 1
+        if asked[200] <= 2:
+            route.abort("connectionreset")
+        else:
+            route.continue_()
+
+    def refuse(route) -> None:
+        asked[400] += 1
+        route.fulfill(status=409, body=json.dumps({"detail": "no scene here"}))
+
+    page.route(re.compile(r"/api/runs/reach-cac/scenes/200$"), lose_two)
+    page.goto(server.url + "/#run=reach-cac&step=200")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.wait_for_function(
+        "() => document.getElementById('scene-body').innerText.includes('(asking again)')"
+    )
+    _wait_for_frame(page, 200)
+    assert asked[200] >= 3
+
+    page.route(re.compile(r"/api/runs/reach-cac/scenes/400$"), refuse)
+    page.locator("#slider").focus()
+    page.keyboard.press("End")
+    page.wait_for_function(
+        "() => document.getElementById('scene-body').innerText"
+        " === 'Scene unavailable: no scene here'"
+    )
+    page.wait_for_timeout(4000)  # past the retry delay
+    assert asked[400] == 1
+
+
 @pytest.mark.parametrize("width", [480, 800, 1400])
 def test_the_page_fits_the_screen_without_overlapping_labels(page, server, width):
     page.set_viewport_size({"width": width, "height": 900})
