@@ -119,12 +119,15 @@ export class GroupPanel extends Panel {
         { x: view.steps, y: view.mean[name], mode: "lines", name, legendgroup: name,
           line: { color, width: 2.5 }, hovertemplate: `${name}: %{y:.3f} (mean)<extra></extra>` },
       );
-      Object.entries(view.per_seed).forEach(([runId, weights], s) => {
-        // One legend entry per seed (on its first dimension) shows or hides all its lines.
+    });
+    // After every dimension, so that the legend lists the dimensions first, then the seeds: one
+    // entry per seed (on its first dimension) shows or hides all its lines.
+    Object.entries(view.per_seed).forEach(([runId, weights], s) => {
+      view.action_names.forEach((name, i) => {
         traces.push({
           x: view.steps, y: weights[name], mode: "lines", name: `seed ${view.group.seeds[s]}`,
           legendgroup: `seed ${runId}`, showlegend: i === 0, visible: "legendonly",
-          line: { color, width: 1, dash: "dot" },
+          line: { color: dimensionColor(i), width: 1, dash: "dot" },
           hovertemplate: `${name}, seed ${view.group.seeds[s]}: %{y:.3f}<extra></extra>`,
         });
       });
@@ -221,7 +224,10 @@ export class GroupPanel extends Panel {
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
       xaxis: { title: { text: "env step" }, gridcolor: "#eef0f3" },
-      yaxis: { title: { text: metric }, gridcolor: "#eef0f3", zeroline: false },
+      // A rate keeps its whole scale: a run that never succeeded reads as a line along 0, not
+      // as the middle of an axis from -1 to 1.
+      yaxis: { title: { text: metric }, gridcolor: "#eef0f3", zeroline: false,
+        ...(view.progress.success_rate ? { range: [-0.03, 1.05], dtick: 0.25 } : {}) },
       showlegend: false,
     };
     return Plotly.react(this.progress, traces, layout, PLOT_CONFIG);

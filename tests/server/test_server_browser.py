@@ -555,6 +555,17 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
         ".filter(t => t.showlegend !== false && t.name.startsWith('seed ')).map(t => t.name)"
     )
     assert seed_entries == ["seed 0", "seed 1", "seed 2"]
+    # The legend lists the dimensions, then the seeds; the success panel keeps the scale 0-1.
+    legend = page.evaluate(
+        "() => document.getElementById('group-plot').data"
+        ".filter(t => t.showlegend !== false).map(t => t.name)"
+    )
+    assert legend[4:] == ["seed 0", "seed 1", "seed 2"], legend
+    assert len(legend) == 7 and not any(name.startswith("seed") for name in legend[:4]), legend
+    success_axis = page.evaluate(
+        "() => document.getElementById('group-progress').layout.yaxis.range"
+    )
+    assert success_axis == [-0.03, 1.05]
     stages = page.locator("#group-stages li").all_inner_texts()
     assert len(stages) == 3 and all(s.endswith("in 3 of 3 seeds") for s in stages[1:])
 
