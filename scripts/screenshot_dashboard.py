@@ -2,9 +2,10 @@
 
 Starts `cac-explain serve` on a free port, opens the page in Debian's headless chromium through
 Playwright, moves the slider to the interval nearest `--step`, waits for the scene's frame, saves
-a PNG.
+a PNG of the page, or with `--card ID` of that card alone once its plot is drawn (`group-card`:
+the seeds card of a study).
 Usage: python scripts/screenshot_dashboard.py [RUN_OR_FOLDER ...] [--step S] [--intervene K]
-[--out PNG]
+[--card ID] [--out PNG]
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ def main() -> None:
     parser.add_argument("--timeout", type=float, default=300.0, help="seconds to wait for a render")
     parser.add_argument("--intervene", type=int, metavar="EPISODES",
                         help="also run the interventional check, this many episodes")  # fmt: skip
+    parser.add_argument("--card", help="id of the one card to shoot (e.g. group-card)")
     args = parser.parse_args()
 
     port = free_port()
@@ -99,7 +101,18 @@ def main() -> None:
             page.locator("#scene-body input[type=range]").fill(str(args.frame))
             page.wait_for_timeout(2500)  # the frame and the Viser iframe draw
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(args.out), full_page=True)
+            if args.card:
+                card = page.locator(f"#{args.card}")
+                page.wait_for_function(
+                    "(id) => document.querySelector(`#${id} .js-plotly-plot`)?.data?.length > 0",
+                    arg=args.card,
+                    timeout=args.timeout * 1000,
+                )
+                card.scroll_into_view_if_needed()
+                page.wait_for_timeout(1000)
+                card.screenshot(path=str(args.out))
+            else:
+                page.screenshot(path=str(args.out), full_page=True)
             browser.close()
     finally:
         server.terminate()
