@@ -28,7 +28,8 @@ FINISHED: tuple[JobState, ...] = ("done", "failed", "cancelled")
 
 
 class Preempted(Exception):
-    """Raised by `JobQueue.report` into a preemptible job's runner: stop, the job is requeued."""
+    """Raised by `JobQueue.report` into a job's runner: stop. A preempted job is requeued; one
+    stopped because the queue closes is cancelled."""
 
 
 @dataclass
@@ -137,8 +138,11 @@ class JobQueue(Generic[Key]):
         detail: str | None = None,
     ) -> None:
         """For runners: progress never goes back; phase and detail replace the old ones. A
-        preemptible job that a queued one outranks gets `Preempted` here."""
+        preemptible job that a queued one outranks gets `Preempted` here, and so does every job
+        once the queue closes."""
         with self._condition:
+            if self._closed and job.state == "running":
+                raise Preempted(f"{job.key!r} stops: the queue is closing")
             if self._preempt and job.state == "running" and self._ahead(job):
                 raise Preempted(f"{job.key!r} yields to a newer request")
             if progress is not None:
@@ -164,7 +168,8 @@ class JobQueue(Generic[Key]):
                 self._condition.wait(left)
 
     def close(self, timeout: float = 10.0) -> None:
-        """Stop after the job in progress; queued jobs are cancelled."""
+        """Cancel the queued jobs and the running one, which stops at its next progress report
+        (what its runner stored before stays stored); wait up to `timeout` for it."""
         with self._condition:
             self._closed = True
             for job in self._jobs.values():
@@ -205,8 +210,12 @@ class JobQueue(Generic[Key]):
                 result = self._run(job)
             except Preempted:
                 with self._condition:
-                    job.state, job.started, job.progress, job.phase = "queued", None, 0.0, None
-                    heapq.heappush(self._heap, (-job.priority, -job.sequence, job.key))
+                    if self._closed:
+                        job.state, job.finished = "cancelled", time.time()
+                        self._condition.notify_all()
+                    else:
+                        job.state, job.started, job.progress, job.phase = "queued", None, 0.0, None
+                        heapq.heappush(self._heap, (-job.priority, -job.sequence, job.key))
             except Exception as error:  # reported through the job, never raised
                 with self._condition:
                     job.state, job.finished = "failed", time.time()

@@ -1,6 +1,7 @@
 """cac_explain.jobs.JobQueue: newest request first, priorities, retries, cancelling, progress."""
 
 import threading
+import time
 
 import pytest
 
@@ -136,3 +137,34 @@ def test_on_stop_runs_in_the_worker_thread_after_its_last_job():
     assert "stop" not in threads
     queue.close()
     assert threads["stop"] == threads["job"]
+
+
+def test_closing_stops_the_running_job_at_its_next_report_and_cancels_it():
+    """A server stopping mid-render: the running job ends at its next progress report, marked
+    cancelled, and close returns at once instead of after the rest of the job."""
+    reporting, release = threading.Event(), threading.Event()
+    reports: list[int] = []
+
+    def run(job):
+        for step in range(1000):
+            queue.report(job, progress=step / 1000)
+            reports.append(step)
+            if step == 10:
+                reporting.set()
+                release.wait(10)
+        return job.key
+
+    queue = JobQueue("test-close", run)
+    queue.submit("long")
+    queue.submit("queued")
+    assert reporting.wait(10)
+    closing = threading.Thread(target=queue.close, kwargs={"timeout": 10})
+    closing.start()
+    while not queue._closed:  # close has begun
+        time.sleep(0.001)
+    release.set()
+    closing.join(10)
+    assert not closing.is_alive()
+    assert reports[-1] == 10  # no report past the one running when the queue closed
+    assert queue.snapshot("long")["state"] == "cancelled"
+    assert queue.snapshot("queued")["state"] == "cancelled"

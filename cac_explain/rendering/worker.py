@@ -148,7 +148,8 @@ class RenderWorker:
         return self.job_status(job_id)
 
     def close(self, timeout: float = 10.0) -> None:
-        """Stop after the job in progress; queued jobs are cancelled; the helpers stop."""
+        """Cancel the queued jobs and the running one (it stops at its next block of frames,
+        its recorded rollout kept); the helpers stop."""
         self._queue.close(timeout)
         self._helpers.close()
 

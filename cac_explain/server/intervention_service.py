@@ -69,8 +69,8 @@ class InterventionService:
         return record
 
     def close(self) -> None:
-        """Stop after the current check; queued ones are cancelled (a running check cannot be
-        stopped part-way, and its daemon thread does not hold a stopping server)."""
+        """Cancel the queued checks and the running one, which stops after its current rollout
+        (its daemon thread does not hold a stopping server)."""
         self._queue.close(timeout=0.5)
 
 
