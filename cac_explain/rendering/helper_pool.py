@@ -88,10 +88,25 @@ class RenderHelpers:
                 return
 
     def close(self) -> None:
+        """Stop the helpers now, without waiting for them: a render waits for its helpers'
+        blocks before it ends, so what they still draw belongs to renders abandoned (a stopping
+        server). A helper still starting up can take a minute on a busy machine (it runs niced),
+        and a server that waited for it would not stop."""
         with self._lock:
             executor, self._executor = self._executor, None
-        if executor is not None:
-            executor.shutdown(wait=True, cancel_futures=True)
+        if executor is None:
+            return
+        # ProcessPoolExecutor.terminate_workers is Python 3.14's; before, its process table.
+        terminate = getattr(executor, "terminate_workers", None)
+        if terminate is not None:
+            terminate()
+            return
+        processes = list((getattr(executor, "_processes", None) or {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=5)
 
     def __enter__(self) -> RenderHelpers:
         return self

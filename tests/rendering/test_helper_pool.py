@@ -6,6 +6,7 @@ import multiprocessing
 import os
 import signal
 import uuid
+from concurrent.futures.process import BrokenProcessPool
 
 import pytest
 from rendering_runs import CHECKPOINT_STEPS, write_run
@@ -25,7 +26,7 @@ from cac_explain.rendering.drawing import (
     missing_frames,
     unfinished_blocks,
 )
-from cac_explain.rendering.helper_pool import RenderHelpers
+from cac_explain.rendering.helper_pool import RenderHelpers, ShareRequest
 
 WIDTH, HEIGHT = 96, 72
 FRAMES = 120  # twelve blocks: enough for a warm helper to take some
@@ -170,6 +171,26 @@ def test_an_abandoned_render_stops_its_helpers_and_leaves_nothing(run, helpers, 
     # Nothing left running in the helper: the next render is whole and the same.
     _, frames, _ = render_with(run, helpers, step)
     assert frames == frames_alone[step]
+
+
+def test_closing_the_pool_stops_a_helper_at_work_without_waiting_for_it(run, tmp_path):
+    """A server stopping while a helper starts up or draws for a render nobody waits for any
+    more: close ends the helper, rather than waiting for its share (a minute, for a niced helper
+    starting on a busy machine)."""
+    others = {child.pid for child in multiprocessing.active_children()}
+    frames_dir = tmp_path / "abandoned"
+    frames_dir.mkdir()
+    pool = RenderHelpers(1)
+    request = ShareRequest(
+        RolloutCache(run).rollout_dir(CHECKPOINT_STEPS[0]), frames_dir, WIDTH, HEIGHT, None, None
+    )
+    (share,) = pool.share(request)
+    started = [c for c in multiprocessing.active_children() if c.pid not in others]
+    assert len(started) == 1
+    pool.close()
+    assert not started[0].is_alive()
+    assert share.cancelled() or isinstance(share.exception(timeout=10), BrokenProcessPool)
+    assert len(list(frames_dir.glob("*.jpg"))) < FRAMES
 
 
 def test_a_kept_renderer_draws_each_rollout_as_a_fresh_one_does(run, helpers, frames_alone):
