@@ -25,8 +25,9 @@ def test_the_study_ships_cac_and_sac_pairs_of_the_same_experiment():
     for (algo, seed), path in RUNS.items():
         run = open_run(path, strict=True)
         assert (run.algo, run.seed, run.task_id) == (algo, seed, "metaworld/hammer-v3")
+        # The same configuration except the algorithm and the seed (the experiment).
         differing = {k for k in run.config if run.config[k] != first.config.get(k)}
-        assert differing <= {"algo"}, differing
+        assert differing <= {"algo", "seed"}, differing
         # ACE's settings: one configuration per seed, 10k random steps, and the full budget.
         assert run.train_config.task_variation == "fixed"
         assert run.train_config.random_steps == 10_000
