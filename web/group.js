@@ -209,26 +209,32 @@ export class GroupPanel extends Panel {
   }
 
   drawProgress(view) {
-    const band = view.progress.success_rate ?? view.progress.mean_return;
-    this.progress.hidden = !band;
-    if (!band) return Promise.resolve();
-    const metric = view.progress.success_rate ? "success rate" : "mean return";
-    const color = "#1d2330";
-    const traces = [
-      { x: band.steps, y: band.high, mode: "lines", line: { width: 0 }, hoverinfo: "skip", showlegend: false },
+    // Success where the task has it: the evaluations' (one episode repeated, under a fixed task
+    // configuration) and the training episodes' since each evaluation; else the return.
+    const success = view.progress.success_rate;
+    const bands = success
+      ? [["evaluation success", success, "#1d2330"],
+        ["training-episode success", view.progress.training_success, "#b8860b"]]
+      : [["mean return", view.progress.mean_return, "#1d2330"]];
+    const shown = bands.filter(([, band]) => band);
+    this.progress.hidden = !shown.length;
+    if (!shown.length) return Promise.resolve();
+    const traces = shown.flatMap(([name, band, color]) => [
+      { x: band.steps, y: band.high, mode: "lines", line: { width: 0 }, hoverinfo: "skip",
+        legendgroup: name, showlegend: false },
       { x: band.steps, y: band.low, mode: "lines", line: { width: 0 }, fill: "tonexty",
-        fillcolor: bandColor("#1d2330", 0.12), hoverinfo: "skip", showlegend: false },
-      { x: band.steps, y: band.mean, mode: "lines", name: `${metric} (mean over seeds)`,
-        line: { color, width: 2 }, hovertemplate: `step %{x}: %{y:.3f}<extra></extra>` },
-    ];
+        fillcolor: bandColor(color, 0.12), hoverinfo: "skip", legendgroup: name, showlegend: false },
+      { x: band.steps, y: band.mean, mode: "lines", name: `${name} (mean over seeds)`, legendgroup: name,
+        line: { color, width: 2 }, hovertemplate: `${name} at step %{x}: %{y:.3f}<extra></extra>` },
+    ]);
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
       xaxis: { title: { text: "env step" }, gridcolor: "#eef0f3" },
       // A rate keeps its whole scale: a run that never succeeded reads as a line along 0, not
       // as the middle of an axis from -1 to 1.
-      yaxis: { title: { text: metric }, gridcolor: "#eef0f3", zeroline: false,
-        ...(view.progress.success_rate ? { range: [-0.03, 1.05], dtick: 0.25 } : {}) },
-      showlegend: false,
+      yaxis: { title: { text: success ? "success rate" : "mean return" }, gridcolor: "#eef0f3",
+        zeroline: false, ...(success ? { range: [-0.03, 1.05], dtick: 0.25 } : {}) },
+      showlegend: success !== undefined, legend: { orientation: "h", y: -0.35 },
     };
     return Plotly.react(this.progress, traces, layout, PLOT_CONFIG);
   }

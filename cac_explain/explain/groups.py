@@ -39,11 +39,17 @@ from cac_explain.explain.stages import (
     weight_matrix,
     weight_noise,
 )
+from cac_explain.runs.episodes import success_between
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
 PROGRESS_METRICS = ("success_rate", "mean_return")
+# Beside the evaluations: the share of training episodes that succeeded between one evaluation
+# and the one before (`runs.episodes.success_between`). Under a fixed task configuration an
+# evaluation is one episode repeated (docs/study.md), so its success rate is 0 or 1, while some
+# fifty training episodes end between two evaluations of the hammer study.
+TRAINING_SUCCESS = "training_success"
 BAND_LEVEL = 0.9
 BAND_RESAMPLES = 2000
 BAND_SEED = 0  # the bootstrap's own seed: the same group gives the same band
@@ -94,8 +100,8 @@ class SeedSeries:
     # no bootstrap interval), None when the run recorded none.
     weight_sd: np.ndarray | None = None
     causal_interval: int | None = None  # the run's I (None: unknown, read from the steps)
-    # Evaluations: steps and, per progress metric ("success_rate", "mean_return"), values
-    # (NaN where an evaluation lacks it).
+    # Evaluations: steps and, per progress metric (PROGRESS_METRICS and TRAINING_SUCCESS),
+    # values (NaN where an evaluation lacks it).
     eval_steps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
     eval_values: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
 
@@ -159,6 +165,7 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         for metric in PROGRESS_METRICS
         if has_evals and metric in metrics
     }
+    eval_values[TRAINING_SUCCESS] = success_between(run.training_episodes(), eval_steps)
     return SeedSeries(
         run_id=run_id or run.path.name,
         seed=run.seed,

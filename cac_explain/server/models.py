@@ -379,5 +379,8 @@ class GroupView(BaseModel):
     high: dict[str, list[float]]
     per_seed: dict[str, dict[str, list[float]]] = Field(description="run id -> action -> weights")
     stages: list[GroupStage]
-    progress: dict[str, Band] = Field(description="success_rate and mean_return over seeds")
+    progress: dict[str, Band] = Field(
+        description="over seeds, at the evaluation steps: success_rate, training_success (the "
+        "share of training episodes that succeeded since the evaluation before) and mean_return"
+    )
     checks: StageChecks

@@ -54,7 +54,8 @@ class ServedRun:
 
     def seed_series(self) -> SeedSeries:
         """The group analysis's view of this run, from its current snapshot."""
-        from cac_explain.explain.groups import PROGRESS_METRICS, SeedSeries
+        from cac_explain.explain.groups import PROGRESS_METRICS, TRAINING_SUCCESS, SeedSeries
+        from cac_explain.runs.episodes import success_between
 
         snapshot = self.snapshot
         evaluations = snapshot.eval_records
@@ -68,10 +69,14 @@ class ServedRun:
             causal_interval=self._run.causal_interval,
             eval_steps=snapshot.eval_steps,
             eval_values={
-                metric: np.asarray(
-                    [np.nan if r.get(metric) is None else r[metric] for r in evaluations], float
-                )
-                for metric in PROGRESS_METRICS
+                **{
+                    metric: np.asarray(
+                        [np.nan if r.get(metric) is None else r[metric] for r in evaluations],
+                        float,
+                    )
+                    for metric in PROGRESS_METRICS
+                },
+                TRAINING_SUCCESS: success_between(snapshot.training_episodes, snapshot.eval_steps),
             },
         )
 

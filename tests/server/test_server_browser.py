@@ -724,6 +724,15 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         assert seed_entries == [f"seed {seed}" for seed in range(seeds)]
         picker = page.locator("#group-seed option").all_inner_texts()
         assert len(picker) == seeds
+        # Under the weights, the evaluations' success and the training episodes' over seeds.
+        progress = page.evaluate(
+            "() => document.getElementById('group-progress').data"
+            ".filter(t => t.showlegend !== false).map(t => t.name)"
+        )
+        assert progress == [
+            "evaluation success (mean over seeds)",
+            "training-episode success (mean over seeds)",
+        ], progress
         stages = page.locator("#group-stages li").all_inner_texts()
         assert stages and all(
             re.search(rf"in [0-{seeds}] of {seeds} seeds$", stage) for stage in stages[1:]

@@ -45,3 +45,26 @@ def test_an_unknown_group_is_a_clear_404(study):
     reply = study.get("/api/groups/0123456789ab")
     assert reply.status == 404 and "no group '0123456789ab'" in reply.detail
     assert study.get("/api/groups/not-an-id").status == 422
+
+
+def test_the_shipped_studys_group_counts_its_training_episodes_between_evaluations():
+    """Beside the evaluations (one episode repeated each, under the study's fixed configuration)
+    the group carries the training episodes' success since each evaluation: the mean over seeds
+    of what each run's records count."""
+    import numpy as np
+    from support.runs import SHIPPED_STUDY
+
+    from cac_explain import open_run
+    from cac_explain.runs.episodes import success_between
+
+    with Server(SHIPPED_STUDY) as server:
+        group = next(g for g in server.get("/api/groups").json() if g["variant"] == "cac")
+        view = server.get(f"/api/groups/{group['id']}").json()
+    band = view["progress"]["training_success"]
+    per_seed = []
+    for path in sorted(SHIPPED_STUDY.glob("hammer-v3-cac-s*")):
+        run = open_run(path)
+        per_seed.append(success_between(run.training_episodes(), np.asarray(band["steps"])))
+    assert len(per_seed) == len(group["run_ids"]) >= 2
+    np.testing.assert_allclose(band["mean"], np.mean(per_seed, axis=0), atol=1e-12)
+    assert 0 < max(band["mean"]) < 1

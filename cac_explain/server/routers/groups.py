@@ -51,7 +51,12 @@ def get_group(
     registry: Registry,
     group_id: Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")],
 ) -> GroupView:
-    from cac_explain.explain.groups import group_progress, group_stages, group_timeline
+    from cac_explain.explain.groups import (
+        TRAINING_SUCCESS,
+        group_progress,
+        group_stages,
+        group_timeline,
+    )
     from cac_explain.explain.stage_checks import aggregate, stage_pairs
 
     match = next((found for found in groups(registry) if found[0].id == group_id), None)
@@ -67,7 +72,7 @@ def get_group(
     stages = group_stages(series, names, timeline=timeline)
     wanted, done = stage_pairs([entry.stage_check_run() for entry in runs], stages)
     progress = {}
-    for metric in ("success_rate", "mean_return"):
+    for metric in ("success_rate", TRAINING_SUCCESS, "mean_return"):
         steps, mean, low, high = group_progress(series, metric)
         if len(steps):
             progress[metric] = Band(
