@@ -3,8 +3,8 @@
 Per algorithm and seed: the evaluations that succeeded, the final evaluation success and return
 (the last 10 % of the budget, as `cac-explain compare` scores them), the training episodes that
 succeeded over the run and in that window (95 % Wilson interval), the training-episode success
-per 50k-step window, the mean causal weights per window, each seed's stages, and the group's
-stages "in k of n seeds".
+per 50k-step window, the mean causal weights per window, each seed's stages, each seed beside
+ACE's hammer figure, and the group's stages "in k of n seeds".
 Usage: python scripts/study_report.py [STUDY_DIR] (default checkpoints/hammer-study)
 """
 
@@ -24,6 +24,7 @@ from cac_explain.runs import Run, open_run
 
 WINDOW_STEPS = 50_000
 NOT_YET = "–"  # a window the run has not reached
+LATE_STEP = 250_000  # "the later stages": after ACE's first stage mark
 WEIGHT_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 400_000), (400_000, 500_000))
 
 
@@ -108,6 +109,29 @@ def weights_rows(run: Run) -> list[list[str]]:
     return rows
 
 
+def ace_marks_row(run: Run) -> list[str]:
+    """One seed against ACE's hammer figure (`causal.gif` in the ACE repository: the first stage
+    change near 0.25M, the gripper's weight near 1.7-1.8 by 0.5M, x, y, z down to 0.6-0.8): its
+    first stage change, the gripper's highest weight, the end-effector's lowest, and the
+    dimension with the highest weight in most intervals after LATE_STEP (a tie: the first)."""
+    steps, weights = weight_matrix(run)
+    stages = detect_stages(run)
+    gripper = [i for i, name in enumerate(run.action_names) if "gripper" in name]
+    others = [i for i in range(len(run.action_names)) if i not in gripper]
+    late = weights[steps > LATE_STEP]
+    leads = np.bincount(late.argmax(axis=1), minlength=len(run.action_names)) if len(late) else []
+    leader = int(np.argmax(leads)) if len(late) else None
+    return [
+        str(run.seed),
+        format_step(stages[1].start_step) if len(stages) > 1 else "none",
+        f"{weights[:, gripper].max():.2f}" if gripper and len(weights) else NOT_YET,
+        f"{weights[:, others].min():.2f}" if others and len(weights) else NOT_YET,
+        NOT_YET
+        if leader is None
+        else f"{run.action_names[leader]} ({leads[leader]} of {len(late)})",
+    ]
+
+
 def table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
@@ -139,6 +163,20 @@ def report(study: Path) -> str:
             parts.append(
                 "\n".join(f"{i}. {stage.sentence}" for i, stage in enumerate(detect_stages(run), 1))
             )
+        parts.append(
+            "Beside ACE's hammer figure (first change near 0.25M; gripper near 1.7-1.8 by 0.5M; "
+            "x, y, z down to 0.6-0.8):\n\n"
+            + table(
+                [
+                    "seed",
+                    "first stage change",
+                    "gripper's highest weight",
+                    "end-effector's lowest weight",
+                    f"highest in most intervals after {format_step(LATE_STEP)}",
+                ],
+                [ace_marks_row(run) for run in runs],
+            )
+        )
         stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)
         parts.append(
             "Group stages:\n\n" + "\n".join(f"{i}. {s.sentence}" for i, s in enumerate(stages, 1))

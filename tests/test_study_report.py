@@ -10,6 +10,7 @@ from pathlib import Path
 from support.runs import SHIPPED_STUDY, shipped_run
 
 from cac_explain import open_run
+from cac_explain.explain.stages import detect_stages, format_step
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "study_report.py"
 _ROLLOUTS = shutil.ignore_patterns("rollouts")
@@ -28,6 +29,14 @@ def test_the_report_counts_what_each_shipped_run_holds():
         episodes = run.training_episodes()
         succeeded, ended = int(episodes["successes"].sum()), int(episodes["episodes"].sum())
         assert f"| {run.seed} | " in report and f"{succeeded:,} of {ended:,} (" in report
+    # Each seed beside ACE's figure: its first stage change and its extreme weights, as its own
+    # stages and timeline hold them.
+    for run in runs:
+        stages = detect_stages(run)
+        weights = run.timeline[[f"weights[{name}]" for name in run.action_names]].to_numpy()
+        first = format_step(stages[1].start_step) if len(stages) > 1 else "none"
+        row = f"| {run.seed} | {first} | {weights[:, -1].max():.2f} | {weights[:, :-1].min():.2f} |"
+        assert row in report, row
     group_stages = re.findall(r"in (\d+) of (\d+) seeds", report)
     assert group_stages and all(int(n) == seeds and int(k) <= seeds for k, n in group_stages)
 
@@ -64,8 +73,10 @@ def test_a_study_read_while_a_seed_trains_names_it_and_leaves_its_unreached_cell
     assert "nan" not in reply.stdout and "Warning" not in reply.stderr, reply.stderr
     assert reply.stdout.count("Still training: seed 1 (150k of 500k steps)") == 2
     seed_rows = re.findall(r"^\| 1 \| (.*) \|$", reply.stdout, flags=re.MULTILINE)
-    # Per algorithm: its summary row (the final window unreached), then its window row.
-    assert len(seed_rows) == 4
+    # Per algorithm: its summary row (the final window unreached), its window row, and its row
+    # beside ACE's figure (no interval after 250k yet).
+    assert len(seed_rows) == 6
     summary, windows = seed_rows[0].split(" | "), seed_rows[1].split(" | ")
+    assert seed_rows[2].split(" | ")[-1] == "–"
     assert summary[1:3] == ["–", "–"] and summary[-1] == "–" and " of 750 (" in summary[3]
     assert windows[:3] != ["–"] * 3 and windows[3:] == ["–"] * 7
