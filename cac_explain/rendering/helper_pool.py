@@ -106,7 +106,10 @@ class RenderHelpers:
         for process in processes:
             process.terminate()
         for process in processes:
-            process.join(timeout=5)
+            process.join(timeout=2)
+            if process.is_alive():  # SIGTERM ignored (inherited as ignored) or not yet delivered
+                process.kill()
+                process.join(timeout=5)
 
     def __enter__(self) -> RenderHelpers:
         return self
