@@ -694,18 +694,14 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     )
     play.click()  # paused, its frame on screen, before the walk goes on
     page.wait_for_function("() => document.getElementById('scene-frame').complete")
-    # The check card shows the run's own stage checks where the study stored them, and says how
-    # to make them where it has not yet (they run once its last seed pair is shipped).
-    if (shipped_run("cac") / "checks").is_dir():
-        page.wait_for_function(
-            "() => document.getElementById('intervention-group-plot').data?.length > 0"
-        )
-        assert "(seed, stage) pairs" in page.locator("#intervention-group-sentence").inner_text()
-    else:
-        page.wait_for_function(
-            "() => document.getElementById('intervention-group-sentence').innerText"
-            ".includes('no stage checks stored yet')"
-        )
+    # The check card shows the study's stored stage checks: every (seed, stage) pair of the group.
+    page.wait_for_function(
+        "() => document.getElementById('intervention-group-plot').data?.length > 0"
+    )
+    (group,) = [g for g in server.get("/api/groups").json() if cac in g["run_ids"]]
+    checks = server.get(f"/api/groups/{group['id']}").json()["checks"]
+    assert checks["done"] == checks["expected"] > 0  # every pair was checked before shipping
+    assert page.locator("#intervention-group-sentence").inner_text() == checks["sentence"]
 
     if seeds >= 2:
         # The seeds card: each dimension's mean over seeds with its band, a legend entry and a
