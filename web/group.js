@@ -3,7 +3,8 @@
 // (click its legend entry to show or hide it), the stages of the mean with the number of seeds
 // that show each change, success over seeds, and a seed picker that the rest of the page follows.
 // In the interventional check's card, the group's stage checks: the rank correlation of every
-// (seed, stage) pair stored in the runs and their mean with its bootstrap interval.
+// (seed, stage) pair stored in the runs and their mean with its bootstrap interval over pairs (dark
+// band) and over seeds (light, dotted).
 
 import { getJSON, runPath, runStages } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
@@ -191,6 +192,12 @@ export class GroupPanel extends Panel {
       };
     });
     const shapes = [{ type: "line", xref: "paper", x0: 0, x1: 1, y0: 0, y1: 0, line: { color: "#7a8190", width: 1 } }];
+    if (checks.seed_ci) {
+      // Whole seeds resampled: the wider, honest interval when a seed's stages agree with each
+      // other more than with the other seeds'.
+      shapes.push({ type: "rect", xref: "paper", x0: 0, x1: 1, y0: checks.seed_ci[0], y1: checks.seed_ci[1],
+        fillcolor: bandColor("#1d2330", 0.05), line: { color: "#9aa1ad", width: 1, dash: "dot" } });
+    }
     if (checks.ci) {
       shapes.push(
         { type: "rect", xref: "paper", x0: 0, x1: 1, y0: checks.ci[0], y1: checks.ci[1],

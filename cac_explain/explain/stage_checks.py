@@ -6,7 +6,10 @@ dimensions as perturbing them changes the return (Spearman's rho between the wei
 1/12), so a group (the runs of one task and variant, one per seed) is checked at the start of
 every stage its mean timeline has (`groups.group_stages`), in every seed, and the rhos of those
 (seed, stage) pairs are aggregated: their mean with a percentile bootstrap interval over pairs,
-and the share of pairs with rho > 0.
+the share of pairs with rho > 0, and, where two or more seeds have a rho, a second interval with
+whole seeds resampled (the stages of one seed share its policy's history, so pairs are not
+independent draws; the pair interval alone is too narrow when seeds disagree). The reading
+claims a direction only where both intervals exclude zero.
 
 Each check is stored in its run (`<run>/checks/`, one JSON file per checkpoint and settings, written
 atomically), so a study ships with its checks and a server shows them without running them again.
@@ -39,6 +42,7 @@ STAGE_CHECK_NOISE_SCALE = 1.0
 STAGE_CHECK_SEED = 0
 AGGREGATE_RESAMPLES = 2000
 AGGREGATE_CONFIDENCE = 0.95
+ZERO_TOLERANCE = 1e-9
 
 
 def check_name(
@@ -170,6 +174,13 @@ class StageChecks(ExplainResult):
     ci: tuple[float, float] | None = Field(
         description="percentile bootstrap interval of the mean rho over the pairs with a rho"
     )
+    seed_ci: tuple[float, float] | None = Field(
+        None,
+        description="percentile bootstrap interval of the mean rho with whole seeds resampled "
+        "(each draw: seeds with replacement, the mean over all their pairs with a rho); null "
+        "with fewer than two seeds that have a rho",
+    )
+    seeds: int = Field(0, description="seeds with at least one pair with a rho")
     positive: int = Field(description="pairs with rho > 0")
     confidence: float
     weights_applied: bool | None
@@ -195,21 +206,31 @@ class StageChecks(ExplainResult):
                 )
             return f"{done} of {self.expected} (seed, stage) checks done; no rank correlation yet"
         low, high = self.ci
+        intervals = [self.ci] if self.seed_ci is None else [self.ci, self.seed_ci]
         rated = len(self.with_rho)
+        # An interval that touches zero does not exclude it; a mean of rhos that cancel
+        # exactly can land a rounding error either side of it.
         reading = (
             "the weights rank dimensions as perturbing them matters"
-            if low > 0
-            else "no evidence that the weights rank dimensions by their effect"
-            if high > 0
+            if all(lower > ZERO_TOLERANCE for lower, _ in intervals)
             else "the weights rank dimensions against their effect"
+            if all(upper < -ZERO_TOLERANCE for _, upper in intervals)
+            else "no evidence that the weights rank dimensions by their effect"
         )
         undefined = done - rated
         missing = "" if undefined == 0 else f", {undefined} without a rank correlation"
         partial = "" if done == self.expected else f" ({done} of {self.expected} checks done)"
+        over_seeds = ""
+        if self.seed_ci is not None:
+            seed_low, seed_high = self.seed_ci
+            over_seeds = (
+                f"; [{seed_low:+.2f}, {seed_high:+.2f}] with the {self.seeds} seeds resampled"
+            )
         return (
             f"Spearman rho between weights and |effect on return|: mean {self.mean_rho:+.2f}, "
             f"{round(100 * self.confidence)}% CI [{low:+.2f}, {high:+.2f}] over {rated} "
-            f"(seed, stage) pairs, {self.positive} of them positive{missing}{partial}: {reading}"
+            f"(seed, stage) pairs, {self.positive} of them positive{missing}{partial}"
+            f"{over_seeds}: {reading}"
         )
 
 
@@ -222,22 +243,35 @@ def aggregate(
     seed: int = 0,
 ) -> StageChecks:
     """Mean rho over the pairs with a rho and its percentile bootstrap interval (pairs
-    resampled with replacement; one pair gives a zero-width interval). `weights_applied` is
-    the pairs' own when they agree."""
-    rhos = np.asarray([pair.rho for pair in pairs if pair.rho is not None], dtype=float)
+    resampled with replacement; one pair gives a zero-width interval), and the interval with
+    whole seeds (runs) resampled where two or more have a rho. `weights_applied` is the
+    pairs' own when they agree."""
+    rated = [pair for pair in pairs if pair.rho is not None]
+    rhos = np.asarray([pair.rho for pair in rated], dtype=float)
     applied = {pair.weights_applied for pair in pairs}
-    mean = ci = None
+    tail = (1 - confidence) / 2
+    rng = np.random.default_rng(seed)
+
+    def interval(means: np.ndarray) -> tuple[float, float]:
+        return float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail))
+
+    mean = ci = seed_ci = None
     if len(rhos):
         mean = float(rhos.mean())
-        draws = np.random.default_rng(seed).integers(0, len(rhos), (resamples, len(rhos)))
-        means = rhos[draws].mean(axis=1)
-        tail = (1 - confidence) / 2
-        ci = (float(np.quantile(means, tail)), float(np.quantile(means, 1 - tail)))
+        ci = interval(rhos[rng.integers(0, len(rhos), (resamples, len(rhos)))].mean(axis=1))
+    runs = sorted({pair.run_id for pair in rated})
+    if len(runs) >= 2:
+        sums = np.asarray([sum(p.rho for p in rated if p.run_id == r) for r in runs])
+        counts = np.asarray([sum(p.run_id == r for p in rated) for r in runs])
+        draws = rng.integers(0, len(runs), (resamples, len(runs)))
+        seed_ci = interval(sums[draws].sum(axis=1) / counts[draws].sum(axis=1))
     return StageChecks(
         pairs=list(pairs),
         expected=expected,
         mean_rho=mean,
         ci=ci,
+        seed_ci=seed_ci,
+        seeds=len(runs),
         positive=int((rhos > 0).sum()),
         confidence=confidence,
         weights_applied=applied.pop() if len(applied) == 1 else None,

@@ -35,6 +35,9 @@ def group(tmp_path_factory):
     return folder, [StageCheckRun.of(run) for run in runs], stages
 
 
+NO_EVIDENCE = "no evidence that the weights rank dimensions by their effect"
+
+
 def pair(rho, stage=0, run_id="a"):
     return StagePair(
         run_id=run_id, seed=0, stage=stage, checkpoint=1000, rho=rho, p_value=None,
@@ -115,6 +118,31 @@ def test_an_interval_across_zero_is_no_evidence_and_one_pair_has_zero_width():
     assert none.sentence == "0 of 3 (seed, stage) checks done; no rank correlation yet"
     constant = aggregate([pair(None), pair(None, 1)], 2)
     assert constant.sentence.endswith("none has a rank correlation (constant weights or effects)")
+
+
+def test_seeds_that_disagree_are_no_evidence_though_their_pairs_agree():
+    """Six stages of one seed at rho 1 and two of another at -0.2: resampling pairs, the mean
+    stays above 0; resampling seeds, a draw of the second seed alone gives -0.2."""
+    pairs = [pair(1.0, stage) for stage in range(6)] + [pair(-0.2, s, "b") for s in range(2)]
+    result = aggregate(pairs, 8)
+    assert result.mean_rho == pytest.approx(5.6 / 8)
+    assert result.ci[0] > 0
+    assert result.seeds == 2 and result.seed_ci == (pytest.approx(-0.2), pytest.approx(1.0))
+    assert "[-0.20, +1.00] with the 2 seeds resampled" in result.sentence
+    assert result.sentence.endswith(NO_EVIDENCE)
+    agreeing = aggregate([pair(0.8), pair(0.6, 1), pair(0.4, 0, "b"), pair(1.0, 1, "b")], 4)
+    assert agreeing.seed_ci[0] > 0 and agreeing.sentence.endswith("as perturbing them matters")
+
+
+def test_an_interval_that_touches_zero_does_not_exclude_it():
+    touching = aggregate([pair(-0.8), pair(0.0, 1)], 2)
+    assert touching.ci[1] == 0.0
+    assert touching.sentence.endswith(NO_EVIDENCE)
+    # A seed whose rhos cancel (-0.1, -0.2, 0.3) has a mean a rounding error below 0.
+    cancelling = [pair(rho, s, "b") for s, rho in enumerate([-0.1, -0.2, 0.3])]
+    rounded = aggregate([*(pair(-1.0, s) for s in range(8)), *cancelling], 11)
+    assert rounded.ci[1] < 0 and -1e-12 < rounded.seed_ci[1] < 0
+    assert rounded.sentence.endswith(NO_EVIDENCE)
 
 
 def test_the_cli_checks_every_group_and_prints_the_aggregate(group):

@@ -636,7 +636,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     import shutil
     import time
 
-    from support.runs import SHIPPED_STUDY, shipped_run, tiny_pendulum_config
+    from support.runs import SHIPPED_STUDY, tiny_pendulum_config
 
     from cac_explain.training import Trainer
 
@@ -702,6 +702,11 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     checks = server.get(f"/api/groups/{group['id']}").json()["checks"]
     assert checks["done"] == checks["expected"] > 0  # every pair was checked before shipping
     assert page.locator("#intervention-group-sentence").inner_text() == checks["sentence"]
+    bands = page.evaluate(
+        "() => document.getElementById('intervention-group-plot').layout.shapes"
+        ".filter(s => s.type === 'rect').map(s => [s.y0, s.y1])"
+    )
+    assert bands == [checks["seed_ci"], checks["ci"]]  # over seeds (wider), over pairs
 
     if seeds >= 2:
         # The seeds card: each dimension's mean over seeds with its band, a legend entry and a
