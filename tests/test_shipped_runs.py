@@ -77,9 +77,29 @@ def test_the_shipped_study_is_compact():
     shipped_files = [
         f
         for run in RUNS.values()
-        for f in [*run.glob("*.json*"), *run.glob("*.md"), *(run / "checkpoints").iterdir()]
+        for f in [*run.glob("*.json*"), *run.glob("*.md"), *(run / "checkpoints").iterdir(),
+                  *(run / "checks").glob("*.json")]
     ]  # fmt: skip  (rollouts/ is a local render cache, ignored by git)
     assert sum(f.stat().st_size for f in shipped_files) <= 60 * 2**20
     for run in RUNS.values():
         assert not (run / "resume").exists()  # no optimiser state or replay buffer in the repo
         assert (run / "README.md").is_file()
+
+
+def test_every_seed_and_stage_is_checked_and_the_readme_quotes_the_aggregate():
+    """The stage checks ship with the study: every (seed, stage) pair of each group's stages as
+    the code cuts them now has its stored check (a change to the stage segmentation shows here
+    until the checks are run again), and the README quotes each group's aggregate."""
+    from cac_explain.explain.groups import group_stages, seed_series
+    from cac_explain.explain.stage_checks import StageCheckRun, aggregate, stage_pairs
+
+    readme = (SHIPPED_STUDY.parents[1] / "README.md").read_text()
+    for algo in ("cac", "sac"):
+        runs = [(f"hammer-v3-{algo}-s{seed}", open_run(RUNS[(algo, seed)])) for seed in SEEDS]
+        stages = group_stages([seed_series(run, i) for i, run in runs], runs[0][1].action_names)
+        wanted, done = stage_pairs([StageCheckRun.of(run, i) for i, run in runs], stages)
+        assert len(done) == len(wanted) == sum(len(stages) for _ in runs), algo
+        checks = aggregate(done, len(wanted))
+        for low, high in (checks.ci, checks.seed_ci):
+            assert f"[{low:+.2f}, {high:+.2f}]" in readme, (algo, low, high)
+        assert f"{checks.mean_rho:+.2f} ({len(checks.with_rho)} pairs" in readme
