@@ -74,12 +74,13 @@ def test_every_checkpoint_loads_and_acts_in_the_task(shipped):
 
 
 def test_the_shipped_study_is_compact():
+    # rollouts/ is a local render cache, ignored by git.
     shipped_files = [
         f
         for run in RUNS.values()
-        for f in [*run.glob("*.json*"), *run.glob("*.md"), *(run / "checkpoints").iterdir(),
-                  *(run / "checks").glob("*.json")]
-    ]  # fmt: skip  (rollouts/ is a local render cache, ignored by git)
+        for pattern in ("*.json*", "*.md", "checkpoints/*", "checks/*.json")
+        for f in run.glob(pattern)
+    ]
     assert sum(f.stat().st_size for f in shipped_files) <= 60 * 2**20
     for run in RUNS.values():
         assert not (run / "resume").exists()  # no optimiser state or replay buffer in the repo
