@@ -14,6 +14,14 @@ export function bandColor(hex, alpha) {
 
 export const formatStep = (step) => Number(step).toLocaleString("en-US");
 
+// Steps where labels are crowded (one axis category per stage): 255000 as "255k".
+export function formatStepShort(step) {
+  const n = Number(step);
+  if (Math.abs(n) >= 1e6) return `${+(n / 1e6).toPrecision(4)}M`;
+  if (Math.abs(n) >= 1e3) return `${+(n / 1e3).toPrecision(4)}k`;
+  return String(n);
+}
+
 export function formatNumber(value, digits = 3) {
   if (value === null || value === undefined || Number.isNaN(value)) return "–";
   return Number(value).toPrecision(digits);

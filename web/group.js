@@ -8,7 +8,7 @@
 
 import { getJSON, runPath, runStages } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
-import { bandColor, dimensionColor, formatStep } from "./format.js";
+import { bandColor, dimensionColor, formatStepShort } from "./format.js";
 import { Latest } from "./latest.js";
 import { Panel } from "./panel.js";
 import { coalesce } from "./timers.js";
@@ -179,7 +179,7 @@ export class GroupPanel extends Panel {
     // Numbered from 1, as the timeline's "Stage k of n" numbers them.
     const label = (index) => {
       const stage = stages[index];
-      return `stage ${index + 1} · ${formatStep(stage.start_step)}-${formatStep(stage.end_step)}`;
+      return `stage ${index + 1}<br>${formatStepShort(stage.start_step)}-${formatStepShort(stage.end_step)}`;
     };
     const traces = seeds.map((runId, s) => {
       const pairs = rated.filter((pair) => pair.run_id === runId);
@@ -206,9 +206,18 @@ export class GroupPanel extends Panel {
           line: { color: "#1d2330", width: 2, dash: "dash" } },
       );
     }
+    // Legend entries for the bands (shapes have none): empty traces drawn as their swatches.
+    const swatch = (name, fill, edge) => ({
+      x: [null], y: [null], mode: "markers", type: "scatter", name, hoverinfo: "skip",
+      marker: { symbol: "square", size: 12, color: fill, line: { color: edge, width: 1 } },
+    });
+    if (checks.ci) traces.push(swatch("mean, 95% CI over pairs", bandColor("#1d2330", 0.25), "#1d2330"));
+    if (checks.seed_ci) traces.push(swatch("over seeds", bandColor("#1d2330", 0.08), "#9aa1ad"));
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
-      xaxis: { gridcolor: "#eef0f3", categoryorder: "array", categoryarray: stages.map((_, i) => label(i)) },
+      // One full slot per stage, so that the first and last labels stay inside the plot.
+      xaxis: { gridcolor: "#eef0f3", categoryorder: "array", categoryarray: stages.map((_, i) => label(i)),
+        range: [-0.5, stages.length - 0.5] },
       yaxis: { title: { text: "Spearman ρ" }, range: [-1.1, 1.1], gridcolor: "#eef0f3", zeroline: false },
       legend: { orientation: "h", y: 1.15 }, shapes,
     };

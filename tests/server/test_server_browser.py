@@ -611,7 +611,7 @@ def test_the_check_card_shows_a_groups_stage_checks_and_a_stored_check(
     assert "Spearman rho" in sentence and "(seed, stage) pairs" in sentence
     points = page.evaluate(
         "() => document.getElementById('intervention-group-plot').data"
-        ".reduce((n, t) => n + t.y.length, 0)"
+        ".reduce((n, t) => n + t.y.filter((v) => v !== null).length, 0)"
     )
     (group,) = server.get("/api/groups").json()
     checks = server.get(f"/api/groups/{group['id']}").json()["checks"]
@@ -836,8 +836,16 @@ def test_every_place_that_shows_a_stage_numbers_it_alike(page, start_server, tmp
     categories = page.evaluate(
         "() => document.getElementById('intervention-group-plot').layout.xaxis.categoryarray"
     )
+
+    def short(step):  # the page's formatStepShort: 255000 as "255k"
+        for scale, suffix in ((10**6, "M"), (10**3, "k")):
+            if step >= scale:
+                return f"{step / scale:.4g}{suffix}"
+        return str(step)
+
     assert categories == [
-        f"stage {i + 1} · {s['start_step']:,}-{s['end_step']:,}" for i, s in enumerate(stages)
+        f"stage {i + 1}<br>{short(s['start_step'])}-{short(s['end_step'])}"
+        for i, s in enumerate(stages)
     ]
     table = server.get("/api/runs/hammer-cac-s0/exports/stages.csv").body.decode()
     rows = list(csv.DictReader(io.StringIO(table)))
