@@ -6,6 +6,7 @@ import multiprocessing
 import os
 import signal
 import uuid
+from pathlib import Path
 
 import pytest
 from rendering_runs import CHECKPOINT_STEPS, write_run
@@ -172,6 +173,17 @@ def test_an_abandoned_render_stops_its_helpers_and_leaves_nothing(run, helpers, 
     assert frames == frames_alone[step]
 
 
+def _process_state(pid: int) -> str:
+    """The kernel's view of a process: "gone", or its State ("S (sleeping)", "Z (zombie)")."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return "gone"
+    return next(
+        line.split(":", 1)[1].strip() for line in text.splitlines() if line.startswith("State:")
+    )
+
+
 def test_closing_the_pool_stops_a_helper_at_work_without_waiting_for_it(run, tmp_path):
     """A server stopping while a helper starts up or draws for a render nobody waits for any
     more: close ends the helper, rather than waiting for its share (a minute, for a niced helper
@@ -187,8 +199,15 @@ def test_closing_the_pool_stops_a_helper_at_work_without_waiting_for_it(run, tmp
     started = [c for c in multiprocessing.active_children() if c.pid not in others]
     assert len(started) == 1
     pool.close()
-    started[0].join(timeout=10)
-    assert not started[0].is_alive()
+    helper = started[0]
+    helper.join(timeout=10)
+    # Ended, whoever reaped it: when the pool's manager thread and close() wait on the same
+    # helper, multiprocessing's own record of the exit can lag (is_alive() still true).
+    state = _process_state(helper.pid)
+    assert not helper.is_alive() or state == "gone" or state.startswith("Z"), (
+        state,
+        helper.exitcode,
+    )
     # Not finished by its helper: cancelled, broken, or left pending by the stopped pool.
     assert not share.done() or share.cancelled() or share.exception() is not None
     assert len(list(frames_dir.glob("*.jpg"))) < FRAMES
