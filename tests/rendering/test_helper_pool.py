@@ -198,8 +198,10 @@ def test_closing_the_pool_stops_a_helper_at_work_without_waiting_for_it(run, tmp
     (share,) = pool.share(request)
     started = [c for c in multiprocessing.active_children() if c.pid not in others]
     assert len(started) == 1
-    pool.close()
     helper = started[0]
+    # The pool's own helper (what close() ends), not a process some other pool started.
+    assert list(pool._executor._processes) == [helper.pid]
+    pool.close()
     helper.join(timeout=10)
     # Ended, whoever reaped it: when the pool's manager thread and close() wait on the same
     # helper, multiprocessing's own record of the exit can lag (is_alive() still true).
