@@ -16,7 +16,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "seed 0: the dashboard's) of every seed's checkpoint at the start of every stage, store "
         "each check in its run (RUN/checks/; checks stored already are not run again) and print "
         "per group the mean Spearman rho between the weights and |effect on return| with a "
-        "bootstrap interval over the (seed, stage) pairs (docs/intervention.md).",
+        "bootstrap interval over the (seed, stage) pairs and one with whole seeds resampled "
+        "(docs/intervention.md).",
     )
     parser.add_argument("paths", nargs="+", metavar="RUN_OR_FOLDER", help="runs, or folders")
     parser.add_argument(
