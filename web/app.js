@@ -447,6 +447,10 @@ async function main() {
   });
   document.addEventListener("keydown", onKey);
   showPlayState(elements.play, false);
+  elements.sentence.addEventListener("click", () => {
+    const expanded = elements.sentence.getAttribute("aria-expanded") === "true";
+    elements.sentence.setAttribute("aria-expanded", String(!expanded));
+  });
   elements.play.addEventListener("click", () => { notify(""); togglePlay(); });
   elements.prevStage.addEventListener("click", () => { notify(""); jumpStage(-1); });
   elements.nextStage.addEventListener("click", () => { notify(""); jumpStage(1); });

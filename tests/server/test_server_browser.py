@@ -476,6 +476,23 @@ def test_the_page_fits_the_screen_without_overlapping_labels(page, server, width
     # No axis title, tick label, stage label or legend entry runs into another or off its plot.
     assert page.evaluate(TEXT_COLLISIONS) == []
     assert _inside_window(page, "#slider")  # the slider is on screen at any width
+    # The sticky slider card covers a strip, not the page: on a narrow screen the stage's
+    # sentence shows two lines and the rest on a click.
+    sentence = page.locator("#stage-sentence")
+    lines = page.evaluate(
+        "() => { const s = document.getElementById('stage-sentence');"
+        " return [s.clientHeight, s.scrollHeight, parseFloat(getComputedStyle(s).lineHeight)]; }"
+    )
+    height, full, line = lines
+    if width <= 800:
+        assert height <= 2 * line + 1, lines
+        assert width > 480 or full > height, lines  # at 480 px this run's sentence is clamped
+        sentence.click()
+        assert page.evaluate("() => document.getElementById('stage-sentence').clientHeight") >= full
+        sentence.click()
+    else:
+        assert height >= full, lines
+    assert page.locator(".slider-card").bounding_box()["height"] <= 900 / 6
 
 
 def test_an_empty_folder_welcomes_and_asks_nothing_about_runs(page, start_server, tmp_path):
