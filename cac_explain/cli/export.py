@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from cac_explain.cli._help import DefaultsHelpFormatter
 
-WHATS = ("timeline", "curves", "stages", "rollout")
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
+
+WHATS = ("timeline", "curves", "stages", "rollout", "group")
 FORMATS = (
     "csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv",
     "tensorboard",
@@ -26,7 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "checkpoint rolled out, its weights beside). rollout: mp4 | gif (a checkpoint's episode "
         "with the weights beside it), rrd (the run plus the rollout on an env_step timeline). "
         "--format tensorboard (with timeline or curves): every record of the run as TensorBoard "
-        "scalars in the folder --out (the [tensorboard] extra).",
+        "scalars in the folder --out (the [tensorboard] extra). group: the run's group (the runs "
+        "of its task and variant in its folder, one per seed) as pdf | svg | png (mean weights "
+        "with their band, each seed's line, stages marked 'k/n' seeds, success over seeds), "
+        "csv | json | parquet (per step and dimension the mean, band and each seed) or txt (its "
+        "stages in words).",
         formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("run", help="the run directory")
@@ -72,6 +80,8 @@ def run_export(args: argparse.Namespace) -> int:
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
+        if args.what == "group":
+            return _export_group(run, args, to_stdout)
         fmt = args.fmt or DEFAULT_FORMATS[args.what]
         if to_stdout and fmt in FOLDER_FORMATS:
             raise ValueError(f"{fmt} writes a folder of files, not a stream: name it with --out")
@@ -82,6 +92,22 @@ def run_export(args: argparse.Namespace) -> int:
     except (ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2
+    if to_stdout:
+        sys.stdout.buffer.write(result)
+    else:
+        print(result)
+    return 0
+
+
+def _export_group(run: Run, args: argparse.Namespace, to_stdout: bool) -> int:
+    # Not in the dashboard's export menu: a group reads the runs beside this one in its folder,
+    # and a server serves only the runs it was given (its group card draws the group instead).
+    from cac_explain.export import default_out
+    from cac_explain.export.group import export_group
+
+    fmt = args.fmt or "pdf"
+    out = None if to_stdout else args.out or default_out(run, "group", fmt, size=args.size)
+    result = export_group(run, fmt, out, size=args.size)
     if to_stdout:
         sys.stdout.buffer.write(result)
     else:

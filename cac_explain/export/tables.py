@@ -120,15 +120,23 @@ def _json_ready(value: Any) -> Any:
 def encode_table(frame: pd.DataFrame, fmt: str, run: Run, **extra: Any) -> bytes:
     """``frame`` as CSV, Parquet (run summary in the schema metadata) or a JSON object
     ``{"run": ..., **extra, "rows": [...]}`` (NaN as null)."""
+    return encode_frame(frame, fmt, {"run": run_summary(run)}, **extra)
+
+
+def encode_frame(frame: pd.DataFrame, fmt: str, summary: dict[str, Any], **extra: Any) -> bytes:
+    """``frame`` as CSV, Parquet (``summary``'s one value in the schema metadata) or a JSON
+    object ``{**summary, **extra, "rows": [...]}`` (NaN as null). ``summary`` holds one key
+    (what the rows are of: ``run``, ``group``)."""
     if fmt == "csv":
         return frame.to_csv(index=False).encode()
     if fmt == "parquet":
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        (described,) = summary.values()
         table = pa.Table.from_pandas(frame, preserve_index=False)
         metadata = dict(table.schema.metadata or {})
-        metadata[PARQUET_METADATA_KEY] = json.dumps(run_summary(run)).encode()
+        metadata[PARQUET_METADATA_KEY] = json.dumps(described).encode()
         buffer = io.BytesIO()
         pq.write_table(table.replace_schema_metadata(metadata), buffer)
         return buffer.getvalue()
@@ -136,7 +144,7 @@ def encode_table(frame: pd.DataFrame, fmt: str, run: Run, **extra: Any) -> bytes
         {key: _json_ready(value) for key, value in row.items()}
         for row in frame.to_dict(orient="records")
     ]
-    document = {"run": run_summary(run), **extra, "rows": rows}
+    document = {**summary, **extra, "rows": rows}
     return (json.dumps(document, indent=1, allow_nan=False) + "\n").encode()
 
 

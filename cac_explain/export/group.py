@@ -1,0 +1,276 @@
+"""A group of seeds exported for a paper: the runs of one task and variant (`explain.groups`), one
+per seed, as one figure, one table or the stages in words.
+
+The figure: each action dimension's mean weight over seeds with its bootstrap band (seeds
+resampled) and every seed's own weights as a thin line, the group's stages shaded and marked with
+"k/n", the number of seeds whose own stages show the change that opens the stage; beneath, the
+evaluations' and the training episodes' success over seeds (the return where the task has no
+success), each with its band. A paper that shows one seed's weights shows a draw; this shows what
+the seeds share and how far apart they are.
+
+The group of a run is the runs of its task and variant in its own folder (a study's layout: one
+folder, one run per seed), as `cac-explain serve` groups the runs it is given.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from cac_explain.explain.groups import (
+    TRAINING_SUCCESS,
+    GroupStage,
+    GroupTimeline,
+    SeedSeries,
+    group_members,
+    group_progress,
+    group_stages,
+    group_timeline,
+    seed_series,
+)
+from cac_explain.explain.stages import RETURN_SIGNAL, SUCCESS_SIGNAL, signal_label
+from cac_explain.export.figures import (
+    FIGURE_FORMATS,
+    FIGURE_WIDTHS,
+    HEADROOM,
+    MARKER_HEIGHT,
+    Size,
+    _check_size,
+    _limit_steps,
+    _new_figure,
+    _shade_stages,
+    figure_bytes,
+    paper_style,
+    step_axis,
+)
+from cac_explain.export.output import as_run, check_format, deliver
+from cac_explain.export.style import dimension_styles
+from cac_explain.export.tables import TABLE_FORMATS, encode_frame
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from cac_explain.runs import Run
+
+GROUP_FORMATS = (*FIGURE_FORMATS, *TABLE_FORMATS, "txt")
+
+
+@dataclass(frozen=True)
+class SeedGroup:
+    """A run's group: its runs by seed, their series, the mean timeline and its stages."""
+
+    task_id: str
+    variant: str
+    runs: list[Run]
+    series: list[SeedSeries]
+    timeline: GroupTimeline
+    stages: list[GroupStage]
+
+    @property
+    def action_names(self) -> list[str]:
+        return list(self.runs[0].action_names)
+
+    @property
+    def seeds(self) -> list[int | None]:
+        return [one.seed for one in self.series]
+
+    def summary(self) -> dict[str, Any]:
+        """What the group is, JSON-able, without a path of this machine."""
+        return {
+            "task_id": self.task_id,
+            "variant": self.variant,
+            "runs": [one.run_id for one in self.series],
+            "seeds": self.seeds,
+            "band_level": self.timeline.level,
+            "weights_applied": self.runs[0].weights_applied,
+        }
+
+
+def seed_group(run: Run | str | os.PathLike[str]) -> SeedGroup:
+    """The group of ``run``: the runs of its task and variant in its folder, by seed."""
+    from cac_explain.runs import find_runs, open_run
+
+    run = as_run(run)
+    own = Path(run.path).resolve()
+    runs = [run if path.resolve() == own else open_run(path) for path in find_runs(own.parent)]
+    ids = [Path(one.path).name for one in runs]
+    group = next(
+        g for g in group_members(runs, ids) if own in {runs[i].path.resolve() for i in g.members}
+    )
+    members = [runs[i] for i in group.members]
+    with_timeline = [
+        (one, ids[i]) for one, i in zip(members, group.members, strict=True) if len(one.timeline)
+    ]
+    if not with_timeline:
+        raise ValueError(f"no run of {run.path.name}'s group has a causal interval yet")
+    series = [seed_series(one, run_id) for one, run_id in with_timeline]
+    timeline = group_timeline(series)
+    names = list(with_timeline[0][0].action_names)
+    return SeedGroup(
+        task_id=group.task_id,
+        variant=group.variant,
+        runs=[one for one, _ in with_timeline],
+        series=series,
+        timeline=timeline,
+        stages=group_stages(series, names, timeline=timeline),
+    )
+
+
+def group_table(group: SeedGroup) -> pd.DataFrame:
+    """One row per (causal step, action dimension): the mean weight over seeds, its band, and
+    each seed's weight (``seed <n>`` columns)."""
+    timeline = group.timeline
+    rows = []
+    for s, step in enumerate(timeline.steps):
+        for d, name in enumerate(group.action_names):
+            row: dict[str, Any] = {
+                "step": int(step),
+                "dimension": name,
+                "mean": float(timeline.mean[s, d]),
+                "low": float(timeline.low[s, d]),
+                "high": float(timeline.high[s, d]),
+            }
+            for one, weights in zip(group.series, timeline.per_seed, strict=True):
+                row[f"seed {one.seed}"] = float(weights[s, d])
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def group_text(group: SeedGroup) -> str:
+    """The group's stages in words, one per line, under a line naming the group."""
+    seeds = ", ".join(str(seed) for seed in group.seeds)
+    count = len(group.series)
+    head = f"{group.task_id} {group.variant}: {count} seed{'' if count == 1 else 's'} ({seeds})"
+    return "".join(f"{line}\n" for line in [head, *(stage.sentence for stage in group.stages)])
+
+
+def _progress_metric(group: SeedGroup) -> str | None:
+    for metric in (SUCCESS_SIGNAL, RETURN_SIGNAL):
+        steps, *_ = group_progress(group.series, metric)
+        if len(steps):
+            return metric
+    return None
+
+
+def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
+    """The group as a paper figure (see the module's docstring)."""
+    width = FIGURE_WIDTHS[_check_size(size)]
+    timeline, names = group.timeline, group.action_names
+    styles = dimension_styles(names)
+    progress = _progress_metric(group)
+    with paper_style():
+        ratios = [2.4, 1.0] if progress is not None else [1.0]
+        height = (3.0 if size == "single" else 2.8) * (1.0 if progress is not None else 0.72)
+        figure = _new_figure(width, height, len(ratios), ratios)
+        weights_axes = figure.axes[0]
+        _shade_stages(weights_axes, group.stages, with_markers=True)
+        _mark_seeds_showing(weights_axes, group.stages)
+        weights_axes.axhline(1.0, color="#777777", linewidth=0.6, linestyle=(0, (1, 2)), zorder=1)
+        for d, name in enumerate(names):
+            style = styles[name]
+            for weights in timeline.per_seed:
+                weights_axes.plot(
+                    timeline.steps,
+                    weights[:, d],
+                    color=style.color,
+                    linewidth=0.4,
+                    alpha=0.45,
+                    zorder=2,
+                )
+            weights_axes.fill_between(
+                timeline.steps,
+                timeline.low[:, d],
+                timeline.high[:, d],
+                color=style.color,
+                alpha=0.22,
+                linewidth=0,
+                zorder=2.5,
+            )
+            weights_axes.plot(
+                timeline.steps,
+                timeline.mean[:, d],
+                color=style.color,
+                linestyle=style.linestyle,
+                label=name,
+                zorder=3,
+            )
+        weights_axes.plot([], [], color="#777777", linewidth=0.4, label="each seed")
+        recorded = "" if group.runs[0].weights_applied else ", recorded, not applied"
+        weights_axes.set_ylabel(f"causal weight\n(mean of {len(group.series)} seeds{recorded})")
+        top = float(np.nanmax(timeline.per_seed, initial=1.0))
+        weights_axes.set_ylim(0, max(top, float(np.nanmax(timeline.high, initial=1.0))) * HEADROOM)
+        weights_axes.legend(
+            loc="lower left",
+            bbox_to_anchor=(0.0, 1.04),
+            ncols=min(len(names) + 1, 2 if size == "single" else 5),
+            frameon=False,
+            handlelength=1.6,
+            columnspacing=1.0,
+            borderaxespad=0.0,
+        )
+        if progress is not None:
+            axes = figure.axes[1]
+            _shade_stages(axes, group.stages, with_markers=False)
+            metrics = [progress, TRAINING_SUCCESS] if progress == SUCCESS_SIGNAL else [progress]
+            for metric, linestyle in zip(metrics, ("-", (0, (2, 1.5))), strict=False):
+                steps, mean, low, high = group_progress(group.series, metric)
+                if not len(steps):
+                    continue
+                label = "training episodes" if metric == TRAINING_SUCCESS else "evaluations"
+                axes.fill_between(steps, low, high, color="#222222", alpha=0.15, linewidth=0)
+                axes.plot(steps, mean, color="#222222", linestyle=linestyle, label=label)
+            axes.set_ylabel(signal_label(progress))
+            if progress == SUCCESS_SIGNAL:
+                axes.set_ylim(-0.05, 1.08)
+                axes.set_yticks([0, 0.5, 1])
+                axes.legend(loc="upper left", frameon=False, handlelength=1.8)
+        step_axis(figure.axes[-1])
+        _limit_steps(figure, pd.Series(timeline.steps), group.stages)
+        figure.align_ylabels(figure.axes)
+    return figure
+
+
+def _mark_seeds_showing(axes: Any, stages: list[GroupStage]) -> None:
+    """Under each stage's symbol, in how many seeds the change that opens it appears."""
+    from matplotlib.transforms import blended_transform_factory
+
+    above = blended_transform_factory(axes.transData, axes.transAxes)
+    for stage in stages:
+        if stage.seeds_showing is None:
+            continue
+        axes.text(
+            (stage.start_step + stage.end_step) / 2,
+            MARKER_HEIGHT - 0.05,
+            f"{stage.seeds_showing}/{stage.n_seeds}",
+            transform=above,
+            ha="center",
+            va="top",
+            fontsize=5.5,
+            color="#333333",
+            zorder=5,
+        )
+
+
+def export_group(
+    run: Run | str | os.PathLike[str],
+    fmt: str = "pdf",
+    out: str | os.PathLike[str] | None = None,
+    size: Size = "single",
+) -> bytes | Path:
+    """``run``'s group (`seed_group`) as a figure (pdf, svg, png), a table (csv, json,
+    parquet: `group_table`) or its stages in words (txt): bytes, or the path written."""
+    fmt = check_format(fmt, GROUP_FORMATS, "a group")
+    group = seed_group(run)
+    if fmt in FIGURE_FORMATS:
+        data = figure_bytes(group_figure(group, size), fmt)
+    elif fmt == "txt":
+        data = group_text(group).encode()
+    else:
+        stages = [stage.to_record() for stage in group.stages]
+        data = encode_frame(group_table(group), fmt, {"group": group.summary()}, stages=stages)
+    return deliver(data, out)
