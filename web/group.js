@@ -9,6 +9,7 @@
 import { getJSON, runPath, runStages } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, dimensionColor, formatStepShort } from "./format.js";
+import { downloadLink } from "./exports.js";
 import { Latest } from "./latest.js";
 import { Panel } from "./panel.js";
 import { coalesce } from "./timers.js";
@@ -16,6 +17,10 @@ import { coalesce } from "./timers.js";
 const MARGIN = { l: 52, r: 12, t: 12, b: 40 };
 // While seeds train, the card is redrawn at most this often (each redraw recomputes the bands).
 const REDRAW_MS = 10000;
+const GROUP_FILES = [
+  ["pdf", "figure .pdf"], ["pdf?size=double", "full width .pdf"], ["svg", ".svg"], ["png", ".png"],
+  ["csv", "weights .csv"], ["txt", "stages .txt"],
+];
 const SEED_SYMBOLS = ["circle", "square", "diamond", "triangle-up", "x", "star", "cross", "pentagon"];
 
 export class GroupPanel extends Panel {
@@ -33,6 +38,7 @@ export class GroupPanel extends Panel {
     this.plot = card.querySelector("#group-plot");
     this.progress = card.querySelector("#group-progress");
     this.stages = card.querySelector("#group-stages");
+    this.files = card.querySelector("#group-files");
     this.groups = [];
     this.shown = null; // the group id on screen
     this.latest = new Latest(); // a newer selection wins over a slower earlier response
@@ -105,6 +111,10 @@ export class GroupPanel extends Panel {
       item.textContent = stage.sentence;
       return item;
     }));
+    // The group for a paper: what `cac-explain export RUN --what group` writes.
+    const base = `/api/groups/${group.id}/export`;
+    this.files.replaceChildren("For a paper: ", ...GROUP_FILES.map(([query, label]) =>
+      downloadLink(`${base}.${query}`, label)));
   }
 
   drawWeights(view) {

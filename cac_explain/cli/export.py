@@ -100,8 +100,8 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def _export_group(run: Run, args: argparse.Namespace, to_stdout: bool) -> int:
-    # Not in the dashboard's export menu: a group reads the runs beside this one in its folder,
-    # and a server serves only the runs it was given (its group card draws the group instead).
+    # A run's group here is the runs beside it in its folder; a server exports the group of
+    # the runs it serves instead (its groups router).
     from cac_explain.export import default_out
     from cac_explain.export.group import export_group
 

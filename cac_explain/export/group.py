@@ -9,12 +9,13 @@ success), each with its band. A paper that shows one seed's weights shows a draw
 the seeds share and how far apart they are.
 
 The group of a run is the runs of its task and variant in its own folder (a study's layout: one
-folder, one run per seed), as `cac-explain serve` groups the runs it is given.
+folder, one run per seed); a server passes the runs it serves (`seed_group_of`).
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -102,22 +103,31 @@ def seed_group(run: Run | str | os.PathLike[str]) -> SeedGroup:
     group = next(
         g for g in group_members(runs, ids) if own in {runs[i].path.resolve() for i in g.members}
     )
-    members = [runs[i] for i in group.members]
-    with_timeline = [
-        (one, ids[i]) for one, i in zip(members, group.members, strict=True) if len(one.timeline)
-    ]
-    if not with_timeline:
-        raise ValueError(f"no run of {run.path.name}'s group has a causal interval yet")
-    series = [seed_series(one, run_id) for one, run_id in with_timeline]
+    return seed_group_of([runs[i] for i in group.members])
+
+
+def seed_group_of(runs: Sequence[Run]) -> SeedGroup:
+    """The group of ``runs``, which must be one task and variant (one run per seed); each is
+    named by its directory's name. Runs without a causal interval yet are left out."""
+    ids = [Path(run.path).name for run in runs]
+    found = group_members(list(runs), ids)
+    if len(found) != 1:
+        kinds = ", ".join(f"{g.task_id} {g.variant}" for g in found) or "none"
+        raise ValueError(f"a group is one task and variant; these runs are {kinds}")
+    (group,) = found
+    members = [(runs[i], ids[i]) for i in group.members if len(runs[i].timeline)]
+    if not members:
+        raise ValueError(f"no run of the group {group.task_id} {group.variant} has a causal "
+                         "interval yet")  # fmt: skip
+    series = [seed_series(run, run_id) for run, run_id in members]
     timeline = group_timeline(series)
-    names = list(with_timeline[0][0].action_names)
     return SeedGroup(
         task_id=group.task_id,
         variant=group.variant,
-        runs=[one for one, _ in with_timeline],
+        runs=[run for run, _ in members],
         series=series,
         timeline=timeline,
-        stages=group_stages(series, names, timeline=timeline),
+        stages=group_stages(series, list(members[0][0].action_names), timeline=timeline),
     )
 
 
@@ -257,15 +267,16 @@ def _mark_seeds_showing(axes: Any, stages: list[GroupStage]) -> None:
 
 
 def export_group(
-    run: Run | str | os.PathLike[str],
+    run: Run | str | os.PathLike[str] | SeedGroup,
     fmt: str = "pdf",
     out: str | os.PathLike[str] | None = None,
     size: Size = "single",
 ) -> bytes | Path:
-    """``run``'s group (`seed_group`) as a figure (pdf, svg, png), a table (csv, json,
-    parquet: `group_table`) or its stages in words (txt): bytes, or the path written."""
+    """A group (``run``'s, `seed_group`, or one already built) as a figure (pdf, svg, png), a
+    table (csv, json, parquet: `group_table`) or its stages in words (txt): bytes, or the path
+    written."""
     fmt = check_format(fmt, GROUP_FORMATS, "a group")
-    group = seed_group(run)
+    group = run if isinstance(run, SeedGroup) else seed_group(run)
     if fmt in FIGURE_FORMATS:
         data = figure_bytes(group_figure(group, size), fmt)
     elif fmt == "txt":

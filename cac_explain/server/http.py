@@ -1,5 +1,6 @@
 """What every router shares about HTTP: the error tables of its routes, download names and media
-types, the checkpoint a URL names, and the rendering package's errors as statuses."""
+types, the checkpoint a URL names, and the rendering package's and the exporters' errors as
+statuses."""
 
 from __future__ import annotations
 
@@ -82,3 +83,16 @@ def rendering_errors() -> Iterator[None]:
         raise HTTPException(404, str(error)) from error
     except UnknownTaskError as error:
         raise unknown_task(error.task_id) from error
+
+
+@contextmanager
+def export_errors() -> Iterator[None]:
+    """What the exporters raise on purpose, as statuses: a 500 would be a bug of ours."""
+    try:
+        yield
+    except ImportError as error:
+        raise HTTPException(409, f"this export is not available on this server: {error}") from error
+    except LookupError as error:
+        raise HTTPException(404, str(error)) from error
+    except ValueError as error:
+        raise HTTPException(422, str(error)) from error

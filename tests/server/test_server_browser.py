@@ -585,6 +585,13 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     assert success_axis == [-0.03, 1.05]
     stages = page.locator("#group-stages li").all_inner_texts()
     assert len(stages) == 3 and all(s.endswith("in 3 of 3 seeds") for s in stages[1:])
+    # The group for a paper, as `cac-explain export RUN --what group` writes it.
+    files = page.evaluate(DOWNLOAD_ALL, "#group-files a[download]")
+    assert [href.rsplit("/", 1)[1] for href, _, _ in files] == [
+        "export.pdf", "export.pdf?size=double", "export.svg", "export.png", "export.csv",
+        "export.txt",
+    ]  # fmt: skip
+    assert all(status == 200 and size for _, status, size in files), files
 
     # The seeds grow: the card follows (redrawn within about ten seconds).
     for run in seeds:
@@ -785,13 +792,18 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     )
     page.wait_for_timeout(1000)
 
-    # Every download the page offers for this run, and the compare card's, answers with a file.
+    # Every download the page offers for this run, the seeds card's and the compare card's,
+    # answers with a file.
     page.wait_for_function(
         "() => document.querySelectorAll('#export-menu a[download]').length >= 13"
         " && document.querySelectorAll('#compare-files a[download]').length >= 20"
+        " && document.querySelectorAll('#group-files a[download]').length === 6"
     )
-    downloads = page.evaluate(DOWNLOAD_ALL, "#export-menu a[download], #compare-files a[download]")
-    assert len(downloads) >= 33
+    downloads = page.evaluate(
+        DOWNLOAD_ALL,
+        "#export-menu a[download], #compare-files a[download], #group-files a[download]",
+    )
+    assert len(downloads) >= 39
     empty = [(href, status, size) for href, status, size in downloads if status != 200 or not size]
     assert not empty, empty
 

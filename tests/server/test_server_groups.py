@@ -7,12 +7,17 @@ from support.server import Server
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
+def study_folder(tmp_path_factory):
     folder = tmp_path_factory.mktemp("study")
     for seed in range(3):
         staged_seed_run(folder / f"hammer-cac-s{seed}", seed=seed)
     staged_seed_run(folder / "hammer-sac-s0", algo="sac", seed=9)
-    with Server(folder) as server:
+    return folder
+
+
+@pytest.fixture(scope="module")
+def study(study_folder):
+    with Server(study_folder) as server:
         yield server
 
 
@@ -45,6 +50,29 @@ def test_an_unknown_group_is_a_clear_404(study):
     reply = study.get("/api/groups/0123456789ab")
     assert reply.status == 404 and "no group '0123456789ab'" in reply.detail
     assert study.get("/api/groups/not-an-id").status == 422
+
+
+def test_the_group_downloads_as_the_command_line_exports_it(study, study_folder):
+    """The seeds card's files: what `cac-explain export RUN --what group` writes for a run of
+    the group, named after the group; a format it has not, or a group not served, is a 404."""
+    from cac_explain.export.group import export_group
+
+    group = study.get("/api/groups").json()[0]
+    base = f"/api/groups/{group['id']}/export"
+    table = study.get(f"{base}.csv")
+    assert table.status == 200 and table.headers["content-type"].startswith("text/csv")
+    assert 'filename="metaworld-hammer-v3-cac-seeds.csv"' in table.headers["content-disposition"]
+    assert table.body == export_group(study_folder / "hammer-cac-s1", "csv")
+    text = study.get(f"{base}.txt").body.decode()
+    assert text.startswith("metaworld/hammer-v3 cac: 3 seeds (0, 1, 2)\n")
+    wide = study.get(f"{base}.pdf?size=double")
+    assert (
+        wide.body.startswith(b"%PDF") and "seeds-double.pdf" in wide.headers["content-disposition"]
+    )
+    missing = study.get(f"{base}.mp4")
+    assert missing.status == 404 and "a group exports as pdf" in missing.detail
+    assert study.get("/api/groups/0123456789ab/export.csv").status == 404
+    assert study.get(f"{base}.png?size=huge").status == 422
 
 
 def test_the_shipped_studys_group_counts_its_training_episodes_between_evaluations():

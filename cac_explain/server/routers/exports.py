@@ -7,8 +7,7 @@ they answer 409 until the scene panel's background job has rendered the checkpoi
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import nullcontext
 from typing import Annotated, Literal
 from urllib.parse import quote
 
@@ -25,6 +24,7 @@ from cac_explain.server.http import (
     NOT_FOUND_OR_CONFLICT,
     attachment,
     checkpoint_step,
+    export_errors,
     rendering_errors,
 )
 from cac_explain.server.models import ErrorMessage
@@ -115,19 +115,6 @@ def _require_rendered(
     )
 
 
-@contextmanager
-def _export_errors() -> Iterator[None]:
-    """What the exporters raise on purpose, as statuses: a 500 would be a bug of ours."""
-    try:
-        yield
-    except ImportError as error:
-        raise HTTPException(409, f"this export is not available on this server: {error}") from error
-    except LookupError as error:
-        raise HTTPException(404, str(error)) from error
-    except ValueError as error:
-        raise HTTPException(422, str(error)) from error
-
-
 # A sync def: FastAPI runs it in its threadpool, so figures and videos never block the event loop.
 @router.get(
     "/{what}.{fmt}",
@@ -169,7 +156,7 @@ def download_export(
     else:
         errors = nullcontext()
     # The exporter opens its own reader of the run: the registry's is refreshed by its poller.
-    with _export_errors(), errors:
+    with export_errors(), errors:
         data = export(entry.path, what, fmt, size=size, step=step)
     return Response(
         data,

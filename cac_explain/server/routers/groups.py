@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Literal
 
-from fastapi import APIRouter, HTTPException, Path
+from fastapi import APIRouter, HTTPException, Path, Query
+from fastapi.responses import Response
 
 from cac_explain.server.deps import Registry
+from cac_explain.server.http import MEDIA_TYPES, attachment, export_errors
 from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
 from cac_explain.server.registry import RunRegistry, ServedRun
 
@@ -36,6 +38,18 @@ def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], l
     return found
 
 
+GroupId = Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")]
+
+
+def _group(
+    registry: RunRegistry, group_id: str
+) -> tuple[GroupSummary, list[ServedRun], list[SeedSeries]]:
+    match = next((found for found in groups(registry) if found[0].id == group_id), None)
+    if match is None:
+        raise HTTPException(404, f"no group {group_id!r} on this server; see /api/groups")
+    return match
+
+
 @router.get("", response_model=list[GroupSummary], summary="runs grouped over seeds")
 def list_groups(registry: Registry) -> list[GroupSummary]:
     return [summary for summary, _, _ in groups(registry)]
@@ -47,10 +61,7 @@ def list_groups(registry: Registry) -> list[GroupSummary]:
     responses={404: {"model": ErrorMessage}},
     summary="a group's mean weights with bands, each seed's weights, stages across seeds",
 )
-def get_group(
-    registry: Registry,
-    group_id: Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")],
-) -> GroupView:
+def get_group(registry: Registry, group_id: GroupId) -> GroupView:
     from cac_explain.explain.groups import (
         TRAINING_SUCCESS,
         group_progress,
@@ -59,10 +70,7 @@ def get_group(
     )
     from cac_explain.explain.stage_checks import aggregate, stage_pairs
 
-    match = next((found for found in groups(registry) if found[0].id == group_id), None)
-    if match is None:
-        raise HTTPException(404, f"no group {group_id!r} on this server; see /api/groups")
-    summary, runs, series = match
+    summary, runs, series = _group(registry, group_id)
     names = runs[0].run.action_names
     timeline = group_timeline(series)
 
@@ -93,4 +101,37 @@ def get_group(
         stages=stages,
         progress=progress,
         checks=aggregate(done, len(wanted)),
+    )
+
+
+# A sync def: FastAPI runs it in its threadpool, so drawing the figure never blocks the event loop.
+@router.get(
+    "/{group_id}/export.{fmt}",
+    response_class=Response,
+    responses={404: {"model": ErrorMessage}, 422: {"model": ErrorMessage}},
+    summary="the group as a paper figure (pdf, svg, png), a table (csv, json, parquet) or its "
+    "stages in words (txt): what `cac-explain export RUN --what group` writes, over the runs "
+    "this server serves",
+)
+def download_group(
+    registry: Registry,
+    group_id: GroupId,
+    fmt: Annotated[str, Path(description="pdf, svg, png, csv, json, parquet or txt")],
+    size: Annotated[Literal["single", "double"], Query(description="figure width")] = "single",
+) -> Response:
+    from cac_explain.export.group import GROUP_FORMATS, export_group, seed_group_of
+    from cac_explain.runs import open_run
+
+    if fmt not in GROUP_FORMATS:
+        raise HTTPException(404, f"a group exports as {', '.join(GROUP_FORMATS)}; not {fmt!r}")
+    summary, runs, _ = _group(registry, group_id)
+    # The exporter reads runs of its own: the registry's are refreshed by its poller.
+    with export_errors():
+        data = export_group(seed_group_of([open_run(entry.path) for entry in runs]), fmt, size=size)
+    wide = "-double" if size == "double" and fmt in ("pdf", "svg", "png") else ""
+    name = f"{summary.task_id.replace('/', '-')}-{summary.variant}-seeds{wide}.{fmt}"
+    return Response(
+        data,
+        media_type=MEDIA_TYPES[fmt],
+        headers={"Content-Disposition": attachment(name), "Cache-Control": "no-cache"},
     )
