@@ -4,7 +4,8 @@ Per algorithm and seed: the evaluations that succeeded, the final evaluation suc
 (the last 10 % of the budget, as `cac-explain compare` scores them), the training episodes that
 succeeded over the run and in that window (95 % Wilson interval), the training-episode success
 per 50k-step window, the mean causal weights per window, each seed's stages, each seed beside
-ACE's hammer figure, and the group's stages "in k of n seeds".
+ACE's hammer figure, whether each seed's weights move with its training success, and the group's
+stages "in k of n seeds".
 Usage: python scripts/study_report.py [STUDY_DIR] (default checkpoints/hammer-study)
 """
 
@@ -25,6 +26,7 @@ from cac_explain.runs import Run, open_run
 WINDOW_STEPS = 50_000
 NOT_YET = "–"  # a window the run has not reached
 LATE_STEP = 250_000  # "the later stages": after ACE's first stage mark
+LAG_STEPS = 10_000  # how far ahead of (or behind) the success the weights are also read
 WEIGHT_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 400_000), (400_000, 500_000))
 
 
@@ -132,6 +134,33 @@ def ace_marks_row(run: Run) -> list[str]:
     ]
 
 
+def tracking_row(run: Run) -> list[str]:
+    """Do the weights move with what the policy achieves? Per causal interval, the weights'
+    distance from uniform (the sum of |w - 1|) against the share of training episodes that
+    succeeded in that interval: Spearman's rho, and rho with the weights LAG_STEPS ahead of and
+    behind the success (higher ahead: the weights lead). No p-value: both series trend over
+    training, and a test that takes their intervals as independent draws (or circular shifts
+    of a trending series) finds chance correlations far too often; SAC's unapplied weights are
+    the comparison."""
+    from scipy.stats import spearmanr
+
+    from cac_explain.runs.episodes import success_between
+
+    steps, weights = weight_matrix(run)
+    success = success_between(run.training_episodes(), steps)
+    known = np.isfinite(success)
+    lag = LAG_STEPS // (run.causal_interval or int(np.median(np.diff(steps))))
+    if known.sum() <= 2 * lag + 2:
+        return [str(run.seed), NOT_YET, NOT_YET, NOT_YET]
+    spread, success = np.abs(weights - 1).sum(axis=1)[known], success[known]
+    rhos = [
+        spearmanr(spread, success).statistic,
+        spearmanr(spread[:-lag], success[lag:]).statistic,
+        spearmanr(spread[lag:], success[:-lag]).statistic,
+    ]
+    return [str(run.seed), *(f"{rho:+.2f}" for rho in rhos)]
+
+
 def table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
@@ -175,6 +204,15 @@ def report(study: Path) -> str:
                     f"highest in most intervals after {format_step(LATE_STEP)}",
                 ],
                 [ace_marks_row(run) for run in runs],
+            )
+        )
+        parts.append(
+            "Weights' distance from uniform against the training success of the same interval "
+            f"(Spearman rho; and with the weights {format_step(LAG_STEPS)} steps ahead of and "
+            "behind the success):\n\n"
+            + table(
+                ["seed", "rho", "weights ahead", "weights behind"],
+                [tracking_row(run) for run in runs],
             )
         )
         stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)

@@ -59,7 +59,7 @@ def variant_colors(variants: list[str]) -> dict[str, str]:
     return {v: OKABE_ITO[i % len(OKABE_ITO)] for i, v in enumerate(sorted(variants))}
 
 
-def _new_figure(width: float, height: float) -> Figure:
+def new_figure(width: float, height: float) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=(width, height), layout="constrained")
@@ -75,7 +75,7 @@ def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Fi
     metrics = [m for m in CURVE_METRICS if (curves["metric"] == m).any()]
     colors = variant_colors(comparison.variants)
     with paper_style():
-        figure = _new_figure(FIGURE_WIDTHS[size], 1.45 * len(tasks) + 0.45)
+        figure = new_figure(FIGURE_WIDTHS[size], 1.45 * len(tasks) + 0.45)
         grid = figure.subplots(len(tasks), len(metrics), squeeze=False, sharex="row")
         for row, task_id in enumerate(tasks):
             for column, metric in enumerate(metrics):
@@ -118,7 +118,7 @@ def aggregates_figure(comparison: Comparison, size: str = "double") -> Figure:
     colors = variant_colors(comparison.variants)
     label = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
     with paper_style():
-        figure = _new_figure(FIGURE_WIDTHS[size], 0.35 * len(variants) + 0.9)
+        figure = new_figure(FIGURE_WIDTHS[size], 0.35 * len(variants) + 0.9)
         panels = figure.subplots(1, len(AGGREGATES), sharey=True, squeeze=False)[0]
         for axes, metric in zip(panels, AGGREGATES, strict=True):
             rows = aggregates[aggregates["metric"] == metric].set_index("variant")
@@ -157,7 +157,7 @@ def compute_time_figure(comparison: Comparison, size: str = "double") -> Figure:
     colors = variant_colors(comparison.variants)
     width = 0.8 / len(variants)
     with paper_style():
-        figure = _new_figure(FIGURE_WIDTHS[size], 2.2)
+        figure = new_figure(FIGURE_WIDTHS[size], 2.2)
         axes = figure.subplots()
         for index, variant in enumerate(variants):
             mine = table[table["variant"] == variant].set_index("task_id").reindex(tasks)

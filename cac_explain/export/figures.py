@@ -103,7 +103,7 @@ def step_axis(axes: Axes, bins: int = 6) -> None:
     axes.set_xlabel("environment steps")
 
 
-def _shade_stages(axes: Axes, stages: Sequence[Stage], *, with_markers: bool) -> None:
+def shade_stages(axes: Axes, stages: Sequence[Stage], *, with_markers: bool) -> None:
     """Alternating grey bands, one per stage, with the stage's symbol centred above the band."""
     from matplotlib.transforms import blended_transform_factory
 
@@ -144,7 +144,8 @@ def _progress_series(run: Run) -> tuple[str, pd.DataFrame] | None:
     return None
 
 
-def _new_figure(width: float, height: float, rows: int, ratios: Sequence[float]) -> Figure:
+def new_figure(width: float, height: float, rows: int, ratios: Sequence[float]) -> Figure:
+    """A constrained-layout figure of ``rows`` panels stacked on one step axis."""
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=(width, height), layout="constrained")
@@ -163,7 +164,7 @@ def timeline_figure(
     from cac_explain.explain import detect_stages
 
     run = as_run(run)
-    width = FIGURE_WIDTHS[_check_size(size)]
+    width = FIGURE_WIDTHS[check_size(size)]
     stages = detect_stages(run) if stages is None else stages
     progress = _progress_series(run)
     timeline = run.timeline
@@ -174,10 +175,10 @@ def timeline_figure(
         height = 3.0 if size == "single" else 2.8
         if progress is None:
             height *= 0.72
-        figure = _new_figure(width, height, len(ratios), ratios)
+        figure = new_figure(width, height, len(ratios), ratios)
         axes = figure.axes
         weights_axes = axes[0]
-        _shade_stages(weights_axes, stages, with_markers=True)
+        shade_stages(weights_axes, stages, with_markers=True)
         weights_axes.axhline(1.0, color="#777777", linewidth=0.6, linestyle=(0, (1, 2)), zorder=1)
         markers = "o" if len(timeline) <= MAX_INTERVAL_MARKERS else None
         for name in names:
@@ -223,7 +224,7 @@ def timeline_figure(
         if progress is not None:
             signal, series = progress
             progress_axes = axes[1]
-            _shade_stages(progress_axes, stages, with_markers=False)
+            shade_stages(progress_axes, stages, with_markers=False)
             progress_axes.plot(
                 series["step"],
                 series["value"],
@@ -239,7 +240,7 @@ def timeline_figure(
             step_axis(progress_axes)
         else:
             step_axis(weights_axes)
-        _limit_steps(figure, timeline["step"], stages)
+        limit_steps(figure, timeline["step"], stages)
         figure.align_ylabels(axes)
     return figure
 
@@ -250,7 +251,7 @@ def curves_figure(run: Run | str | os.PathLike[str], size: Size = "single") -> F
     from cac_explain.explain import detect_stages
 
     run = as_run(run)
-    width = FIGURE_WIDTHS[_check_size(size)]
+    width = FIGURE_WIDTHS[check_size(size)]
     metrics = run.metrics
     signals = progress_signals(metrics) if len(metrics) else []
     components = [s for s in signals if s not in (SUCCESS_SIGNAL, RETURN_SIGNAL)]
@@ -262,9 +263,9 @@ def curves_figure(run: Run | str | os.PathLike[str], size: Size = "single") -> F
     stages = detect_stages(run)
     markers = "o" if len(metrics) <= MAX_INTERVAL_MARKERS else None
     with paper_style():
-        figure = _new_figure(width, 1.25 * len(panels) + 0.5, len(panels), [1.0] * len(panels))
+        figure = new_figure(width, 1.25 * len(panels) + 0.5, len(panels), [1.0] * len(panels))
         for axes, panel in zip(figure.axes, panels, strict=True):
-            _shade_stages(axes, stages, with_markers=axes is figure.axes[0])
+            shade_stages(axes, stages, with_markers=axes is figure.axes[0])
             if panel == "components":
                 for i, component in enumerate(components):
                     axes.plot(metrics["step"], metrics[component], marker=markers,
@@ -283,18 +284,20 @@ def curves_figure(run: Run | str | os.PathLike[str], size: Size = "single") -> F
                 low, high = axes.get_ylim()
                 axes.set_ylim(low, low + (high - low) * HEADROOM)
         step_axis(figure.axes[-1])
-        _limit_steps(figure, metrics["step"], stages)
+        limit_steps(figure, metrics["step"], stages)
         figure.align_ylabels(figure.axes)
     return figure
 
 
-def _limit_steps(figure: Figure, steps: pd.Series, stages: Sequence[Stage]) -> None:
+def limit_steps(figure: Figure, steps: pd.Series, stages: Sequence[Stage]) -> None:
+    """The step axis from the first step (or stage) to the last."""
     low = min([int(steps.min())] + [s.start_step for s in stages]) if len(steps) else 0
     high = max([int(steps.max())] + [s.end_step for s in stages]) if len(steps) else 1
     figure.axes[0].set_xlim(low, max(high, low + 1))
 
 
-def _check_size(size: str) -> str:
+def check_size(size: str) -> str:
+    """``size`` if it is a figure width this module knows; a clear error if not."""
     if size not in FIGURE_WIDTHS:
         raise ValueError(f"size is one of {', '.join(FIGURE_WIDTHS)}; not {size!r}")
     return size

@@ -41,12 +41,12 @@ from cac_explain.export.figures import (
     HEADROOM,
     MARKER_HEIGHT,
     Size,
-    _check_size,
-    _limit_steps,
-    _new_figure,
-    _shade_stages,
+    check_size,
     figure_bytes,
+    limit_steps,
+    new_figure,
     paper_style,
+    shade_stages,
     step_axis,
 )
 from cac_explain.export.output import as_run, check_format, deliver
@@ -169,16 +169,16 @@ def _progress_metric(group: SeedGroup) -> str | None:
 
 def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
     """The group as a paper figure (see the module's docstring)."""
-    width = FIGURE_WIDTHS[_check_size(size)]
+    width = FIGURE_WIDTHS[check_size(size)]
     timeline, names = group.timeline, group.action_names
     styles = dimension_styles(names)
     progress = _progress_metric(group)
     with paper_style():
         ratios = [2.4, 1.0] if progress is not None else [1.0]
         height = (3.0 if size == "single" else 2.8) * (1.0 if progress is not None else 0.72)
-        figure = _new_figure(width, height, len(ratios), ratios)
+        figure = new_figure(width, height, len(ratios), ratios)
         weights_axes = figure.axes[0]
-        _shade_stages(weights_axes, group.stages, with_markers=True)
+        shade_stages(weights_axes, group.stages, with_markers=True)
         _mark_seeds_showing(weights_axes, group.stages)
         weights_axes.axhline(1.0, color="#777777", linewidth=0.6, linestyle=(0, (1, 2)), zorder=1)
         for d, name in enumerate(names):
@@ -225,7 +225,7 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
         )
         if progress is not None:
             axes = figure.axes[1]
-            _shade_stages(axes, group.stages, with_markers=False)
+            shade_stages(axes, group.stages, with_markers=False)
             metrics = [progress, TRAINING_SUCCESS] if progress == SUCCESS_SIGNAL else [progress]
             for metric, linestyle in zip(metrics, ("-", (0, (2, 1.5))), strict=False):
                 steps, mean, low, high = group_progress(group.series, metric)
@@ -240,7 +240,7 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
                 axes.set_yticks([0, 0.5, 1])
                 axes.legend(loc="upper left", frameon=False, handlelength=1.8)
         step_axis(figure.axes[-1])
-        _limit_steps(figure, pd.Series(timeline.steps), group.stages)
+        limit_steps(figure, pd.Series(timeline.steps), group.stages)
         figure.align_ylabels(figure.axes)
     return figure
 

@@ -8,7 +8,12 @@ from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import Response
 
 from cac_explain.server.deps import Registry
-from cac_explain.server.http import MEDIA_TYPES, attachment, export_errors
+from cac_explain.server.http import (
+    MEDIA_TYPES,
+    NOT_FOUND_OR_CONFLICT,
+    attachment,
+    export_errors,
+)
 from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupView
 from cac_explain.server.registry import RunRegistry, ServedRun
 
@@ -108,7 +113,7 @@ def get_group(registry: Registry, group_id: GroupId) -> GroupView:
 @router.get(
     "/{group_id}/export.{fmt}",
     response_class=Response,
-    responses={404: {"model": ErrorMessage}, 422: {"model": ErrorMessage}},
+    responses=NOT_FOUND_OR_CONFLICT,
     summary="the group as a paper figure (pdf, svg, png), a table (csv, json, parquet) or its "
     "stages in words (txt): what `cac-explain export RUN --what group` writes, over the runs "
     "this server serves",
