@@ -105,6 +105,20 @@ def test_the_cli_imports_no_torch():
                             timeout=300, check=True)  # fmt: skip
     modules = set(json.loads(result.stdout))
     assert "torch" not in modules, _under(modules, "cac_explain")
+    # `serve --help` states the server's defaults (server.limits) without the web stack.
+    assert "fastapi" not in modules and "cac_explain.server.app" not in modules
+
+
+def test_the_server_and_the_cli_share_one_render_budget():
+    import inspect
+
+    from cac_explain.cli import build_parser
+    from cac_explain.server import create_app
+    from cac_explain.server.limits import DEFAULT_RENDER_CACHE_MB
+
+    default = inspect.signature(create_app).parameters["render_cache_mb"].default
+    serve = build_parser().parse_args(["serve"])
+    assert default == serve.render_cache_mb == DEFAULT_RENDER_CACHE_MB > 0
 
 
 # Where the run's contract may be read key by key: the run store itself, and the trainer (and

@@ -9,12 +9,11 @@ import sys
 from pathlib import Path
 
 from cac_explain.cli._help import DefaultsHelpFormatter
+from cac_explain.server.limits import DEFAULT_RENDER_CACHE_MB
 
 # With no argument: the shipped demo runs, in checkpoints/ of the clone it runs in (the README's
 # `make serve` runs from there); an installed tool elsewhere is told what to pass.
 DEFAULT_RUNS = Path("checkpoints")
-# A rendered checkpoint of a 500-step Meta-World episode is about 25 MB of frames.
-DEFAULT_RENDER_CACHE_MB = 300.0
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -20,6 +20,7 @@ from fastapi.staticfiles import StaticFiles
 from cac_explain import __version__
 from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.intervention_service import InterventionService
+from cac_explain.server.limits import DEFAULT_RENDER_CACHE_MB
 from cac_explain.server.registry import RunRegistry
 from cac_explain.server.routers import (
     checkpoints,
@@ -65,7 +66,7 @@ def create_app(
     poll_interval: float = 0.5,
     warm_cache: bool = True,
     render_helpers: int | None = None,
-    render_cache_mb: float | None = None,
+    render_cache_mb: float | None = DEFAULT_RENDER_CACHE_MB,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
@@ -73,7 +74,8 @@ def create_app(
     (`SceneService.warm`). ``render_helpers``: processes drawing a share of each render's
     frames (`rendering.helper_pool`; None: one per core beyond the first).
     ``render_cache_mb``: megabytes of rendered frames each run may hold, the oldest renders
-    deleted past it (None: no limit). The 3D view's Viser server listens on 127.0.0.1 and is
+    deleted past it (default `limits.DEFAULT_RENDER_CACHE_MB`, as `cac-explain serve`; None: no
+    limit). The 3D view's Viser server listens on 127.0.0.1 and is
     reached through this app's own port (`routers.viser`).
     """
 
