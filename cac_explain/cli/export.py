@@ -5,12 +5,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TYPE_CHECKING
 
 from cac_explain.cli._help import DefaultsHelpFormatter
-
-if TYPE_CHECKING:
-    from cac_explain.runs import Run
 
 WHATS = ("timeline", "curves", "stages", "rollout", "group")
 FORMATS = (
@@ -75,39 +71,27 @@ def run_export(args: argparse.Namespace) -> int:
     from cac_explain import open_run
     from cac_explain.export import default_out, export
     from cac_explain.export.dispatch import DEFAULT_FORMATS, FOLDER_FORMATS
+    from cac_explain.export.group import export_group
     from cac_explain.extras import MissingExtraError
 
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
-        if args.what == "group":
-            return _export_group(run, args, to_stdout)
-        fmt = args.fmt or DEFAULT_FORMATS[args.what]
+        # A group is not in `export`'s table: here it is the runs beside RUN in its folder,
+        # while a server exports the group of the runs it serves (its groups router).
+        fmt = args.fmt or ("pdf" if args.what == "group" else DEFAULT_FORMATS[args.what])
         if to_stdout and fmt in FOLDER_FORMATS:
             raise ValueError(f"{fmt} writes a folder of files, not a stream: name it with --out")
         out = None if to_stdout else args.out or default_out(run, args.what, fmt, size=args.size)
-        result = export(
-            run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
-        )
+        if args.what == "group":
+            result = export_group(run, fmt, out, size=args.size)
+        else:
+            result = export(
+                run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
+            )
     except (ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2
-    if to_stdout:
-        sys.stdout.buffer.write(result)
-    else:
-        print(result)
-    return 0
-
-
-def _export_group(run: Run, args: argparse.Namespace, to_stdout: bool) -> int:
-    # A run's group here is the runs beside it in its folder; a server exports the group of
-    # the runs it serves instead (its groups router).
-    from cac_explain.export import default_out
-    from cac_explain.export.group import export_group
-
-    fmt = args.fmt or "pdf"
-    out = None if to_stdout else args.out or default_out(run, "group", fmt, size=args.size)
-    result = export_group(run, fmt, out, size=args.size)
     if to_stdout:
         sys.stdout.buffer.write(result)
     else:

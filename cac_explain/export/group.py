@@ -159,11 +159,15 @@ def group_text(group: SeedGroup) -> str:
     return "".join(f"{line}\n" for line in [head, *(stage.sentence for stage in group.stages)])
 
 
-def _progress_metric(group: SeedGroup) -> str | None:
-    for metric in (SUCCESS_SIGNAL, RETURN_SIGNAL):
-        steps, *_ = group_progress(group.series, metric)
-        if len(steps):
-            return metric
+def _progress_bands(group: SeedGroup) -> tuple[str, list[tuple[str, tuple]]] | None:
+    """The progress panel's signal and its bands over seeds (`group_progress`, each computed
+    once): the evaluations' and the training episodes' success, else the return."""
+    for signal, metrics in ((SUCCESS_SIGNAL, (SUCCESS_SIGNAL, TRAINING_SUCCESS)),
+                            (RETURN_SIGNAL, (RETURN_SIGNAL,))):  # fmt: skip
+        bands = [(metric, group_progress(group.series, metric)) for metric in metrics]
+        bands = [(metric, band) for metric, band in bands if len(band[0])]
+        if bands and bands[0][0] == signal:
+            return signal, bands
     return None
 
 
@@ -172,7 +176,7 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
     width = FIGURE_WIDTHS[check_size(size)]
     timeline, names = group.timeline, group.action_names
     styles = dimension_styles(names)
-    progress = _progress_metric(group)
+    progress = _progress_bands(group)
     with paper_style():
         ratios = [2.4, 1.0] if progress is not None else [1.0]
         height = (3.0 if size == "single" else 2.8) * (1.0 if progress is not None else 0.72)
@@ -224,18 +228,17 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
             borderaxespad=0.0,
         )
         if progress is not None:
+            signal, bands = progress
             axes = figure.axes[1]
             shade_stages(axes, group.stages, with_markers=False)
-            metrics = [progress, TRAINING_SUCCESS] if progress == SUCCESS_SIGNAL else [progress]
-            for metric, linestyle in zip(metrics, ("-", (0, (2, 1.5))), strict=False):
-                steps, mean, low, high = group_progress(group.series, metric)
-                if not len(steps):
-                    continue
+            for (metric, (steps, mean, low, high)), linestyle in zip(
+                bands, ("-", (0, (2, 1.5))), strict=False
+            ):
                 label = "training episodes" if metric == TRAINING_SUCCESS else "evaluations"
                 axes.fill_between(steps, low, high, color="#222222", alpha=0.15, linewidth=0)
                 axes.plot(steps, mean, color="#222222", linestyle=linestyle, label=label)
-            axes.set_ylabel(signal_label(progress))
-            if progress == SUCCESS_SIGNAL:
+            axes.set_ylabel(signal_label(signal))
+            if signal == SUCCESS_SIGNAL:
                 axes.set_ylim(-0.05, 1.08)
                 axes.set_yticks([0, 0.5, 1])
                 axes.legend(loc="upper left", frameon=False, handlelength=1.8)

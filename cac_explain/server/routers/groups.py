@@ -18,38 +18,36 @@ from cac_explain.server.models import Band, ErrorMessage, GroupSummary, GroupVie
 from cac_explain.server.registry import RunRegistry, ServedRun
 
 if TYPE_CHECKING:
-    from cac_explain.explain.groups import SeedSeries
+    from cac_explain.explain.groups import GroupMembers, SeedSeries
 
 router = APIRouter(prefix="/api/groups", tags=["groups"])
 
 
-def groups(registry: RunRegistry) -> list[tuple[GroupSummary, list[ServedRun], list[SeedSeries]]]:
-    """Every task and variant with two runs or more: its summary, its runs ordered by seed and
-    their `SeedSeries` (membership from `registry.groups()`, the series as the runs are now)."""
+def summarize(
+    members: GroupMembers, runs: list[ServedRun]
+) -> tuple[GroupSummary, list[SeedSeries]]:
+    """A group's summary and its runs' `SeedSeries` (the series as the runs are now)."""
     from cac_explain.explain.groups import median_seed
 
-    found = []
-    for members, runs in registry.groups():
-        series = [entry.seed_series() for entry in runs]
-        summary = GroupSummary(
-            id=members.id,
-            task_id=members.task_id,
-            variant=members.variant,
-            run_ids=[entry.id for entry in runs],
-            seeds=[entry.run.seed for entry in runs],
-            median_run_id=median_seed(series).run_id,
-        )
-        found.append((summary, runs, series))
-    return found
+    series = [entry.seed_series() for entry in runs]
+    summary = GroupSummary(
+        id=members.id,
+        task_id=members.task_id,
+        variant=members.variant,
+        run_ids=[entry.id for entry in runs],
+        seeds=[entry.run.seed for entry in runs],
+        median_run_id=median_seed(series).run_id,
+    )
+    return summary, series
 
 
 GroupId = Annotated[str, Path(pattern=r"^[0-9a-f]{12}$", description="an id from /api/groups")]
 
 
-def _group(
-    registry: RunRegistry, group_id: str
-) -> tuple[GroupSummary, list[ServedRun], list[SeedSeries]]:
-    match = next((found for found in groups(registry) if found[0].id == group_id), None)
+def _members(registry: RunRegistry, group_id: str) -> tuple[GroupMembers, list[ServedRun]]:
+    """Every task and variant with two runs or more is a group (`registry.groups()`); this
+    one's membership and its runs ordered by seed, or a 404."""
+    match = next(((m, runs) for m, runs in registry.groups() if m.id == group_id), None)
     if match is None:
         raise HTTPException(404, f"no group {group_id!r} on this server; see /api/groups")
     return match
@@ -57,7 +55,7 @@ def _group(
 
 @router.get("", response_model=list[GroupSummary], summary="runs grouped over seeds")
 def list_groups(registry: Registry) -> list[GroupSummary]:
-    return [summary for summary, _, _ in groups(registry)]
+    return [summarize(members, runs)[0] for members, runs in registry.groups()]
 
 
 @router.get(
@@ -75,7 +73,8 @@ def get_group(registry: Registry, group_id: GroupId) -> GroupView:
     )
     from cac_explain.explain.stage_checks import aggregate, stage_pairs
 
-    summary, runs, series = _group(registry, group_id)
+    members, runs = _members(registry, group_id)
+    summary, series = summarize(members, runs)
     names = runs[0].run.action_names
     timeline = group_timeline(series)
 
@@ -129,12 +128,12 @@ def download_group(
 
     if fmt not in GROUP_FORMATS:
         raise HTTPException(404, f"a group exports as {', '.join(GROUP_FORMATS)}; not {fmt!r}")
-    summary, runs, _ = _group(registry, group_id)
+    members, runs = _members(registry, group_id)
     # The exporter reads runs of its own: the registry's are refreshed by its poller.
     with export_errors():
         data = export_group(seed_group_of([open_run(entry.path) for entry in runs]), fmt, size=size)
     wide = "-double" if size == "double" and fmt in ("pdf", "svg", "png") else ""
-    name = f"{summary.task_id.replace('/', '-')}-{summary.variant}-seeds{wide}.{fmt}"
+    name = f"{members.task_id.replace('/', '-')}-{members.variant}-seeds{wide}.{fmt}"
     return Response(
         data,
         media_type=MEDIA_TYPES[fmt],
