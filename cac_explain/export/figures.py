@@ -103,6 +103,19 @@ def step_axis(axes: Axes, bins: int = 6) -> None:
     axes.set_xlabel("environment steps")
 
 
+def legend_above(axes: Axes, columns: int) -> None:
+    """The dimensions' legend in rows above the weights panel, outside the data."""
+    axes.legend(
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.04),
+        ncols=columns,
+        frameon=False,
+        handlelength=1.6,
+        columnspacing=1.0,
+        borderaxespad=0.0,
+    )
+
+
 def shade_stages(axes: Axes, stages: Sequence[Stage], *, with_markers: bool) -> None:
     """Alternating grey bands, one per stage, with the stage's symbol centred above the band."""
     from matplotlib.transforms import blended_transform_factory
@@ -211,16 +224,7 @@ def timeline_figure(
             np.nanmax(timeline[[c for c in shown if c in timeline]].to_numpy(), initial=1.0)
         )
         weights_axes.set_ylim(0, top * HEADROOM)
-        columns = min(len(names), 2 if size == "single" else 4)
-        weights_axes.legend(
-            loc="lower left",
-            bbox_to_anchor=(0.0, 1.04),
-            ncols=columns,
-            frameon=False,
-            handlelength=1.6,
-            columnspacing=1.0,
-            borderaxespad=0.0,
-        )
+        legend_above(weights_axes, min(len(names), 2 if size == "single" else 4))
         if progress is not None:
             signal, series = progress
             progress_axes = axes[1]

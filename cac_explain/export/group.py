@@ -43,6 +43,7 @@ from cac_explain.export.figures import (
     Size,
     check_size,
     figure_bytes,
+    legend_above,
     limit_steps,
     new_figure,
     paper_style,
@@ -218,15 +219,7 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
         weights_axes.set_ylabel(f"causal weight\n(mean of {len(group.series)} seeds{recorded})")
         top = float(np.nanmax(timeline.per_seed, initial=1.0))
         weights_axes.set_ylim(0, max(top, float(np.nanmax(timeline.high, initial=1.0))) * HEADROOM)
-        weights_axes.legend(
-            loc="lower left",
-            bbox_to_anchor=(0.0, 1.04),
-            ncols=min(len(names) + 1, 2 if size == "single" else 5),
-            frameon=False,
-            handlelength=1.6,
-            columnspacing=1.0,
-            borderaxespad=0.0,
-        )
+        legend_above(weights_axes, min(len(names) + 1, 2 if size == "single" else 5))
         if progress is not None:
             signal, bands = progress
             axes = figure.axes[1]
