@@ -28,6 +28,8 @@ export class ComparePanel extends Panel {
     this.files = card.querySelector("#compare-files");
     this.curves = card.querySelector("#compare-curves");
     this.aggregates = card.querySelector("#compare-aggregates");
+    this.intervals = card.querySelector("#compare-intervals");
+    this.seedStats = card.querySelector("#compare-seed-stats");
     this.time = card.querySelector("#compare-time");
     this.sweeps = card.querySelector("#sweeps");
     this.view = null;
@@ -48,6 +50,7 @@ export class ComparePanel extends Panel {
       this.renderTasks();
       this.drawCurves();
       this.drawAggregates();
+      this.renderSeedStatistics();
       this.drawTime();
       this.renderFiles();
       this.renderSweeps(sweepList);
@@ -91,7 +94,7 @@ export class ComparePanel extends Panel {
         traces.push({ ...common, type: "scatter", mode: "lines", x: curve.steps, y: curve.low, line: { width: 0 }, fill: "tonexty", fillcolor: bandColor(color, 0.18), showlegend: false });
         traces.push({
           ...common, type: "scatter", mode: "lines", x: curve.steps, y: curve.mean, hoverinfo: undefined,
-          name: `${curve.variant} (n=${curve.n_seeds})`, showlegend: panel === 0, line: { color, width: 2 },
+          name: `${curve.variant} (n=${curve.n_seeds}, band: ${curve.interval})`, showlegend: panel === 0, line: { color, width: 2 },
           hovertemplate: `${curve.variant}: %{y:.3f}<extra>step %{x:,}</extra>`,
         });
       }
@@ -134,7 +137,7 @@ export class ComparePanel extends Panel {
           x: [r.estimate], y: [r.variant], marker: { size: 9, color },
           error_x: { type: "data", symmetric: false, array: [r.high - r.estimate],
             arrayminus: [r.estimate - r.low], thickness: 2, width: 4, color },
-          hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}]<extra>${count(r.n_tasks, "task")}, ${count(r.n_runs, "run")}</extra>`,
+          hovertemplate: `${r.variant}<br>${metric}: ${formatNumber(r.estimate)} [${formatNumber(r.low)}, ${formatNumber(r.high)}] (${r.interval})<extra>${count(r.n_tasks, "task")}, ${count(r.n_runs, "run")}</extra>`,
         });
       }
       layout[`yaxis${axis}`] = { showticklabels: narrow ? panel % 2 === 0 : panel === 0, automargin: true };
@@ -147,6 +150,31 @@ export class ComparePanel extends Panel {
       layout.annotations = [{ text: "no task has scores from every variant", showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5 }];
     }
     Plotly.react(this.aggregates, traces, layout, PLOT_CONFIG);
+  }
+
+  // What the seeds can say: P(X > Y) with its interval and, per task, the power analysis.
+  renderSeedStatistics() {
+    const names = [...new Set(this.view.aggregates.map((a) => a.interval))];
+    this.intervals.textContent = names.length ? `(rliable, stratified over tasks; bars: ${names.join(", ")})` : "";
+    const lines = [];
+    for (const p of this.view.improvement) {
+      if (p.variant_x > p.variant_y) continue; // one of each pair: P(Y > X) = 1 - P(X > Y)
+      lines.push(`P(${p.variant_x} > ${p.variant_y}) = ${formatNumber(p.probability)} ` +
+        `[${formatNumber(p.low)}, ${formatNumber(p.high)}] (${p.interval}; ${p.n_x} and ${p.n_y} seeds)`);
+    }
+    for (const s of this.view.seeds_needed) {
+      const detectable = s.detectable_difference === null ? "no spread to estimate power from"
+        : `these seeds detect a difference of ${formatNumber(s.detectable_difference)} or more (80% power, α 0.05)`;
+      const needed = [["0.1", s.seeds_for_0_1], ["0.2", s.seeds_for_0_2], ["0.3", s.seeds_for_0_3]]
+        .map(([d, n]) => `${d}: ${n ?? "—"}`).join(", ");
+      lines.push(`${s.task_id}, ${s.variant_x} vs ${s.variant_y}: ${detectable}; seeds per variant ` +
+        `for a difference of ${needed} (pooled sd ${formatNumber(s.pooled_sd)})`);
+    }
+    this.seedStats.replaceChildren(...lines.map((text) => {
+      const item = document.createElement("li");
+      item.textContent = text;
+      return item;
+    }));
   }
 
   drawTime() {

@@ -100,7 +100,7 @@ export class GroupPanel extends Panel {
     this.shown = group.id;
     const seeds = group.run_ids.length;
     this.title.textContent = `${group.task_id} · ${group.variant} · ${seeds} seeds, ` +
-      `mean with its ${Math.round(view.level * 100)}% band`;
+      `mean with its band (${view.interval})`;
     await this.drawWeights(view);
     await this.drawProgress(view);
     this.checksBox.hidden = false;

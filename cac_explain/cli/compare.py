@@ -93,7 +93,8 @@ def _count(n: int, noun: str) -> str:
 
 
 def summary(comparison: Comparison) -> str:
-    """The comparison as plain-text tables."""
+    """The comparison as plain-text tables: each seed's score first, then what the seeds say
+    together (means, intervals named for what they are, P(X > Y), the seeds a difference needs)."""
     import pandas as pd
 
     from cac_explain.compare import AGGREGATES
@@ -103,17 +104,17 @@ def summary(comparison: Comparison) -> str:
     budget = " / ".join(format_step(step) for step in budgets)
     metric = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
     runs = comparison.runs
-    per_group = runs.groupby(["task_id", "variant"]).agg(
-        seeds=("seed", "size"),
-        score=("score", "mean"),
-        final_return=("final_return", "mean"),
-        training_success=("final_training_success", "mean"),
-    )
-    window = f"mean over the last 10% of each task's budget, {budget} steps"
-    if per_group["training_success"].isna().all():
-        per_group = per_group.drop(columns="training_success")
+    window = f"mean over the evaluations in the last 10% of each task's budget, {budget} steps"
+    per_seed = runs.set_index(["task_id", "variant", "seed"])[
+        ["score", "final_return", "final_training_success"]
+    ].sort_index()
+    if per_seed["final_training_success"].isna().all():
+        per_seed = per_seed.drop(columns="final_training_success")
     else:
-        window += "; training_success: the training episodes that succeeded there"
+        window += "; final_training_success: the training episodes that succeeded there"
+    per_group = runs.groupby(["task_id", "variant"]).agg(
+        seeds=("seed", "size"), mean=("score", "mean"), min=("score", "min"), max=("score", "max")
+    )
     cells = comparison.aggregates.assign(
         cell=[
             f"{row.estimate:.3f} [{row.low:.3f}, {row.high:.3f}]"
@@ -122,6 +123,7 @@ def summary(comparison: Comparison) -> str:
     )
     aggregates = cells.pivot(index="variant", columns="metric", values="cell")
     aggregates = aggregates[[m for m in AGGREGATES if m in aggregates.columns]]
+    intervals = ", ".join(sorted(comparison.aggregates["interval"].unique()))
     time = comparison.compute_time.set_index(["task_id", "variant"])[
         ["n_runs", "steps", "wall_hours", "causal_hours", "wall_hours_per_1m_steps"]
     ]
@@ -129,14 +131,43 @@ def summary(comparison: Comparison) -> str:
         parts = [
             f"{_count(len(runs), 'run')}, {_count(len(comparison.tasks), 'task')}, variants: "
             + ", ".join(comparison.variants),
-            f"\nfinal {metric} ({window}):",
+            f"\nfinal {metric} of each seed ({window}):",
+            per_seed.to_string(),
+            "\nover seeds (min and max: the seeds' range):",
             per_group.to_string(),
-            "\naggregates over tasks (rliable, stratified bootstrap):",
+            f"\naggregates over tasks (rliable; intervals: {intervals or 'none'}):",
             aggregates.to_string() if not aggregates.empty else "(none: no task every variant ran)",
-            "\ntraining time:",
-            time.to_string(),
         ]
         if not comparison.improvement.empty:
-            parts += ["\nprobability of improvement P(X > Y):",
-                      comparison.improvement.to_string(index=False)]  # fmt: skip
+            parts += ["\nprobability of improvement P(X > Y):"]
+            parts += [
+                f"  P({row.variant_x} > {row.variant_y}) = {row.probability:.3f} "
+                f"[{row.low:.3f}, {row.high:.3f}] ({row.interval}; {row.n_x} and {row.n_y} seeds)"
+                for row in comparison.improvement.itertuples()
+            ]
+        if not comparison.seeds_needed.empty:
+            parts += [
+                "\nseeds needed (two-sided t-test, alpha 0.05, 80% power; Colas et al. 2018):"
+            ]
+            parts += [seeds_needed_line(row) for row in comparison.seeds_needed.to_dict("records")]
+        parts += ["\ntraining time:", time.to_string()]
     return "\n".join(parts)
+
+
+def seeds_needed_line(row: dict) -> str:
+    """One pair's power analysis in words."""
+    from cac_explain.compare.comparison import seeds_column
+    from cac_explain.compare.seed_statistics import DIFFERENCES
+
+    pair = f"  {row['task_id']}, {row['variant_x']} vs {row['variant_y']}"
+    if row["detectable_difference"] is None:
+        return f"{pair}: the seeds' scores have no spread to estimate power from"
+    needed = ", ".join(
+        f"{d:g}: {'more than 100000' if row[seeds_column(d)] is None else row[seeds_column(d)]}"
+        for d in DIFFERENCES
+    )
+    return (
+        f"{pair} ({row['n_x']} and {row['n_y']} seeds, pooled sd {row['pooled_sd']:.3f}): "
+        f"these seeds detect a difference of {row['detectable_difference']:.2f} or more; "
+        f"seeds per variant for a difference of {needed}"
+    )

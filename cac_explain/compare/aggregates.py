@@ -15,6 +15,13 @@ covers every task) and percentile intervals of the replicates. rliable's bootstr
 not used because it needs ``arch`` 7, which no longer imports under pandas 3; this one is
 vectorised over replicates and also accepts a different number of runs per task, where it
 reduces to rliable's on a rectangular score matrix.
+
+Below ``MIN_SEEDS_FOR_CI`` runs in all a percentile bootstrap under-covers badly (at three seeds
+it is the seeds' range, which holds a symmetric distribution's centre 75 % of the time; see
+``seed_statistics``), so there the interval reported is the range the statistic takes over every
+resample, from each task's lowest run to its highest, and it is named the seeds' range. Runs are
+counted over tasks: the stratified bootstrap's interval of a mean over tasks rests on all of them
+(8 runs on each of 4 tasks cover about 95 %, `tests/compare/test_compare_aggregates.py`).
 """
 
 from __future__ import annotations
@@ -32,6 +39,45 @@ Statistic = Callable[[Sequence[np.ndarray]], np.ndarray]
 
 DEFAULT_REPS = 2000
 DEFAULT_CONFIDENCE = 0.95
+# The smallest seed count at which a 95 % percentile bootstrap of the mean covered at least 90 %
+# for every distribution of `seed_statistics.COVERAGE_DISTRIBUTIONS` (scripts/seed_coverage.py
+# prints the table it was chosen from).
+MIN_SEEDS_FOR_CI = 15
+RANGE_NAME = "seeds' range"
+
+
+def interval_name(n_seeds: int, confidence: float = DEFAULT_CONFIDENCE) -> str:
+    """What an interval over ``n_seeds`` seeds is: a confidence interval only from
+    ``MIN_SEEDS_FOR_CI`` seeds on; below, the seeds' range."""
+    if n_seeds >= MIN_SEEDS_FOR_CI:
+        return f"{round(100 * confidence)}% CI"
+    return RANGE_NAME
+
+
+def bootstrap_band(
+    values: np.ndarray, reps: int, confidence: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over the rows at every column and the percentile bootstrap interval of that mean,
+    rows resampled with replacement. One row gives a band of zero width."""
+    n_rows = values.shape[0]
+    draws = rng.integers(0, n_rows, size=(reps, n_rows))
+    means = values[draws].mean(axis=1)
+    tail = (1 - confidence) / 2
+    low, high = np.quantile(means, [tail, 1 - tail], axis=0)
+    return values.mean(axis=0), low, high
+
+
+def seed_band(
+    values: np.ndarray, reps: int, confidence: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """Mean over seeds (rows) at every column, an interval of that mean, and the interval's
+    name: from ``MIN_SEEDS_FOR_CI`` seeds on the percentile bootstrap interval (seeds resampled),
+    below it the seeds' range (their minimum and maximum)."""
+    values = np.asarray(values, dtype=float)
+    name = interval_name(values.shape[0], confidence)
+    if name == RANGE_NAME:
+        return values.mean(axis=0), values.min(axis=0), values.max(axis=0), name
+    return (*bootstrap_band(values, reps, confidence, rng), name)
 
 
 def _task_means(scores: Sequence[np.ndarray]) -> np.ndarray:
@@ -76,6 +122,7 @@ class IntervalEstimate:
     high: float
     n_tasks: int
     n_runs: int
+    interval: str  # "95% CI", or below MIN_SEEDS_FOR_CI runs in all the seeds' range
 
 
 def as_task_scores(scores: np.ndarray | TaskScores) -> list[np.ndarray]:
@@ -111,8 +158,11 @@ def interval_estimates(
     confidence: float = DEFAULT_CONFIDENCE,
     seed: int = 0,
 ) -> dict[str, IntervalEstimate]:
-    """Point estimate and percentile interval of each aggregate metric. All metrics share the
-    same replicates, as rliable's do."""
+    """Point estimate and interval of each aggregate metric: the percentile interval of the
+    stratified bootstrap (all metrics share the same replicates, as rliable's do), or, with
+    fewer than ``MIN_SEEDS_FOR_CI`` runs over all tasks, the range of the metric over resamples
+    (every metric is monotone in each score, so its ends are the metric of each task's lowest
+    and of each task's highest runs)."""
     if reps < 1:
         raise ValueError(f"reps must be positive, got {reps}")
     if not 0 < confidence < 1:
@@ -123,10 +173,17 @@ def interval_estimates(
     tasks = as_task_scores(scores)
     replicates = stratified_bootstrap(tasks, reps, np.random.default_rng(seed))
     tail = (1 - confidence) / 2
+    interval = interval_name(sum(task.size for task in tasks), confidence)
+    lowest = [np.full((1, task.size), task.min()) for task in tasks]
+    highest = [np.full((1, task.size), task.max()) for task in tasks]
     results = {}
     for name in metrics:
         statistic = AGGREGATES[name]
-        low, high = np.quantile(statistic(replicates), [tail, 1 - tail])
+        if interval == RANGE_NAME:
+            ends = float(statistic(lowest)[0]), float(statistic(highest)[0])
+            low, high = min(ends), max(ends)
+        else:
+            low, high = np.quantile(statistic(replicates), [tail, 1 - tail])
         results[name] = IntervalEstimate(
             metric=name,
             estimate=float(statistic([task[None, :] for task in tasks])[0]),
@@ -134,6 +191,7 @@ def interval_estimates(
             high=float(high),
             n_tasks=len(tasks),
             n_runs=sum(task.size for task in tasks),
+            interval=interval,
         )
     return results
 

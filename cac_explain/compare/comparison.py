@@ -23,8 +23,15 @@ from cac_explain.compare.aggregates import (
     AGGREGATES,
     DEFAULT_CONFIDENCE,
     DEFAULT_REPS,
+    MIN_SEEDS_FOR_CI,
     interval_estimates,
-    probability_of_improvement,
+    seed_band,
+)
+from cac_explain.compare.seed_statistics import (
+    DIFFERENCES,
+    POWER,
+    improvement_interval,
+    seeds_needed_for,
 )
 from cac_explain.runs import Run, RunStoreError, find_runs, open_run
 from cac_explain.runs.episodes import success_between
@@ -42,7 +49,7 @@ RATE_METRICS = ("success_rate", "training_success")
 # so one lucky evaluation does not decide a comparison.
 FINAL_WINDOW = 0.1
 METRIC_CHOICES = ("auto", "success_rate", "return")
-TABLES = ("runs", "curves", "aggregates", "improvement", "compute_time")
+TABLES = ("runs", "curves", "aggregates", "improvement", "seeds_needed", "compute_time")
 
 
 class ComparisonError(ValueError):
@@ -68,11 +75,12 @@ class Comparison:
     """What ``compare_runs`` found; every table is a DataFrame ready to export."""
 
     runs: pd.DataFrame  # one row per run: run, task, variant, algo, seed, last step, score
-    curves: pd.DataFrame  # task, variant, metric, step, mean, low, high, n_seeds
-    aggregates: pd.DataFrame  # variant, metric, estimate, low, high, n_tasks, n_runs
-    improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y)
+    curves: pd.DataFrame  # task, variant, metric, step, mean, low, high, n_seeds, interval
+    aggregates: pd.DataFrame  # variant, metric, estimate, low, high, n_tasks, n_runs, interval
+    improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y), low, high, interval
+    seeds_needed: pd.DataFrame  # per task and pair of variants: the power analysis
     compute_time: pd.DataFrame  # task, variant, n_runs, steps, wall and causal hours
-    score_metric: str  # success_rate, or return (normalised per task)
+    score_metric: str  # success_rate, or return (normalised by a fixed per-task reference)
     budget_steps: dict[str, int]  # per task: the step budget its final scores are taken at
     settings: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -219,19 +227,6 @@ def _evaluations(run: Run, metric: str) -> pd.DataFrame:
     return frame.reset_index(drop=True)
 
 
-def bootstrap_band(
-    values: np.ndarray, reps: int, confidence: float, rng: np.random.Generator
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over seeds (rows) at every step (columns) and the percentile bootstrap interval of
-    that mean, seeds resampled with replacement. One seed gives a band of zero width."""
-    n_seeds = values.shape[0]
-    draws = rng.integers(0, n_seeds, size=(reps, n_seeds))
-    means = values[draws].mean(axis=1)
-    tail = (1 - confidence) / 2
-    low, high = np.quantile(means, [tail, 1 - tail], axis=0)
-    return values.mean(axis=0), low, high
-
-
 def _group_curve(
     evaluations: Sequence[pd.DataFrame], metric: str, reps: int, confidence: float, seed: int
 ) -> pd.DataFrame | None:
@@ -244,10 +239,13 @@ def _group_curve(
     steps = np.unique(np.concatenate([e["step"].to_numpy() for e in evaluations]))
     steps = steps[steps <= last]
     values = np.stack([np.interp(steps, e["step"], e[metric]) for e in evaluations])
-    mean_curve, low, high = bootstrap_band(values, reps, confidence, np.random.default_rng(seed))
-    return pd.DataFrame(
-        {"step": steps, "mean": mean_curve, "low": low, "high": high, "n_seeds": len(evaluations)}
+    mean_curve, low, high, interval = seed_band(
+        values, reps, confidence, np.random.default_rng(seed)
     )
+    return pd.DataFrame({
+        "step": steps, "mean": mean_curve, "low": low, "high": high,
+        "n_seeds": len(evaluations), "interval": interval,
+    })  # fmt: skip
 
 
 def learning_curves(
@@ -264,7 +262,7 @@ def learning_curves(
             )
             if curve is not None:
                 frames.append(curve.assign(task_id=task_id, variant=variant, metric=metric))
-    columns = ["task_id", "variant", "metric", "step", "mean", "low", "high", "n_seeds"]
+    columns = ["task_id", "variant", "metric", "step", "mean", "low", "high", "n_seeds", "interval"]
     if not frames:
         return pd.DataFrame(columns=columns)
     return pd.concat(frames, ignore_index=True)[columns]
@@ -341,25 +339,35 @@ def score_table(
     if score_metric == "success_rate":
         table["score"] = table["final_success_rate"]
     else:
-        # Returns are on each task's own scale; aggregates over tasks need one scale, so each
-        # task's final returns are min-max normalised over the compared runs (relative scores:
-        # 1 is the best compared run, 0 the worst; not human- or expert-normalised).
-        returns = table.groupby("task_id")["final_return"]
-        low, high = returns.transform("min"), returns.transform("max")
-        spread = (high - low).where(high > low)
-        table["score"] = (
-            ((table["final_return"] - low) / spread)
-            .fillna(1.0)
-            .where(table["final_return"].notna())
-        )
+        # Returns are on each task's own scale; aggregates over tasks need one fixed scale per
+        # task. Normalising against the compared runs themselves would make the best of them 1
+        # by construction, so a task without a fixed reference has no score.
+        references = {task: return_reference(task) for task in table["task_id"].unique()}
+        low = table["task_id"].map(lambda task: (references[task] or (np.nan, np.nan))[0])
+        high = table["task_id"].map(lambda task: (references[task] or (np.nan, np.nan))[1])
+        table["score"] = (table["final_return"] - low) / (high - low)
     return table
+
+
+def return_reference(task_id: str) -> tuple[float, float] | None:
+    """The fixed (lowest, highest) episode return of a task, where one exists: DeepMind Control
+    rewards each step in [0, 1] (`dm_control.utils.rewards.tolerance`), so an episode of T steps
+    returns between 0 and T. Meta-World's and Gymnasium's returns have no fixed scale: None."""
+    from cac_explain.envs.registry import list_tasks
+
+    for spec in list_tasks():
+        if spec.task_id == task_id:
+            if spec.suite == "dmc" and spec.max_episode_steps:
+                return 0.0, float(spec.max_episode_steps)
+            return None
+    return None
 
 
 def aggregate_tables(
     scores: pd.DataFrame, reps: int, confidence: float, seed: int
 ) -> tuple[pd.DataFrame, pd.DataFrame, list[str]]:
     """Fig. 4's metrics per variant on the tasks every variant has scores on, and the
-    probability of improvement between every ordered pair of variants."""
+    probability of improvement, with its interval, between every ordered pair of variants."""
     warnings: list[str] = []
     usable = scores.dropna(subset=["score"])
     per_variant = usable.groupby("variant")["task_id"].apply(set)
@@ -382,20 +390,54 @@ def aggregate_tables(
             task_scores[variant], reps=reps, confidence=confidence, seed=seed
         )
         rows += [{"variant": variant, **vars(estimate)} for estimate in estimates.values()]
-    improvement = [
-        {"variant_x": x, "variant_y": y, "probability": probability_of_improvement(sx, sy)}
-        for x, sx in task_scores.items()
-        for y, sy in task_scores.items()
-        if x != y
-    ]
+    improvement = []
+    for x, sx in task_scores.items():
+        for y, sy in task_scores.items():
+            if x != y:
+                estimate = improvement_interval(sx, sy, reps=reps, confidence=confidence, seed=seed)
+                improvement.append({"variant_x": x, "variant_y": y, **vars(estimate)})
     aggregates = pd.DataFrame(
-        rows, columns=["variant", "metric", "estimate", "low", "high", "n_tasks", "n_runs"]
+        rows,
+        columns=["variant", "metric", "estimate", "low", "high", "n_tasks", "n_runs", "interval"],
     )
-    return (
-        aggregates,
-        pd.DataFrame(improvement, columns=["variant_x", "variant_y", "probability"]),
-        warnings,
-    )
+    improvement_columns = ["variant_x", "variant_y", "probability", "low", "high", "interval",
+                           "n_x", "n_y"]  # fmt: skip
+    return aggregates, pd.DataFrame(improvement, columns=improvement_columns), warnings
+
+
+def seeds_column(difference: float) -> str:
+    """The seeds-needed table's column for a difference of mean scores: seeds_for_0_2 for 0.2."""
+    return f"seeds_for_{difference:g}".replace(".", "_")
+
+
+SEEDS_NEEDED_COLUMNS = [
+    "task_id", "variant_x", "variant_y", "n_x", "n_y", "mean_x", "mean_y", "pooled_sd",
+    "detectable_difference", *(seeds_column(d) for d in DIFFERENCES),
+]  # fmt: skip
+
+
+def seeds_needed_table(scores: pd.DataFrame) -> pd.DataFrame:
+    """Per task and unordered pair of variants, the power analysis of their final scores: the
+    smallest difference the present seeds detect with 80 % power, and the seeds per variant that
+    differences of 0.1, 0.2 and 0.3 would need at the pooled spread seen
+    (`seed_statistics.seeds_needed_for`)."""
+    rows = []
+    usable = scores.dropna(subset=["score"])
+    for task_id, task in sorted(usable.groupby("task_id")):
+        per_variant = {v: g["score"].to_numpy() for v, g in sorted(task.groupby("variant"))}
+        names = list(per_variant)
+        for i, x in enumerate(names):
+            for y in names[i + 1 :]:
+                analysis = seeds_needed_for(task_id, x, per_variant[x], y, per_variant[y])
+                rows.append({
+                    "task_id": task_id, "variant_x": x, "variant_y": y,
+                    "n_x": analysis.n_x, "n_y": analysis.n_y,
+                    "mean_x": float(per_variant[x].mean()), "mean_y": float(per_variant[y].mean()),
+                    "pooled_sd": analysis.pooled_sd,
+                    "detectable_difference": analysis.detectable_difference,
+                    **{seeds_column(d): analysis.seeds_needed[d] for d in DIFFERENCES},
+                })  # fmt: skip
+    return pd.DataFrame(rows, columns=SEEDS_NEEDED_COLUMNS)
 
 
 # ------------------------------------------------------------------------------ compute time
@@ -458,8 +500,9 @@ def compare_runs(
     """Compare every run in ``sources`` (runs, run directories or folders of runs).
 
     ``metric``: what the aggregates score (``auto``: the success rate where every run has one,
-    else the per-task normalised return). ``at_step``: the step budget for final scores; by
-    default, per task, the last evaluation step all of that task's runs reached. ``reps``,
+    else the return normalised by a fixed per-task reference, `return_reference`). ``at_step``:
+    the step budget for final scores; by default, per task, the last evaluation step all of that
+    task's runs reached. ``reps``,
     ``confidence`` and ``seed`` set the bootstraps, which are reproducible for a given seed."""
     runs, warnings = gather_runs(sources)
     entries = [RunEntry(run, label) for run, label in zip(runs, variant_labels(runs), strict=True)]
@@ -481,12 +524,20 @@ def compare_runs(
         budgets.setdefault(entry.task_id, at_step or 0)
     score_metric = _score_metric([e.run for e in evaluated], metric)
     scores = score_table(entries, score_metric, budgets)
+    if score_metric == "return":
+        unreferenced = [task for task in sorted(budgets) if return_reference(task) is None]
+        if unreferenced:
+            warnings.append(
+                "no normalised-return score or aggregate for " + ", ".join(unreferenced)
+                + ": its returns have no fixed reference (only DeepMind Control's do)"
+            )  # fmt: skip
     aggregates, improvement, aggregate_warnings = aggregate_tables(scores, reps, confidence, seed)
     return Comparison(
         runs=scores,
         curves=learning_curves(entries, reps, confidence, seed),
         aggregates=aggregates,
         improvement=improvement,
+        seeds_needed=seeds_needed_table(scores),
         compute_time=compute_time_table(entries),
         score_metric=score_metric,
         budget_steps=budgets,
@@ -496,6 +547,8 @@ def compare_runs(
             "seed": seed,
             "final_window": FINAL_WINDOW,
             "aggregates": list(AGGREGATES),
+            "min_seeds_for_ci": MIN_SEEDS_FOR_CI,
+            "power": POWER,
         },
         warnings=warnings + aggregate_warnings,
         run_paths=[Path(run.path).resolve() for run in runs],

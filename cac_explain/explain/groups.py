@@ -4,8 +4,9 @@ A researcher trusts a stage only if it shows across seeds. For a group (the runs
 one variant, `cac_explain.compare.variant_labels`, one per seed) this module gives
 
 * the group timeline: at the causal steps every seed has, the mean weight of each action
-  dimension over seeds with a percentile bootstrap interval of that mean (seeds resampled, as
-  `cac-explain compare` does for learning curves), and each seed's own weights;
+  dimension over seeds with a band of that mean (`compare.aggregates.seed_band`, as
+  `cac-explain compare` draws learning curves: the seeds' range below MIN_SEEDS_FOR_CI seeds, a
+  percentile bootstrap interval with seeds resampled from there on), and each seed's own weights;
 * the group's stages: the stage detector (`stages.weight_change_points`, as `detect_stages` cuts) on
   the mean weights, and for each change between stages in how many seeds it appears: a seed
   shows a change if one of its own stage boundaries lies within `tolerance` env steps of the
@@ -128,6 +129,7 @@ class GroupTimeline:
     high: np.ndarray
     per_seed: np.ndarray  # (n_seeds, n_steps, n_actions)
     level: float
+    interval: str  # what the band is: the seeds' range below MIN_SEEDS_FOR_CI seeds, else a CI
 
 
 class GroupStage(ExplainResult):
@@ -180,10 +182,12 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
 
 
 def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> GroupTimeline:
-    """Mean weights over seeds with their bootstrap band, at the steps all seeds share."""
+    """Mean weights over seeds with their band (`compare.aggregates.seed_band`: the seeds'
+    range below MIN_SEEDS_FOR_CI seeds, else a bootstrap interval), at the steps all seeds
+    share."""
     if not series:
         raise ValueError("a group needs at least one run")
-    from cac_explain.compare.comparison import bootstrap_band
+    from cac_explain.compare.aggregates import seed_band
 
     shared = series[0].steps
     for one in series[1:]:
@@ -191,7 +195,9 @@ def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> G
     per_seed = np.stack([one.weights[np.searchsorted(one.steps, shared)] for one in series])
     n_steps, n_actions = per_seed.shape[1:]
     flat = per_seed.reshape(len(series), n_steps * n_actions)
-    mean, low, high = bootstrap_band(flat, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
+    mean, low, high, interval = seed_band(
+        flat, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED)
+    )
     shape = (n_steps, n_actions)
     return GroupTimeline(
         steps=shared,
@@ -200,6 +206,7 @@ def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> G
         high=high.reshape(shape),
         per_seed=per_seed,
         level=level,
+        interval=interval,
     )
 
 
@@ -207,8 +214,9 @@ def group_progress(
     series: Sequence[SeedSeries], metric: str, level: float = BAND_LEVEL
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(steps, mean, low, high) of an evaluation metric over seeds, at the evaluation steps
-    where every seed has a value; empty arrays when none has."""
-    from cac_explain.compare.comparison import bootstrap_band
+    where every seed has a value; empty arrays when none has. The band is `group_timeline`'s
+    kind (the seeds' range below MIN_SEEDS_FOR_CI seeds)."""
+    from cac_explain.compare.aggregates import seed_band
 
     shared: np.ndarray | None = None
     for one in series:
@@ -226,9 +234,7 @@ def group_progress(
             for one in series
         ]
     )
-    mean, low, high = bootstrap_band(
-        matrix, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED)
-    )
+    mean, low, high, _ = seed_band(matrix, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
     return shared, mean, low, high
 
 

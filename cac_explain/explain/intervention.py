@@ -118,7 +118,7 @@ def intervention_check(
     dimension; `max_episode_steps` cuts them short (default: the task's limit).
     """
     from cac_explain.causal.direct_lingam import torch_threads
-    from cac_explain.compare.comparison import bootstrap_band
+    from cac_explain.compare.aggregates import bootstrap_band
     from cac_explain.policy_replay import replay_checkpoint
 
     if episodes < 1:

@@ -84,8 +84,9 @@ def comparison_curves_figure(comparison: Comparison, size: str = "double") -> Fi
                 for variant, curve in mine.groupby("variant"):
                     color = colors[variant]
                     seeds = int(curve["n_seeds"].iloc[0])
+                    band = curve["interval"].iloc[0]
                     axes.plot(curve["step"], curve["mean"], color=color,
-                              label=f"{variant} (n={seeds})")  # fmt: skip
+                              label=f"{variant} (n={seeds} seeds; band: {band})")  # fmt: skip
                     axes.fill_between(curve["step"], curve["low"], curve["high"], color=color,
                                       alpha=BAND_ALPHA, linewidth=0)  # fmt: skip
                 axes.set_title(task_id, loc="left")
@@ -137,9 +138,10 @@ def aggregates_figure(comparison: Comparison, size: str = "double") -> Figure:
             axes.set_title(f"{metric} {'↑' if HIGHER_IS_BETTER[metric] else '↓'}")
             axes.set_yticks(range(len(variants)), variants)
             axes.grid(axis="x", linewidth=0.4, alpha=0.5)
+        intervals = ", ".join(sorted(aggregates["interval"].unique()))
         figure.supxlabel(
             f"final {label} ({budget_text(comparison)}) "
-            f"({comparison.settings.get('confidence', 0.95):.0%} stratified bootstrap CIs; "
+            f"(bars: {intervals}, stratified over tasks; "
             "↑ higher is better, ↓ lower is better)",
             fontsize=7,
         )

@@ -1,12 +1,13 @@
 """A group of seeds exported for a paper: the runs of one task and variant (`explain.groups`), one
 per seed, as one figure, one table or the stages in words.
 
-The figure: each action dimension's mean weight over seeds with its bootstrap band (seeds
-resampled) and every seed's own weights as a thin line, the group's stages shaded and marked with
-"k/n", the number of seeds whose own stages show the change that opens the stage; beneath, the
-evaluations' and the training episodes' success over seeds (the return where the task has no
-success), each with its band. A paper that shows one seed's weights shows a draw; this shows what
-the seeds share and how far apart they are.
+The figure: each action dimension's mean weight over seeds with its band (the seeds' range below
+`compare.aggregates.MIN_SEEDS_FOR_CI` seeds, a bootstrap interval with seeds resampled from there
+on; the axis label says which) and every seed's own weights as a thin line, the group's stages
+shaded and marked with "k/n", the number of seeds whose own stages show the change that opens the
+stage; beneath, the evaluations' and the training episodes' success over seeds (the return where
+the task has no success), each with its band. A paper that shows one seed's weights shows a draw;
+this shows what the seeds share and how far apart they are.
 
 The group of a run is the runs of its task and variant in its own folder (a study's layout: one
 folder, one run per seed); a server passes the runs it serves (`seed_group_of`).
@@ -89,6 +90,7 @@ class SeedGroup:
             "runs": [one.run_id for one in self.series],
             "seeds": self.seeds,
             "band_level": self.timeline.level,
+            "band": self.timeline.interval,
             "weights_applied": self.runs[0].weights_applied,
         }
 
@@ -216,7 +218,10 @@ def group_figure(group: SeedGroup, size: Size = "single") -> Figure:
             )
         weights_axes.plot([], [], color="#777777", linewidth=0.4, label="each seed")
         recorded = "" if group.runs[0].weights_applied else ", recorded, not applied"
-        weights_axes.set_ylabel(f"causal weight\n(mean of {len(group.series)} seeds{recorded})")
+        weights_axes.set_ylabel(
+            f"causal weight\n(mean of {len(group.series)} seeds{recorded};\n"
+            f"band: {timeline.interval})"
+        )
         top = float(np.nanmax(timeline.per_seed, initial=1.0))
         weights_axes.set_ylim(0, max(top, float(np.nanmax(timeline.high, initial=1.0))) * HEADROOM)
         legend_above(weights_axes, min(len(names) + 1, 2 if size == "single" else 5))

@@ -237,12 +237,13 @@ class ComparedRun(BaseModel):
 
 
 class ComparisonCurve(BaseModel):
-    """A variant's learning curve on a task: mean over seeds and its bootstrap band."""
+    """A variant's learning curve on a task: mean over seeds and its band."""
 
     task_id: str
     variant: str
     metric: Literal["success_rate", "training_success", "mean_return"]
     n_seeds: int
+    interval: str = Field(description='the band: "seeds\' range", or e.g. "95% CI"')
     steps: list[int]
     mean: list[float | None]
     low: list[float | None]
@@ -257,12 +258,44 @@ class AggregateEstimate(BaseModel):
     high: float
     n_tasks: int
     n_runs: int
+    interval: str = Field(
+        description='"seeds\' range" (below the seed count at which a bootstrap interval '
+        'covers: the metric of each task\'s lowest and highest runs), or e.g. "95% CI"'
+    )
 
 
 class ImprovementProbability(BaseModel):
     variant_x: str
     variant_y: str
     probability: float = Field(description="P(X > Y), averaged over tasks")
+    low: float
+    high: float
+    interval: str = Field(
+        description="what [low, high] is: a percentile bootstrap interval, "
+        "each variant's seeds resampled, and whether it under-covers"
+    )
+    n_x: int = Field(description="the fewest seeds of X on a task")
+    n_y: int
+
+
+class SeedsNeeded(BaseModel):
+    """A power analysis of two variants' final scores on a task (two-sided Student t-test at
+    level 0.05, 80 % power; Colas et al. 2018)."""
+
+    task_id: str
+    variant_x: str
+    variant_y: str
+    n_x: int
+    n_y: int
+    mean_x: float
+    mean_y: float
+    pooled_sd: float | None
+    detectable_difference: float | None = Field(
+        description="the smallest difference of mean scores these seeds detect with 80 % power"
+    )
+    seeds_for_0_1: int | None = Field(description="seeds per variant for a difference of 0.1")
+    seeds_for_0_2: int | None
+    seeds_for_0_3: int | None
 
 
 class ComputeTime(BaseModel):
@@ -290,6 +323,7 @@ class ComparisonView(BaseModel):
     curves: list[ComparisonCurve]
     aggregates: list[AggregateEstimate]
     improvement: list[ImprovementProbability]
+    seeds_needed: list[SeedsNeeded]
     compute_time: list[ComputeTime]
     files: list[str] = Field(description="names to GET under /api/comparison/files/")
 
@@ -367,13 +401,18 @@ class RunStageChecks(BaseModel):
 
 
 class GroupView(BaseModel):
-    """The group's timeline: mean weights over seeds with a bootstrap band (seeds resampled) at
+    """The group's timeline: mean weights over seeds with a band (the seeds' range, or from
+    MIN_SEEDS_FOR_CI seeds a bootstrap interval with seeds resampled) at
     the causal steps every seed has, each seed's weights, stages, and the progress metrics."""
 
     group: GroupSummary
     steps: list[int]
     action_names: list[str]
     level: float = Field(description="level of the bands, e.g. 0.9")
+    interval: str = Field(
+        description='what the bands are: "seeds\' range" below the seed count at which a '
+        'bootstrap interval covers (compare.aggregates.MIN_SEEDS_FOR_CI), else e.g. "90% CI"'
+    )
     mean: dict[str, list[float]]
     low: dict[str, list[float]]
     high: dict[str, list[float]]

@@ -17,6 +17,8 @@ from cac_explain.export.comparison_figures import (
     export_comparison,
 )
 
+EXPECTED_TABLES = ("runs", "curves", "aggregates", "improvement", "seeds_needed", "compute_time")
+
 
 @pytest.fixture(scope="module")
 def sample_comparison(tmp_path_factory):
@@ -33,7 +35,7 @@ def sample_comparison(tmp_path_factory):
 
 def test_every_table_round_trips_in_every_format(sample_comparison):
     _, comparison = sample_comparison
-    for table in ("runs", "curves", "aggregates", "improvement", "compute_time"):
+    for table in EXPECTED_TABLES:
         frame = getattr(comparison, table)
         csv = pd.read_csv(io.BytesIO(comparison_table_bytes(comparison, table, "csv")))
         assert list(csv.columns) == list(frame.columns) and len(csv) == len(frame)
@@ -66,8 +68,8 @@ def test_export_writes_everything_and_rejects_unknown_formats(sample_comparison,
                                 figure_formats=("svg",))  # fmt: skip
     names = sorted(path.name for path in written)
     assert names == sorted(
-        [f"{t}.{f}" for t in ("runs", "curves", "aggregates", "improvement", "compute_time")
-         for f in ("csv", "json")] + ["curves.svg", "aggregates.svg", "compute-time.svg"]
+        [f"{t}.{f}" for t in EXPECTED_TABLES for f in ("csv", "json")]
+        + ["curves.svg", "aggregates.svg", "compute-time.svg"]
     )  # fmt: skip
     with pytest.raises(ValueError, match="exports as"):
         export_comparison(comparison, tmp_path / "bad", figure_formats=("jpg",))

@@ -22,7 +22,7 @@ def two_tasks(tmp_path):
     return tmp_path
 
 
-def test_curves_average_seeds_with_a_bootstrap_band(two_tasks):
+def test_curves_average_seeds_with_the_seeds_range_as_band(two_tasks):
     comparison = compare_runs([two_tasks], reps=500)
     assert comparison.tasks == ["metaworld/push-v3", "metaworld/reach-v3"]
     assert comparison.variants == ["cac", "sac"]
@@ -32,7 +32,8 @@ def test_curves_average_seeds_with_a_bootstrap_band(two_tasks):
     assert curve["step"].tolist() == [1000, 2000, 3000, 4000]
     np.testing.assert_allclose(curve["mean"], [0.0, 0.5, 0.75, 0.75])
     assert (curve["n_seeds"] == 2).all()
-    # Two seeds: the bootstrap means are 0.5, 0.75 or 1.0 at the last step.
+    # Two seeds, far below MIN_SEEDS_FOR_CI: the band is their range, and is named so.
+    assert (curve["interval"] == "seeds' range").all()
     last = curve.iloc[-1]
     assert last["low"] == pytest.approx(0.5) and last["high"] == pytest.approx(1.0)
     one_seed = comparison.curves.query("task_id == 'metaworld/push-v3' and variant == 'sac'")
@@ -55,7 +56,17 @@ def test_final_scores_and_aggregates(two_tasks):
     assert aggregates.loc[("cac", "Optimality Gap"), "estimate"] == pytest.approx(1 - 2.5 / 3)
     assert (aggregates["low"] <= aggregates["estimate"]).all()
     assert (aggregates["estimate"] <= aggregates["high"]).all()
-    improvement = comparison.improvement.set_index(["variant_x", "variant_y"])["probability"]
+    # Below MIN_SEEDS_FOR_CI seeds the interval is the range over resamples: the metric of each
+    # task's lowest runs (reach 0.5, push 1.0) and of its highest (1.0, 1.0).
+    assert (aggregates["interval"] == "seeds' range").all()
+    assert aggregates.loc[("cac", "Mean"), "low"] == pytest.approx(0.75)
+    assert aggregates.loc[("cac", "Mean"), "high"] == pytest.approx(1.0)
+    assert aggregates.loc[("cac", "Optimality Gap"), "low"] == pytest.approx(0.0)
+    pairs = comparison.improvement.set_index(["variant_x", "variant_y"])
+    assert (pairs["low"] <= pairs["probability"]).all()
+    assert (pairs["probability"] <= pairs["high"]).all()
+    assert pairs["interval"].str.contains("under-covers").all()
+    improvement = pairs["probability"]
     # reach: CAC {1, .5} vs SAC {.5, 0}: 3 wins, 1 tie of 4 pairs; push: a tie.
     assert improvement[("cac", "sac")] == pytest.approx(((3 + 0.5) / 4 + 0.5) / 2)
     assert improvement[("cac", "sac")] + improvement[("sac", "cac")] == pytest.approx(1.0)
@@ -110,15 +121,21 @@ def test_runs_of_different_presets_are_named_by_the_preset(tmp_path):
     assert labels["old-0"] == labels["old-1"] == "cac (pytorch-sac-fast)"
 
 
-def test_returns_are_normalised_per_task_where_there_is_no_success_signal(tmp_path):
+def test_returns_are_normalised_by_a_fixed_reference_or_not_at_all(tmp_path):
     write_run(tmp_path, "a", task_id="gym/Hopper-v5", returns=[100.0, 300.0])
     write_run(tmp_path, "b", task_id="gym/Hopper-v5", algo="sac", returns=[100.0, 200.0])
-    write_run(tmp_path, "c", task_id="dmc/cheetah-run", returns=[5.0, 5.0])
-    write_run(tmp_path, "d", task_id="dmc/cheetah-run", algo="sac", returns=[1.0, 2.0])
+    write_run(tmp_path, "c", task_id="dmc/cheetah-run", returns=[5.0, 500.0])
+    write_run(tmp_path, "d", task_id="dmc/cheetah-run", algo="sac", returns=[1.0, 250.0])
     comparison = compare_runs([tmp_path], reps=50)
     assert comparison.score_metric == "return"
     scores = dict(zip(comparison.runs["run"], comparison.runs["score"], strict=True))
-    assert scores == {"a": 1.0, "b": 0.0, "c": 1.0, "d": 0.0}
+    # DeepMind Control: an episode of 1000 steps returns 0 to 1000. Hopper has no fixed scale,
+    # and min-max over the compared runs would make the better of them 1 by construction.
+    assert scores["c"] == pytest.approx(0.5) and scores["d"] == pytest.approx(0.25)
+    assert np.isnan(scores["a"]) and np.isnan(scores["b"])
+    assert set(comparison.aggregates["n_tasks"]) == {1}
+    assert any("no normalised-return score" in w and "gym/Hopper-v5" in w
+               for w in comparison.warnings)  # fmt: skip
     with pytest.raises(ComparisonError, match="metric is one of"):
         compare_runs([tmp_path], metric="speed")
 

@@ -102,7 +102,8 @@ def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> 
     ):
         curves.append({
             "task_id": task_id, "variant": variant, "metric": metric,
-            "n_seeds": int(group["n_seeds"].iloc[0]), "steps": group["step"].astype(int).tolist(),
+            "n_seeds": int(group["n_seeds"].iloc[0]), "interval": str(group["interval"].iloc[0]),
+            "steps": group["step"].astype(int).tolist(),
             **{c: [_finite(float(v)) for v in group[c]] for c in ("mean", "low", "high")},
         })  # fmt: skip
     return ComparisonView(
@@ -117,6 +118,7 @@ def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> 
         curves=sorted(curves, key=lambda c: (c["task_id"], list(CURVE_METRICS).index(c["metric"]))),
         aggregates=comparison.table_records("aggregates"),
         improvement=comparison.table_records("improvement"),
+        seeds_needed=comparison.table_records("seeds_needed"),
         compute_time=comparison.table_records("compute_time"),
         files=FILES,
     )

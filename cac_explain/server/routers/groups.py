@@ -95,6 +95,7 @@ def get_group(registry: Registry, group_id: GroupId) -> GroupView:
         steps=timeline.steps.tolist(),
         action_names=names,
         level=timeline.level,
+        interval=timeline.interval,
         mean=columns(timeline.mean),
         low=columns(timeline.low),
         high=columns(timeline.high),
