@@ -28,7 +28,8 @@ def main() -> None:
     first_enough = None
     for n in SEED_COUNTS:
         coverage = [
-            bootstrap_coverage(n, name, trials=args.trials, reps=args.reps, seed=n) for name in names
+            bootstrap_coverage(n, name, trials=args.trials, reps=args.reps, seed=n)
+            for name in names
         ]
         if first_enough is None and min(coverage) >= args.target:
             first_enough = n

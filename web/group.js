@@ -222,7 +222,7 @@ export class GroupPanel extends Panel {
       marker: { symbol: "square", size: 12, color: fill, line: { color: edge, width: 1 } },
     });
     if (checks.ci) traces.push(swatch("mean, 95% CI over pairs", bandColor("#1d2330", 0.25), "#1d2330"));
-    if (checks.seed_ci) traces.push(swatch("over seeds", bandColor("#1d2330", 0.08), "#9aa1ad"));
+    if (checks.seed_ci) traces.push(swatch(`over seeds (${checks.seed_interval})`, bandColor("#1d2330", 0.08), "#9aa1ad"));
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
       // One full slot per stage, so that the first and last labels stay inside the plot.

@@ -190,6 +190,15 @@ class StageChecks(ExplainResult):
     def done(self) -> int:
         return len(self.pairs)
 
+    @computed_field
+    @property
+    def seed_interval(self) -> str | None:
+        """What ``seed_ci`` is: the seeds' range below ``MIN_SEEDS_FOR_CI`` seeds (a bootstrap
+        over three seeds returns about their extremes), else a confidence interval."""
+        from cac_explain.compare.aggregates import interval_name
+
+        return None if self.seed_ci is None else interval_name(self.seeds, self.confidence)
+
     @property
     def with_rho(self) -> list[StagePair]:
         return [pair for pair in self.pairs if pair.rho is not None]
@@ -224,7 +233,8 @@ class StageChecks(ExplainResult):
         if self.seed_ci is not None:
             seed_low, seed_high = self.seed_ci
             over_seeds = (
-                f"; [{seed_low:+.2f}, {seed_high:+.2f}] with the {self.seeds} seeds resampled"
+                f"; [{seed_low:+.2f}, {seed_high:+.2f}] with the {self.seeds} seeds resampled "
+                f"({self.seed_interval})"
             )
         return (
             f"Spearman rho between weights and |effect on return|: mean {self.mean_rho:+.2f}, "

@@ -128,7 +128,8 @@ def test_seeds_that_disagree_are_no_evidence_though_their_pairs_agree():
     assert result.mean_rho == pytest.approx(5.6 / 8)
     assert result.ci[0] > 0
     assert result.seeds == 2 and result.seed_ci == (pytest.approx(-0.2), pytest.approx(1.0))
-    assert "[-0.20, +1.00] with the 2 seeds resampled" in result.sentence
+    assert "[-0.20, +1.00] with the 2 seeds resampled (seeds' range)" in result.sentence
+    assert result.seed_interval == "seeds' range"
     assert result.sentence.endswith(NO_EVIDENCE)
     agreeing = aggregate([pair(0.8), pair(0.6, 1), pair(0.4, 0, "b"), pair(1.0, 1, "b")], 4)
     assert agreeing.seed_ci[0] > 0 and agreeing.sentence.endswith("as perturbing them matters")
