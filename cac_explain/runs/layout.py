@@ -13,6 +13,7 @@ LOCK_FILE = ".writer.lock"
 STREAMS = ("timeline", "eval", "train")
 CHECKPOINT_DIR = "checkpoints"
 RESUME_DIR = "resume"
+POSTHOC_DIR = "posthoc"
 
 _POLICY_NAME = re.compile(r"^policy-(\d{9})\.safetensors$")
 _RESUME_NAME = re.compile(r"^state-(\d{9})\.json$")
@@ -26,6 +27,12 @@ def stream_path(run_dir: Path, stream: str) -> Path:
 
 def policy_path(run_dir: Path, step: int) -> Path:
     return run_dir / CHECKPOINT_DIR / f"policy-{step:09d}.safetensors"
+
+
+def posthoc_path(run_dir: Path, protocol: str, step: int) -> Path:
+    """The post hoc evaluation of the checkpoint at ``step`` under ``protocol``
+    (`runs.posthoc`)."""
+    return run_dir / POSTHOC_DIR / f"{protocol}-{step:09d}.json"
 
 
 def resume_paths(run_dir: Path, step: int) -> tuple[Path, Path]:

@@ -229,6 +229,19 @@ class Run(RunInfoFields):
                 rows.append((int(record["step"]), new, round(float(rate) * new)))
         return pd.DataFrame(rows, columns=["step", "episodes", "successes"], dtype="int64")
 
+    @property
+    def posthoc_evaluations(self) -> pd.DataFrame:
+        """The post hoc evaluations stored in the run (`cac-explain evaluate`), one row per
+        episode: step (the checkpoint's), protocol (``stochastic``: the policy's own sampling on
+        the run's configuration; ``held-out``: the deterministic policy on configurations the
+        run never trained on), episode, seed, success (None where the task has no success
+        signal), return, length. Empty where none was run."""
+        from cac_explain.runs.posthoc import EPISODE_FIELDS, evaluation_rows
+
+        rows = evaluation_rows(self.path)
+        frame = pd.DataFrame(rows, columns=list(EPISODE_FIELDS))
+        return frame.sort_values(["protocol", "step", "episode"], ignore_index=True)
+
     def timeline_long(self) -> pd.DataFrame:
         """The timeline with one row per (step, dimension): step, dimension, kind, weight,
         coefficient, and where the run recorded them the bootstrap interval of each

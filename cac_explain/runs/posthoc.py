@@ -1,0 +1,71 @@
+"""Post hoc evaluations as a run stores them (`explain.posthoc` plays them): one JSON file per
+checkpoint and protocol in `<run>/posthoc/`, with one row per episode.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from cac_explain.runs.atomic import write_bytes
+from cac_explain.runs.layout import POSTHOC_DIR, posthoc_path
+
+# Bumped when what an episode computes changes: files of another version are run again.
+POSTHOC_VERSION = 1
+EPISODE_FIELDS = ("step", "protocol", "episode", "seed", "success", "return", "length")
+
+
+def stored_evaluation(
+    run_path: str | os.PathLike[str], protocol: str, step: int, episodes: int, seed: int
+) -> dict[str, Any] | None:
+    """The stored evaluation of checkpoint ``step`` under ``protocol`` with at least
+    ``episodes`` episodes (and, for the stochastic protocol, noise seed ``seed``), or None:
+    missing, torn or of other settings, so it is run again."""
+    path = posthoc_path(Path(run_path), protocol, step)
+    try:
+        record = json.loads(path.read_text())
+    except (FileNotFoundError, NotADirectoryError, ValueError):
+        return None
+    if not isinstance(record, dict):
+        return None
+    settings = record.get("settings", {})
+    rows = record.get("episodes")
+    if (
+        record.get("step") != step
+        or record.get("protocol") != protocol
+        or record.get("version") != POSTHOC_VERSION
+        or not isinstance(rows, list)
+        or len(rows) < episodes
+        or (protocol == "stochastic" and settings.get("seed") != seed)
+    ):
+        return None
+    return record
+
+
+def save_evaluation(run_path: str | os.PathLike[str], record: dict[str, Any]) -> Path:
+    """Store a checkpoint's evaluation in its run, atomically."""
+    path = posthoc_path(Path(run_path), record["protocol"], record["step"])
+    path.parent.mkdir(exist_ok=True)
+    write_bytes(path, (json.dumps(record) + "\n").encode())
+    return path
+
+
+def evaluation_rows(run_path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """Every stored post hoc episode of a run: step, protocol, episode, seed, success, return,
+    length. Torn or foreign files are skipped (they are simply run again)."""
+    folder = Path(run_path) / POSTHOC_DIR
+    if not folder.is_dir():
+        return []
+    rows = []
+    for path in sorted(folder.glob("*.json")):
+        try:
+            record = json.loads(path.read_text())
+        except ValueError:
+            continue
+        if not isinstance(record, dict) or record.get("version") != POSTHOC_VERSION:
+            continue
+        for row in record.get("episodes", []):
+            rows.append({"step": record["step"], "protocol": record["protocol"], **row})
+    return rows
