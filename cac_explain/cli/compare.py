@@ -104,14 +104,25 @@ def summary(comparison: Comparison) -> str:
     budget = " / ".join(format_step(step) for step in budgets)
     metric = "success rate" if comparison.score_metric == "success_rate" else "normalised return"
     runs = comparison.runs
-    window = f"mean over the evaluations in the last 10% of each task's budget, {budget} steps"
+    window = (
+        f"score: the training-time evaluations' {metric} (the deterministic policy; under a "
+        f"fixed task configuration each is one episode repeated), mean over the last 10% of "
+        f"each task's budget, {budget} steps"
+    )
+    signals = {
+        "final_training_success": "the training episodes that succeeded there",
+        "final_stochastic_success": "the stochastic policy's post hoc episodes (cac-explain "
+        "evaluate) at the checkpoints there",
+        "final_held_out_success": "the deterministic policy's on held-out configurations",
+    }
     per_seed = runs.set_index(["task_id", "variant", "seed"])[
-        ["score", "final_return", "final_training_success"]
+        ["score", "final_return", *signals]
     ].sort_index()
-    if per_seed["final_training_success"].isna().all():
-        per_seed = per_seed.drop(columns="final_training_success")
-    else:
-        window += "; final_training_success: the training episodes that succeeded there"
+    for column, meaning in signals.items():
+        if per_seed[column].isna().all():
+            per_seed = per_seed.drop(columns=column)
+        else:
+            window += f"; {column}: {meaning}"
     per_group = runs.groupby(["task_id", "variant"]).agg(
         seeds=("seed", "size"), mean=("score", "mean"), min=("score", "min"), max=("score", "max")
     )
@@ -131,7 +142,7 @@ def summary(comparison: Comparison) -> str:
         parts = [
             f"{_count(len(runs), 'run')}, {_count(len(comparison.tasks), 'task')}, variants: "
             + ", ".join(comparison.variants),
-            f"\nfinal {metric} of each seed ({window}):",
+            f"\nfinal scores of each seed ({window}):",
             per_seed.to_string(),
             "\nover seeds (min and max: the seeds' range):",
             per_group.to_string(),

@@ -74,7 +74,8 @@ class RunEntry:
 class Comparison:
     """What ``compare_runs`` found; every table is a DataFrame ready to export."""
 
-    runs: pd.DataFrame  # one row per run: run, task, variant, algo, seed, last step, score
+    # One row per run: run, task, variant, algo, seed, last step, each success signal, score.
+    runs: pd.DataFrame
     curves: pd.DataFrame  # task, variant, metric, step, mean, low, high, n_seeds, interval
     aggregates: pd.DataFrame  # variant, metric, estimate, low, high, n_tasks, n_runs, interval
     improvement: pd.DataFrame  # variant_x, variant_y, probability P(X > Y), low, high, interval
@@ -295,6 +296,21 @@ def final_training_success(run: Run, budget_step: int) -> float:
     return int(window["successes"].sum()) / ended if ended else math.nan
 
 
+def final_posthoc_success(run: Run, protocol: str, budget_step: int) -> float:
+    """The success of the run's post hoc episodes under ``protocol`` (`cac-explain evaluate`) at
+    its checkpoints in the last ``FINAL_WINDOW`` of the budget (at least its last evaluated
+    checkpoint at or before the budget); NaN where none was run or the task has no success."""
+    episodes = run.posthoc_evaluations
+    episodes = episodes[(episodes["protocol"] == protocol) & (episodes["step"] <= budget_step)]
+    episodes = episodes.dropna(subset=["success"])
+    if episodes.empty:
+        return math.nan
+    window = episodes[episodes["step"] > budget_step * (1 - FINAL_WINDOW)]
+    if window.empty:
+        window = episodes[episodes["step"] == episodes["step"].max()]
+    return float(window["success"].astype(float).mean())
+
+
 def _score_metric(runs: Sequence[Run], metric: str) -> str:
     if metric == "auto":
         has_success = all(_evaluations(run, "success_rate").size for run in runs)
@@ -334,6 +350,12 @@ def score_table(
             "final_success_rate": final_score(run, "success_rate", budget_steps[run.task_id]),
             "final_return": final_score(run, "mean_return", budget_steps[run.task_id]),
             "final_training_success": final_training_success(run, budget_steps[run.task_id]),
+            "final_stochastic_success": final_posthoc_success(
+                run, "stochastic", budget_steps[run.task_id]
+            ),
+            "final_held_out_success": final_posthoc_success(
+                run, "held-out", budget_steps[run.task_id]
+            ),
         })  # fmt: skip
     table = pd.DataFrame(rows)
     if score_metric == "success_rate":

@@ -233,6 +233,16 @@ class ComparedRun(BaseModel):
         description="the share of the training episodes that ended in the same window that "
         "succeeded"
     )
+    final_stochastic_success: float | None = Field(
+        None,
+        description="the post hoc episodes of the stochastic policy on the run's own "
+        "configuration at the checkpoints in the same window (cac-explain evaluate)",
+    )
+    final_held_out_success: float | None = Field(
+        None,
+        description="the post hoc episodes of the deterministic policy on held-out "
+        "configurations at the checkpoints in the same window",
+    )
     score: float | None = Field(description="what the aggregates score, in [0, 1]")
 
 

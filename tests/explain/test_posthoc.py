@@ -93,7 +93,9 @@ def coin_flip() -> Policy:
     return _policy(units, [-0.7, -3.0, -3.0, -4.5])
 
 
-def planted_run(folder, name: str, seed: int, policy: Policy, steps=(1000,)):
+def planted_run(folder, name: str, seed: int, policy: Policy, steps=(1000,), evaluation=None):
+    """A run of ``policy`` at ``steps``; ``evaluation``: the success rate its training-time
+    evaluation recorded at the last step."""
     config = preset_config(
         "fast", task_id=REACH, algo="sac", seed=seed, metaworld_episode_steps=EPISODE_STEPS
     )
@@ -101,28 +103,38 @@ def planted_run(folder, name: str, seed: int, policy: Policy, steps=(1000,)):
                     config=config.to_dict()) as run:  # fmt: skip
         for step in steps:
             run.writer.save_policy(step, policy.state_dict(), {"policy": policy.config()})
+        if evaluation is not None:
+            run.evaluation(steps[-1], success_rate=evaluation, mean_return=0.0)
     return open_run(folder / name)
 
 
 @pytest.fixture(scope="module")
 def evaluated(tmp_path_factory):
     folder = tmp_path_factory.mktemp("posthoc")
+    # What their training-time evaluations read: the memoriser solves its configuration, the
+    # coin flip's deterministic policy does not (test_the_deterministic_coin_flip_fails...).
+    goal = _own_goal(MEMORISER_SEED)
     runs = [
-        planted_run(folder, "memoriser", MEMORISER_SEED, memoriser(_own_goal(MEMORISER_SEED))),
-        planted_run(folder, "coin-flip", COIN_FLIP_SEED, coin_flip()),
+        planted_run(folder, "memoriser", MEMORISER_SEED, memoriser(goal), evaluation=1.0),
+        planted_run(folder, "coin-flip", COIN_FLIP_SEED, coin_flip(), evaluation=0.0),
     ]
     jobs, done = plan_jobs(runs, episodes=20)
     assert (len(jobs), done) == (4, 0)
     run_jobs(jobs)
-    return {run.path.name: open_run(run.path).posthoc_evaluations for run in runs}
+    return {run.path.name: open_run(run.path) for run in runs}
+
+
+@pytest.fixture(scope="module")
+def episodes(evaluated):
+    return {name: run.posthoc_evaluations for name, run in evaluated.items()}
 
 
 def _success(frame, protocol: str) -> float:
     return float(frame.loc[frame["protocol"] == protocol, "success"].astype(float).mean())
 
 
-def test_the_protocols_tell_a_memoriser_from_a_coin_flip(evaluated):
-    memorised, flipped = evaluated["memoriser"], evaluated["coin-flip"]
+def test_the_protocols_tell_a_memoriser_from_a_coin_flip(episodes):
+    memorised, flipped = episodes["memoriser"], episodes["coin-flip"]
     # The memoriser solves the configuration it trained on, sampled or not, and few others.
     assert _success(memorised, "stochastic") >= 0.9
     assert _success(memorised, "held-out") <= 0.3
@@ -132,8 +144,8 @@ def test_the_protocols_tell_a_memoriser_from_a_coin_flip(evaluated):
     assert noisy["success"].nunique() == 2  # both outcomes happen: the noise decides
 
 
-def test_episodes_are_recorded_one_row_each(evaluated):
-    frame = evaluated["memoriser"]
+def test_episodes_are_recorded_one_row_each(episodes):
+    frame = episodes["memoriser"]
     assert list(frame.columns) == ["step", "protocol", "episode", "seed", "success", "return",
                                    "length"]  # fmt: skip
     assert len(frame) == 40 and set(frame["protocol"]) == {"stochastic", "held-out"}
@@ -160,7 +172,7 @@ def test_the_deterministic_coin_flip_fails_its_own_configuration(tmp_path):
     assert abs(observation[HAND.start] - HAND_START_X) < 0.01  # it never left the dead zone
 
 
-def test_a_rerun_skips_what_is_stored_and_redoes_what_is_torn(evaluated, tmp_path):
+def test_a_rerun_skips_what_is_stored_and_redoes_what_is_torn(tmp_path):
     run = planted_run(tmp_path, "again", MEMORISER_SEED, memoriser(np.zeros(3)), steps=(10, 20))
     jobs, done = plan_jobs([run], protocols=protocols_of("stochastic"), episodes=2, steps=[20])
     assert (len(jobs), done) == (1, 0)
@@ -209,3 +221,19 @@ def test_the_command_evaluates_a_folder_and_reports_bad_input(tmp_path, capsys):
     assert "no run has a checkpoint at step 5" in capsys.readouterr().err
     assert main(["evaluate", str(tmp_path), "--steps", "x"]) == 2
     assert "comma-separated integers" in capsys.readouterr().err
+
+
+def test_compare_scores_each_run_by_every_success_signal(evaluated, episodes):
+    from cac_explain.compare import compare_runs
+
+    scores = compare_runs(list(evaluated.values()), reps=10).runs.set_index("run")
+    # The one-episode evaluation ranks them 1 and 0; the post hoc protocols say otherwise.
+    assert scores.loc["memoriser", "final_success_rate"] == 1.0
+    assert scores.loc["coin-flip", "final_success_rate"] == 0.0
+    for name in evaluated:
+        assert scores.loc[name, "final_stochastic_success"] == pytest.approx(
+            _success(episodes[name], "stochastic")
+        )
+        assert scores.loc[name, "final_held_out_success"] == pytest.approx(
+            _success(episodes[name], "held-out")
+        )
