@@ -3,8 +3,10 @@
 # policy-only fp16 checkpoints and its README (scripts/ship_run.py), then the size of what is
 # shipped (at most 60 MB for the study in all). With STAGE_CHECKS=1, then the interventional
 # check of every seed at every stage start, stored in the runs (cac-explain stage-checks: about
-# an hour of rollouts for the whole study, so it runs once, when the last pair is shipped).
-# Usage: [STAGE_CHECKS=1] scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR] [RUN_GLOB]
+# an hour of rollouts for the whole study, so it runs once, when the last pair is shipped). With
+# POSTHOC=1, the post hoc evaluations of every shipped checkpoint (cac-explain evaluate, 20
+# episodes per protocol; about 14 min on two cores for 240 checkpoints of 500k-step runs).
+# Usage: [STAGE_CHECKS=1] [POSTHOC=1] scripts/ship_study.sh [SWEEP_DIR] [DEST_DIR] [RUN_GLOB]
 #        (RUN_GLOB: e.g. "*-s0")
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,6 +29,9 @@ for run in "$sweep"/$pattern/; do
 SAC of one seed side by side)"
     .venv/bin/python scripts/ship_run.py "$run" "$dest/$name" --command "$command"
 done
+if [ "${POSTHOC:-0}" = 1 ]; then
+    .venv/bin/cac-explain evaluate "$dest" --episodes 20 --workers 2 --no-progress
+fi
 if [ "${STAGE_CHECKS:-0}" = 1 ]; then
     .venv/bin/cac-explain stage-checks "$dest"
 fi

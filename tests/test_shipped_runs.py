@@ -78,13 +78,30 @@ def test_the_shipped_study_is_compact():
     shipped_files = [
         f
         for run in RUNS.values()
-        for pattern in ("*.json*", "*.md", "checkpoints/*", "checks/*.json")
+        for pattern in ("*.json*", "*.md", "checkpoints/*", "checks/*.json", "posthoc/*.json")
         for f in run.glob(pattern)
     ]
     assert sum(f.stat().st_size for f in shipped_files) <= 60 * 2**20
     for run in RUNS.values():
         assert not (run / "resume").exists()  # no optimiser state or replay buffer in the repo
         assert (run / "README.md").is_file()
+
+
+def test_the_final_checkpoints_carry_their_post_hoc_evaluations():
+    """Both protocols of `cac-explain evaluate`, 20 episodes each, at the checkpoints of the final
+    window (the last 10 % of the budget) of every shipped run."""
+    from cac_explain.runs import open_run
+
+    for run_dir in RUNS.values():
+        run = open_run(run_dir)
+        last = run.checkpoints[-1][0]
+        final = [step for step, _ in run.checkpoints if step > 0.9 * last]
+        episodes = run.posthoc_evaluations
+        for protocol in ("stochastic", "held-out"):
+            mine = episodes[episodes["protocol"] == protocol]
+            for step in final:
+                assert (mine["step"] == step).sum() == 20, (run_dir.name, protocol, step)
+        assert episodes["success"].notna().all()
 
 
 def test_every_seed_and_stage_is_checked_and_the_readme_quotes_the_aggregate():
