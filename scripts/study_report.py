@@ -2,10 +2,13 @@
 
 Per algorithm and seed: the evaluations that succeeded, the final evaluation success and return
 (the last 10 % of the budget, as `cac-explain compare` scores them), the training episodes that
-succeeded over the run and in that window (95 % Wilson interval), the training-episode success
-per 50k-step window, the mean causal weights per window, each seed's stages, each seed beside
-ACE's hammer figure, whether each seed's weights move with its training success, and the group's
-stages "in k of n seeds".
+succeeded over the run and in that window, the post hoc evaluations there (`cac-explain
+evaluate`: the stochastic policy, and the deterministic one on held-out configurations), the
+training-episode success per 50k-step window, the mean causal weights per window, each seed's
+stages, each seed beside ACE's hammer figure, and the group's stages "in k of n seeds". Counts,
+not intervals: one run's episodes share its policy's history, so a binomial interval over them
+would say nothing about the algorithm. Whether the weights lead the success is not asked of one
+run (docs/study.md, "What is not asked").
 Usage: python scripts/study_report.py [STUDY_DIR] (default checkpoints/hammer-study)
 """
 
@@ -13,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from statistics import NormalDist
 
 import numpy as np
 import pandas as pd
@@ -26,19 +28,7 @@ from cac_explain.runs import Run, open_run
 WINDOW_STEPS = 50_000
 NOT_YET = "–"  # a window the run has not reached
 LATE_STEP = 250_000  # "the later stages": after ACE's first stage mark
-LAG_STEPS = 10_000  # how far ahead of (or behind) the success the weights are also read
 WEIGHT_WINDOWS = ((0, 100_000), (100_000, 250_000), (250_000, 400_000), (400_000, 500_000))
-
-
-def wilson(successes: int, trials: int, level: float = 0.95) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion."""
-    z = NormalDist().inv_cdf(0.5 + level / 2)
-    share = successes / trials
-    centre = (share + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = (
-        z * np.sqrt(share * (1 - share) / trials + z * z / (4 * trials**2)) / (1 + z * z / trials)
-    )
-    return centre - half, centre + half
 
 
 def _counted(episodes: pd.DataFrame) -> tuple[int, int]:
@@ -52,21 +42,35 @@ def seed_row(run: Run) -> dict[str, str]:
     succeeded = metrics.loc[metrics["success_rate"] > 0, "step"]
     k, n = _counted(episodes)
     k_last, n_last = _counted(episodes[episodes["step"] > budget * (1 - FINAL_WINDOW)])
-    last = NOT_YET
-    if n_last:
-        low, high = wilson(k_last, n_last)
-        last = f"{k_last} of {n_last} ({k_last / n_last:.1%}, [{low:.1%}, {high:.1%}])"
+    last = f"{k_last} of {n_last} ({k_last / n_last:.1%})" if n_last else NOT_YET
     return {
         "seed": str(run.seed),
         "evaluations that succeeded": f"{len(succeeded)} of {len(metrics)}"
         + (f" ({', '.join(format_step(int(s)) for s in succeeded)})" if len(succeeded) else ""),
-        "final evaluation success": f"{final['success_rate'].mean():.2f}"
+        "final one-episode evaluation success": f"{final['success_rate'].mean():.2f}"
         if len(final)
         else NOT_YET,
         "final return": f"{final['mean_return'].mean():.0f}" if len(final) else NOT_YET,
         "training episodes that succeeded": f"{k:,} of {n:,} ({k / n:.1%})" if n else NOT_YET,
         "last 10 %": last,
+        **{
+            f"{protocol}, last 10 %": posthoc_cell(run, protocol, budget)
+            for protocol in ("stochastic", "held-out")
+        },
     }
+
+
+def posthoc_cell(run: Run, protocol: str, budget: int) -> str:
+    """The post hoc episodes of ``protocol`` (`cac-explain evaluate`) at the checkpoints of the
+    final window that succeeded, as k of n."""
+    episodes = run.posthoc_evaluations
+    window = episodes[
+        (episodes["protocol"] == protocol) & (episodes["step"] > budget * (1 - FINAL_WINDOW))
+    ]
+    if window.empty:
+        return NOT_YET
+    k, n = int(window["success"].astype(bool).sum()), len(window)
+    return f"{k} of {n} ({k / n:.0%})"
 
 
 def _trained_to(run: Run) -> int:
@@ -134,33 +138,6 @@ def ace_marks_row(run: Run) -> list[str]:
     ]
 
 
-def tracking_row(run: Run) -> list[str]:
-    """Do the weights move with what the policy achieves? Per causal interval, the weights'
-    distance from uniform (the sum of |w - 1|) against the share of training episodes that
-    succeeded in that interval: Spearman's rho, and rho with the weights LAG_STEPS ahead of and
-    behind the success (higher ahead: the weights lead). No p-value: both series trend over
-    training, and a test that takes their intervals as independent draws (or circular shifts
-    of a trending series) finds chance correlations far too often; SAC's unapplied weights are
-    the comparison."""
-    from scipy.stats import spearmanr
-
-    from cac_explain.runs.episodes import success_between
-
-    steps, weights = weight_matrix(run)
-    success = success_between(run.training_episodes(), steps)
-    known = np.isfinite(success)
-    lag = LAG_STEPS // (run.causal_interval or int(np.median(np.diff(steps))))
-    if known.sum() <= 2 * lag + 2:
-        return [str(run.seed), NOT_YET, NOT_YET, NOT_YET]
-    spread, success = np.abs(weights - 1).sum(axis=1)[known], success[known]
-    rhos = [
-        spearmanr(spread, success).statistic,
-        spearmanr(spread[:-lag], success[lag:]).statistic,
-        spearmanr(spread[lag:], success[:-lag]).statistic,
-    ]
-    return [str(run.seed), *(f"{rho:+.2f}" for rho in rhos)]
-
-
 def table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
@@ -204,15 +181,6 @@ def report(study: Path) -> str:
                     f"highest in most intervals after {format_step(LATE_STEP)}",
                 ],
                 [ace_marks_row(run) for run in runs],
-            )
-        )
-        parts.append(
-            "Weights' distance from uniform against the training success of the same interval "
-            f"(Spearman rho; and with the weights {format_step(LAG_STEPS)} steps ahead of and "
-            "behind the success):\n\n"
-            + table(
-                ["seed", "rho", "weights ahead", "weights behind"],
-                [tracking_row(run) for run in runs],
             )
         )
         stages = group_stages([seed_series(run) for run in runs], runs[0].action_names)

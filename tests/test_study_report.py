@@ -37,6 +37,12 @@ def test_the_report_counts_what_each_shipped_run_holds():
         first = format_step(stages[1].start_step) if len(stages) > 1 else "none"
         row = f"| {run.seed} | {first} | {weights[:, -1].max():.2f} | {weights[:, :-1].min():.2f} |"
         assert row in report, row
+    # The post hoc evaluations of the final window, as k of n episodes.
+    for run in runs:
+        window = run.posthoc_evaluations.query("step > 0.9 * @run.total_steps")
+        for protocol, episodes in window.groupby("protocol"):
+            k = int(episodes["success"].astype(bool).sum())
+            assert f"{k} of {len(episodes)} (" in report, (run.path.name, protocol)
     group_stages = re.findall(r"in (\d+) of (\d+) seeds", report)
     assert group_stages and all(int(n) == seeds and int(k) <= seeds for k, n in group_stages)
 
@@ -65,6 +71,9 @@ def test_a_study_read_while_a_seed_trains_names_it_and_leaves_its_unreached_cell
         for checkpoint in (short / "checkpoints").glob("policy-*.safetensors"):
             if int(checkpoint.stem.split("-")[1]) > cut:
                 checkpoint.unlink()
+        for evaluation in (short / "posthoc").glob("*.json"):  # of checkpoints not yet saved
+            if int(evaluation.stem.rsplit("-", 1)[1]) > cut:
+                evaluation.unlink()
 
     reply = subprocess.run(
         [sys.executable, str(SCRIPT), str(study)], capture_output=True, text=True
@@ -73,43 +82,10 @@ def test_a_study_read_while_a_seed_trains_names_it_and_leaves_its_unreached_cell
     assert "nan" not in reply.stdout and "Warning" not in reply.stderr, reply.stderr
     assert reply.stdout.count("Still training: seed 1 (150k of 500k steps)") == 2
     seed_rows = re.findall(r"^\| 1 \| (.*) \|$", reply.stdout, flags=re.MULTILINE)
-    # Per algorithm: its summary row (the final window unreached), its window row, its row
-    # beside ACE's figure (no interval after 250k yet) and its tracking row (30 intervals: read).
-    assert len(seed_rows) == 8
+    # Per algorithm: its summary row (the final window unreached) and its window row, its row
+    # beside ACE's figure (no interval after 250k yet).
+    assert len(seed_rows) == 6
     summary, windows = seed_rows[0].split(" | "), seed_rows[1].split(" | ")
     assert seed_rows[2].split(" | ")[-1] == "–"
-    assert all(re.fullmatch(r"[+-]\d\.\d\d", cell) for cell in seed_rows[3].split(" | "))
-    assert summary[1:3] == ["–", "–"] and summary[-1] == "–" and " of 750 (" in summary[3]
+    assert summary[1:3] == ["–", "–"] and summary[-3:] == ["–"] * 3 and " of 750 (" in summary[3]
     assert windows[:3] != ["–"] * 3 and windows[3:] == ["–"] * 7
-
-
-def test_weights_planted_to_follow_the_training_success_track_it_fully(tmp_path):
-    """A copy of a shipped run whose weights are rewritten so that their distance from uniform
-    grows with the training success of each interval: rho +1.00, and lower with the weights read
-    ahead of or behind the success."""
-    import importlib.util
-    import json
-
-    from cac_explain.runs.episodes import success_between
-
-    spec = importlib.util.spec_from_file_location("study_report", SCRIPT)
-    report = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(report)
-    planted = tmp_path / "planted"
-    shutil.copytree(shipped_run("sac", 1), planted, ignore=_ROLLOUTS)
-    run = open_run(planted)
-    steps = run.timeline["step"].to_numpy()
-    success = dict(zip(steps, success_between(run.training_episodes(), steps), strict=True))
-    lines = []
-    for line in (planted / "timeline.jsonl").read_text().splitlines():
-        record = json.loads(line)
-        share = success[record["step"]]
-        lift = 0.0 if share != share else 0.5 * share  # no episode ended: NaN, left uniform
-        record["weights"] = [1 - lift / 3, 1 - lift / 3, 1 - lift / 3, 1 + lift]
-        lines.append(json.dumps(record))
-    (planted / "timeline.jsonl").write_text("\n".join(lines) + "\n")
-    seed, rho, ahead, behind = report.tracking_row(open_run(planted))
-    assert (seed, rho) == ("1", "+1.00")
-    assert float(ahead) < 1 and float(behind) < 1
-    original = report.tracking_row(open_run(shipped_run("sac", 1)))
-    assert original[1] != "+1.00"
