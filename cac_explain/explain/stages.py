@@ -332,7 +332,10 @@ def _success_clause(
     parts = []
     if evaluation is not None:
         rate, count = evaluation
-        text = f"success rate averaged {format_value(rate)} over {count} evaluation"
+        text = (
+            f"evaluation success (deterministic policy) averaged {format_value(rate)} over "
+            f"{count} evaluation"
+        )
         text += "s" if count != 1 else ""
         if evaluation_before is not None:
             text += f" ({format_value(evaluation_before[0])} in the stage before)"

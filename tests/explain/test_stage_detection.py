@@ -124,7 +124,7 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     # The stage's four evaluations (intervals i = 1, 3, 5, 7 of 31): success (i/31)^2 is 0.001,
     # 0.009, 0.026, 0.051; the grasp term min(1, 2i/31) is 0.06, 0.19, 0.32, 0.45, mean 0.26.
     progress = (
-        "while success rate averaged 0.02 over 4 evaluations"
+        "while evaluation success (deterministic policy) averaged 0.02 over 4 evaluations"
         " and grasp success (reward term) averaged 0.26 (0.06 at the first evaluation)"
     )
     assert progress in sentences[0]
@@ -135,7 +135,7 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     )
     # The grasp term is 1 at i = 23..31, and 0.58, 0.71, 0.84, 0.97, 1, 1, 1 at i = 9..21.
     assert sentences[2].endswith(
-        "while success rate averaged 0.77 over 5 evaluations (0.25 in the stage before)"
+        "while evaluation success (deterministic policy) averaged 0.77 over 5 evaluations (0.25 in the stage before)"
         " and grasp success (reward term) averaged 1.0 (0.87 in the stage before)"
     )
 
@@ -189,7 +189,7 @@ def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
     assert first.training_success == (2, 24) and second.training_success == (2, 24)
     assert first.progress["success_rate"] == (0.0, 1.0)  # what the sentence no longer says
     assert first.sentence.endswith(
-        "while success rate averaged 0.17 over 6 evaluations, 2 of 24 training episodes succeeded"
+        "while evaluation success (deterministic policy) averaged 0.17 over 6 evaluations, 2 of 24 training episodes succeeded"
         " and grasp success (reward term) averaged 0.17 (0.0 at the first evaluation)"
     )
     # The same rate as the stage before: success is said to average it, the grasp term not at all.
