@@ -108,14 +108,16 @@ def _precision(train: list[dict]) -> str:
 
 def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> str:
     """Under one fixed task configuration a deterministic policy plays the same episode at every
-    seed: an evaluation's episodes are then one episode repeated, and its success rate 0 or 1."""
-    spreads = [r.get("std_return") for r in evaluations]
-    if not spreads or any(s is None or s > 1e-6 for s in spreads):
+    seed: an evaluation's episodes are then one episode repeated, and its success rate 0 or 1.
+    Said where every evaluation's returns are bitwise identical (`std_return` keeps float residue
+    of identical values, so the returns themselves are compared)."""
+    returns = [r.get("returns") for r in evaluations]
+    if not returns or any(not isinstance(r, list) or len(set(r)) != 1 for r in returns):
         return ""
     return (
-        f" Its {episodes} episodes are one episode repeated in every evaluation (task variation "
-        f"`fixed`, a deterministic policy; largest spread of returns {max(spreads):.1e}): each "
-        "evaluation's success rate is 0 or 1, not an average over episodes."
+        f" In every one of them its {episodes} episodes have bitwise identical returns (task "
+        "variation `fixed`, a deterministic policy): each evaluation is one episode repeated, "
+        "its success rate 0 or 1, not an average over episodes."
     )
 
 
