@@ -164,12 +164,13 @@ async function loadRuns() {
 
 async function loadRunData() {
   const base = runPath(state.runId);
-  const [timeline, metrics, stages, exploration] = await Promise.all([
+  const [timeline, metrics, stages, exploration, posthoc] = await Promise.all([
     getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), runStages.get(state.runId),
-    getJSON(`${base}/exploration`),
+    getJSON(`${base}/exploration`), getJSON(`${base}/posthoc`),
   ]);
   state.timeline = timeline;
-  state.metrics = metrics;
+  // The checkpoints replayed after training (cac-explain evaluate) are drawn with the metrics.
+  state.metrics = { ...metrics, posthoc: posthoc.protocols };
   state.exploration = exploration;
   state.stages = stages.stages;
   state.weightRange = weightRange(timeline);

@@ -32,6 +32,12 @@ function weightBands(timeline) {
   ]);
 }
 
+// The post hoc protocols of `cac-explain evaluate` (docs/evaluation.md), as the timeline names them.
+const POSTHOC_SIGNALS = [
+  ["stochastic", "post hoc: stochastic policy, own configuration", "circle-open"],
+  ["held-out", "post hoc: deterministic, held-out configurations", "x-thin-open"],
+];
+
 export function timelineTraces(timeline, metrics, showSignals) {
   const traces = weightBands(timeline);
   traces.push(...timeline.action_names.map((name, i) => ({
@@ -47,11 +53,24 @@ export function timelineTraces(timeline, metrics, showSignals) {
   })));
   const hasSuccess = metrics.success_rate.some((value) => value !== null);
   if (hasSuccess) {
+    // Every success signal is named by what it measures: this one is the deterministic policy's
+    // training-time evaluation, under a fixed task configuration one episode repeated.
     traces.push({
-      type: "scatter", mode: "lines+markers", name: "success rate", x: metrics.steps,
+      type: "scatter", mode: "lines+markers", name: "evaluation success (deterministic)", x: metrics.steps,
       y: metrics.success_rate, yaxis: "y2", legendgroup: "eval",
       line: { color: "#222", width: 1.5, dash: "dash" }, marker: { size: 6, symbol: "diamond" },
-      hovertemplate: "success rate: %{y:.2f}<extra>step %{x:,}</extra>",
+      hovertemplate: "evaluation success (deterministic policy): %{y:.2f}<extra>step %{x:,}</extra>",
+    });
+  }
+  for (const [protocol, label, symbol] of POSTHOC_SIGNALS) {
+    const series = metrics.posthoc?.[protocol];
+    if (!series || series.successes.every((value) => value === null)) continue;
+    traces.push({
+      type: "scatter", mode: "markers", name: label, x: series.steps,
+      y: series.successes.map((k, i) => (k === null ? null : k / series.episodes[i])), yaxis: "y2",
+      legendgroup: "eval", customdata: series.successes.map((k, i) => [k, series.episodes[i]]),
+      marker: { size: 8, symbol, color: "#222", line: { width: 1.2, color: "#222" } },
+      hovertemplate: `${label}: %{customdata[0]} of %{customdata[1]} episodes<extra>step %{x:,}</extra>`,
     });
   }
   if (metrics.training_success.some((value) => value !== null)) {

@@ -80,6 +80,24 @@ class EvalMetrics(BaseModel):
     )
 
 
+class PosthocProtocol(BaseModel):
+    """One protocol's post hoc evaluations (`cac-explain evaluate`), per evaluated checkpoint."""
+
+    steps: list[int]
+    episodes: list[int] = Field(description="episodes played at the checkpoint")
+    successes: list[int | None] = Field(description="of them, those that succeeded; null where "
+                                        "the task has no success signal")  # fmt: skip
+    mean_return: list[float]
+
+
+class PosthocEvaluations(BaseModel):
+    """The checkpoints replayed after training: ``stochastic`` (the policy's own sampling on the
+    run's configuration) and ``held-out`` (the deterministic policy on configurations no run
+    trained on); empty where none was run."""
+
+    protocols: dict[str, PosthocProtocol]
+
+
 class Exploration(BaseModel):
     """The paper's mechanism made visible: how much each action dimension still explores."""
 

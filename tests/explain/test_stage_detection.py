@@ -135,7 +135,8 @@ def test_sentences_name_the_moves_and_the_progress(tmp_path):
     )
     # The grasp term is 1 at i = 23..31, and 0.58, 0.71, 0.84, 0.97, 1, 1, 1 at i = 9..21.
     assert sentences[2].endswith(
-        "while evaluation success (deterministic policy) averaged 0.77 over 5 evaluations (0.25 in the stage before)"
+        "while evaluation success (deterministic policy) averaged 0.77 over 5 evaluations"
+        " (0.25 in the stage before)"
         " and grasp success (reward term) averaged 1.0 (0.87 in the stage before)"
     )
 
@@ -189,7 +190,8 @@ def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
     assert first.training_success == (2, 24) and second.training_success == (2, 24)
     assert first.progress["success_rate"] == (0.0, 1.0)  # what the sentence no longer says
     assert first.sentence.endswith(
-        "while evaluation success (deterministic policy) averaged 0.17 over 6 evaluations, 2 of 24 training episodes succeeded"
+        "while evaluation success (deterministic policy) averaged 0.17 over 6 evaluations,"
+        " 2 of 24 training episodes succeeded"
         " and grasp success (reward term) averaged 0.17 (0.0 at the first evaluation)"
     )
     # The same rate as the stage before: success is said to average it, the grasp term not at all.

@@ -182,6 +182,7 @@ def test_cached_responses_carry_an_etag_and_answer_304(server):
     [
         ("/api/runs/nope", 404, "no run 'nope'"),
         ("/api/runs/nope/timeline", 404, "no run 'nope'"),
+        ("/api/runs/nope/posthoc", 404, "no run 'nope'"),
         (f"/api/runs/{RUN_ID}/intervals/150", 404, "the nearest is 100"),
         (f"/api/runs/{RUN_ID}/intervals/99999999", 404, "no causal interval"),
         (f"/api/runs/{RUN_ID}/intervals/-5", 422, "greater than or equal"),
@@ -223,3 +224,25 @@ def test_page_docs_and_plotly_are_served_locally(server):
         assert asset.encode() in docs.body and server.get(asset).status == 200
     paths = server.get("/openapi.json").json()["paths"]
     assert "/api/runs/{run_id}/intervals/{step}" in paths and "/api/events" in paths
+
+
+def test_posthoc_evaluations_are_served_per_checkpoint_as_they_are_written(
+    growing_folder, start_server
+):
+    from cac_explain.explain.posthoc import plan_jobs, run_jobs
+
+    server = start_server(growing_folder)
+    (run_id,) = [run["id"] for run in server.get("/api/runs").json()]
+    assert server.get(f"/api/runs/{run_id}/posthoc").json() == {"protocols": {}}
+    run = open_run(growing_folder / "reach-cac")
+    jobs, _ = plan_jobs([run], episodes=2, steps=[400])
+    run_jobs(jobs)
+    served = server.get(f"/api/runs/{run_id}/posthoc").json()["protocols"]
+    episodes = open_run(growing_folder / "reach-cac").posthoc_evaluations
+    assert set(served) == {"stochastic", "held-out"}
+    for protocol, series in served.items():
+        mine = episodes[episodes["protocol"] == protocol]
+        assert series["steps"] == [400] and series["episodes"] == [2]
+        assert series["successes"] == [int(mine["success"].astype(bool).sum())]
+        assert series["mean_return"] == pytest.approx([mine["return"].mean()])
+    assert server.get("/api/runs/nope/posthoc").status == 404

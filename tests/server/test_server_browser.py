@@ -198,7 +198,10 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         ".filter(t => t.legendgroup === 'eval' && t.yaxis === 'y2')"
         ".map(t => [t.name, t.customdata])"
     )
-    assert successes == [["success rate", None], ["training-episode success", [1, 1]]]
+    assert successes == [
+        ["evaluation success (deterministic)", None],
+        ["training-episode success", [1, 1]],
+    ]
     # Per-dimension exploration under the timeline, one entropy line per action, and the note
     # that this CAC run applies its weights.
     entropy_names = page.evaluate(
@@ -780,8 +783,20 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
 
     page.locator("#show-signals").check()
     page.wait_for_function(
-        "() => document.getElementById('timeline-plot').data.some(t => t.name === 'success rate')"
+        "() => document.getElementById('timeline-plot').data"
+        ".some(t => t.name === 'evaluation success (deterministic)')"
     )
+    # The shipped study's post hoc evaluations (the final window's checkpoints), each named.
+    posthoc = page.evaluate(
+        "() => document.getElementById('timeline-plot').data"
+        ".filter(t => t.name.startsWith('post hoc')).map(t => [t.name, t.x, t.customdata])"
+    )
+    assert [name for name, _, _ in posthoc] == [
+        "post hoc: stochastic policy, own configuration",
+        "post hoc: deterministic, held-out configurations",
+    ]
+    assert all(steps == [475_000, 500_000] for _, steps, _ in posthoc)
+    assert all(episodes == 20 for _, _, cells in posthoc for _, episodes in cells)
     # Half way along the run shown now (another seed's, where the seeds card picked one).
     halfway = int(page.locator("#slider").get_attribute("max")) // 2
     page.locator("#slider").fill(str(halfway))  # a new scene starts loading ...

@@ -8,7 +8,13 @@ from fastapi import APIRouter, Request, Response
 
 from cac_explain.runs.episodes import episodes_between
 from cac_explain.server.deps import Entry, cached_json
-from cac_explain.server.models import ErrorMessage, EvalMetrics, Exploration
+from cac_explain.server.models import (
+    ErrorMessage,
+    EvalMetrics,
+    Exploration,
+    PosthocEvaluations,
+    PosthocProtocol,
+)
 from cac_explain.server.registry import ServedRun
 from cac_explain.server.snapshot import Snapshot
 
@@ -55,6 +61,31 @@ def eval_metrics(snapshot: Snapshot) -> EvalMetrics:
 )
 def get_metrics(request: Request, entry: Entry) -> Response:
     return cached_json(request, entry, ("metrics",), eval_metrics)
+
+
+@router.get(
+    "/posthoc",
+    response_model=PosthocEvaluations,
+    responses={404: {"model": ErrorMessage}},
+    summary="the post hoc evaluations stored in the run (cac-explain evaluate), per checkpoint",
+)
+def get_posthoc(entry: Entry) -> PosthocEvaluations:
+    # Read at each request: `cac-explain evaluate` writes them beside a run that may no longer
+    # change, so they are outside the run's versioned snapshot. A few small files.
+    episodes = entry.run.posthoc_evaluations
+    protocols = {}
+    for protocol, rows in episodes.groupby("protocol"):
+        per_step = rows.groupby("step")
+        successes = per_step["success"].apply(
+            lambda s: None if s.isna().any() else int(s.astype(bool).sum())
+        )
+        protocols[str(protocol)] = PosthocProtocol(
+            steps=[int(step) for step in per_step.groups],
+            episodes=per_step.size().astype(int).tolist(),
+            successes=successes.tolist(),
+            mean_return=per_step["return"].mean().astype(float).tolist(),
+        )
+    return PosthocEvaluations(protocols=protocols)
 
 
 def exploration(entry: ServedRun, snapshot: Snapshot) -> Exploration:
