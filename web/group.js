@@ -239,8 +239,10 @@ export class GroupPanel extends Panel {
     // configuration) and the training episodes' since each evaluation; else the return.
     const success = view.progress.success_rate;
     const bands = success
-      ? [["evaluation success", success, "#1d2330"],
-        ["training-episode success", view.progress.training_success, "#b8860b"]]
+      ? [["evaluation success (deterministic)", success, "#1d2330"],
+        ["training-episode success", view.progress.training_success, "#b8860b"],
+        ["post hoc: stochastic, own configuration", view.progress.posthoc_stochastic, "#2e7d32"],
+        ["post hoc: deterministic, held-out configurations", view.progress.posthoc_held_out, "#8e24aa"]]
       : [["mean return", view.progress.mean_return, "#1d2330"]];
     const shown = bands.filter(([, band]) => band);
     this.progress.hidden = !shown.length;
@@ -250,7 +252,9 @@ export class GroupPanel extends Panel {
         legendgroup: name, showlegend: false },
       { x: band.steps, y: band.low, mode: "lines", line: { width: 0 }, fill: "tonexty",
         fillcolor: bandColor(color, 0.12), hoverinfo: "skip", legendgroup: name, showlegend: false },
-      { x: band.steps, y: band.mean, mode: "lines", name: `${name} (mean over seeds)`, legendgroup: name,
+      // Post hoc points are a few checkpoints: markers, where the evaluations are a line.
+      { x: band.steps, y: band.mean, mode: band.steps.length > 3 ? "lines" : "lines+markers",
+        name: `${name} (mean over seeds)`, legendgroup: name,
         line: { color, width: 2 }, hovertemplate: `${name} at step %{x}: %{y:.3f}<extra></extra>` },
     ]);
     const layout = {

@@ -105,6 +105,9 @@ class SeedSeries:
     # values (NaN where an evaluation lacks it).
     eval_steps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
     eval_values: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    # Post hoc evaluations (`cac-explain evaluate`): per protocol, (checkpoint steps, the share of
+    # their episodes that succeeded).
+    posthoc: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
 
     def final(self, metric: str) -> float | None:
         """The metric's last evaluated value (None if it was never evaluated)."""
@@ -178,7 +181,20 @@ def seed_series(run: Run, run_id: str | None = None) -> SeedSeries:
         causal_interval=run.causal_interval,
         eval_steps=eval_steps,
         eval_values=eval_values,
+        posthoc=posthoc_rates(run),
     )
+
+
+def posthoc_rates(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per post hoc protocol of the run (`cac-explain evaluate`): its checkpoint steps and the
+    share of each one's episodes that succeeded (protocols without a success signal left out)."""
+    rates = {}
+    episodes = run.posthoc_evaluations.dropna(subset=["success"])
+    for protocol, rows in episodes.groupby("protocol"):
+        per_step = rows.assign(success=rows["success"].astype(float)).groupby("step")["success"]
+        mean = per_step.mean()
+        rates[str(protocol)] = (mean.index.to_numpy(dtype=np.int64), mean.to_numpy(dtype=float))
+    return rates
 
 
 def group_timeline(series: Sequence[SeedSeries], level: float = BAND_LEVEL) -> GroupTimeline:
@@ -234,6 +250,31 @@ def group_progress(
             for one in series
         ]
     )
+    mean, low, high, _ = seed_band(matrix, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
+    return shared, mean, low, high
+
+
+def group_posthoc(
+    series: Sequence[SeedSeries], protocol: str, level: float = BAND_LEVEL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, mean, low, high) over seeds of the post hoc success under ``protocol``, at the
+    checkpoints every seed has it for (the band: `group_timeline`'s kind); empty arrays when a
+    seed has none."""
+    from cac_explain.compare.aggregates import seed_band
+
+    empty = np.zeros(0)
+    if not series or any(protocol not in one.posthoc for one in series):
+        return np.zeros(0, np.int64), empty, empty, empty
+    shared = series[0].posthoc[protocol][0]
+    for one in series[1:]:
+        shared = np.intersect1d(shared, one.posthoc[protocol][0])
+    if not len(shared):
+        return np.zeros(0, np.int64), empty, empty, empty
+    rows = []
+    for one in series:
+        steps, rates = one.posthoc[protocol]
+        rows.append(rates[np.searchsorted(steps, shared)])
+    matrix = np.stack(rows)
     mean, low, high, _ = seed_band(matrix, BAND_RESAMPLES, level, np.random.default_rng(BAND_SEED))
     return shared, mean, low, high
 

@@ -448,6 +448,8 @@ class GroupView(BaseModel):
     stages: list[GroupStage]
     progress: dict[str, Band] = Field(
         description="over seeds, at the evaluation steps: success_rate, training_success (the "
-        "share of training episodes that succeeded since the evaluation before) and mean_return"
+        "share of training episodes that succeeded since the evaluation before) and mean_return; "
+        "at the checkpoints every seed has them for, the post hoc success (cac-explain "
+        "evaluate): posthoc_stochastic and posthoc_held_out"
     )
     checks: StageChecks

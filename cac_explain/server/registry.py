@@ -54,7 +54,12 @@ class ServedRun:
 
     def seed_series(self) -> SeedSeries:
         """The group analysis's view of this run, from its current snapshot."""
-        from cac_explain.explain.groups import PROGRESS_METRICS, TRAINING_SUCCESS, SeedSeries
+        from cac_explain.explain.groups import (
+            PROGRESS_METRICS,
+            TRAINING_SUCCESS,
+            SeedSeries,
+            posthoc_rates,
+        )
         from cac_explain.runs.episodes import success_between
 
         snapshot = self.snapshot
@@ -78,6 +83,8 @@ class ServedRun:
                 },
                 TRAINING_SUCCESS: success_between(snapshot.training_episodes, snapshot.eval_steps),
             },
+            # Read at each call, as `/posthoc` is: written beside a run that may not change.
+            posthoc=posthoc_rates(self._run),
         )
 
     def stage_check_run(self) -> StageCheckRun:

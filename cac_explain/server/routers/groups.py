@@ -67,10 +67,12 @@ def list_groups(registry: Registry) -> list[GroupSummary]:
 def get_group(registry: Registry, group_id: GroupId) -> GroupView:
     from cac_explain.explain.groups import (
         TRAINING_SUCCESS,
+        group_posthoc,
         group_progress,
         group_stages,
         group_timeline,
     )
+    from cac_explain.explain.posthoc import PROTOCOLS
     from cac_explain.explain.stage_checks import aggregate, stage_pairs
 
     members, runs = _members(registry, group_id)
@@ -84,10 +86,12 @@ def get_group(registry: Registry, group_id: GroupId) -> GroupView:
     stages = group_stages(series, names, timeline=timeline)
     wanted, done = stage_pairs([entry.stage_check_run() for entry in runs], stages)
     progress = {}
-    for metric in ("success_rate", TRAINING_SUCCESS, "mean_return"):
-        steps, mean, low, high = group_progress(series, metric)
+    metrics = ("success_rate", TRAINING_SUCCESS, "mean_return")
+    bands = [(metric, group_progress(series, metric)) for metric in metrics]
+    bands += [(f"posthoc_{p.replace('-', '_')}", group_posthoc(series, p)) for p in PROTOCOLS]
+    for name, (steps, mean, low, high) in bands:
         if len(steps):
-            progress[metric] = Band(
+            progress[name] = Band(
                 steps=steps.tolist(), mean=mean.tolist(), low=low.tolist(), high=high.tolist()
             )
     return GroupView(
