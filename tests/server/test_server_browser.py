@@ -319,7 +319,10 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     curve_names = page.evaluate(
         "() => document.getElementById('compare-curves').data.filter(t => t.name).map(t => t.name)"
     )
-    assert sorted(set(curve_names)) == ["cac (n=1)", "sac (n=1)"]
+    assert sorted(set(curve_names)) == [
+        "cac (n=1, band: seeds' range)",
+        "sac (n=1, band: seeds' range)",
+    ]
     # Per task, evaluation success, training-episode success and return, each on its own axis.
     titles = page.evaluate(
         "() => { const layout = document.getElementById('compare-curves').layout;"
@@ -334,6 +337,11 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     assert len({axis for axis, _, _ in aggregates}) == 4  # Median, IQM, Mean, Optimality Gap
     # Each error bar in its variant's colour (an array of colours is invalid: they came out black).
     assert all(marker == bar and bar.startswith("#") for _, marker, bar in aggregates)
+    # What the seeds can say, in words: the interval's name, P(X > Y) with its interval, power.
+    assert "seeds' range" in page.locator("#compare-intervals").inner_text()
+    said = page.locator("#compare-seed-stats li").all_inner_texts()
+    assert said[0].startswith("P(cac > sac) = ") and "under-covers" in said[0]
+    assert "no spread to estimate power from" in said[1]  # one seed each
     bars = page.evaluate("() => document.getElementById('compare-time').data.map(t => t.name)")
     assert bars == ["cac", "sac"]
     # On the study's numbers too, no label runs into another or off its plot (the aggregates'

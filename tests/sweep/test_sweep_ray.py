@@ -91,8 +91,10 @@ def test_tiny_sweep_end_to_end_and_rerun(tmp_path, capsys):
     assert (comparison.curves["low"] <= comparison.curves["mean"] + 1e-12).all()
     assert (comparison.curves["mean"] <= comparison.curves["high"] + 1e-12).all()
     aggregates = comparison.aggregates
-    assert len(aggregates) == 8 and set(aggregates["n_tasks"]) == {2}
-    assert set(aggregates["n_runs"]) == {4}
+    # Only DeepMind Control's returns have a fixed reference: Pendulum's runs get no score.
+    assert len(aggregates) == 8 and set(aggregates["n_tasks"]) == {1}
+    assert set(aggregates["n_runs"]) == {2} and set(aggregates["interval"]) == {"seeds' range"}
+    assert any("gym/Pendulum-v1" in warning for warning in comparison.warnings)
     assert (aggregates["low"] <= aggregates["estimate"]).all()
     assert (aggregates["estimate"] <= aggregates["high"]).all()
     assert set(comparison.compute_time["n_runs"]) == {2}
