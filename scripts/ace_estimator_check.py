@@ -86,7 +86,8 @@ def main() -> None:
 
     steps = [int(s) for s in args.steps.split(",")]
     print(
-        "| run | step | ours (method, prior) | ACE's estimator | max abs difference | seconds (ours, ACE's) |"
+        "| run | step | ours (method, prior) | ACE's estimator | max abs difference "
+        "| seconds (ours, ACE's) |"
     )
     print("| --- | --- | --- | --- | --- | --- |")
     for path in args.runs:
