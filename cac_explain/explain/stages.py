@@ -90,6 +90,12 @@ class Stage(ExplainResult):
         description="(training episodes that succeeded, training episodes that ended) in the "
         "stage; None: the run's train records count no successes",
     )
+    posthoc_success: dict[str, tuple[int, int]] = Field(
+        default_factory=dict,
+        description="per post hoc protocol (`cac-explain evaluate`: stochastic, held-out), "
+        "(episodes that succeeded, episodes played) at the stage's checkpoints; empty where none "
+        "was evaluated",
+    )
 
 
 def _as_run(run: Run | str | os.PathLike[str]) -> Run:
@@ -263,6 +269,18 @@ def _evaluation_success(
     return (float(rates.mean()), len(rates)) if len(rates) else None
 
 
+def _posthoc_success(
+    episodes: pd.DataFrame, start_step: int, end_step: int
+) -> dict[str, tuple[int, int]]:
+    """Per post hoc protocol, (succeeded, played) over the checkpoints in (start, end]."""
+    inside = episodes[(episodes["step"] > start_step) & (episodes["step"] <= end_step)]
+    inside = inside.dropna(subset=["success"])
+    return {
+        str(protocol): (int(rows["success"].astype(bool).sum()), len(rows))
+        for protocol, rows in inside.groupby("protocol")
+    }
+
+
 def _training_success(
     episodes: pd.DataFrame, start_step: int, end_step: int
 ) -> tuple[int, int] | None:
@@ -327,8 +345,10 @@ def _success_clause(
     evaluation: tuple[float, int] | None,
     evaluation_before: tuple[float, int] | None,
     training: tuple[int, int] | None,
+    posthoc: dict[str, tuple[int, int]] | None = None,
 ) -> str | None:
-    """The stage's success over all its evaluations and training episodes, not at its ends."""
+    """The stage's success over all its evaluations, training episodes and post hoc episodes,
+    not at its ends; each named by its signal."""
     parts = []
     if evaluation is not None:
         rate, count = evaluation
@@ -343,6 +363,18 @@ def _success_clause(
     if training is not None:
         succeeded, ended = training
         parts.append(f"{succeeded} of {ended} training episodes succeeded")
+    said = []
+    if posthoc and "stochastic" in posthoc:
+        succeeded, played = posthoc["stochastic"]
+        said.append(f"the stochastic policy succeeded in {succeeded} of {played} episodes")
+    if posthoc and "held-out" in posthoc:
+        succeeded, played = posthoc["held-out"]
+        verb = "" if said else " succeeded"
+        said.append(
+            f"the deterministic policy{verb} in {succeeded} of {played} on held-out configurations"
+        )
+    if said:
+        parts.append("post hoc " + " and ".join(said))
     return ", ".join(parts) or None
 
 
@@ -461,6 +493,7 @@ def detect_stages(
     previous_se = np.zeros(len(names))
     start_step = _first_window_start(run, steps)
     episodes = run.training_episodes()
+    posthoc_episodes = run.posthoc_evaluations
     evaluation_before = None
     means_before, baseline_name = _first_values(metrics, signals), "at the first evaluation"
 
@@ -492,6 +525,7 @@ def detect_stages(
         signal_means = _stage_means(metrics, signals, start_step, end_step) if signals else {}
         evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
         training = _training_success(episodes, start_step, end_step)
+        posthoc = _posthoc_success(posthoc_episodes, start_step, end_step)
         stages.append(
             Stage(
                 index=len(stages),
@@ -509,7 +543,7 @@ def detect_stages(
                     changes,
                     dominant,
                     uncertainty,
-                    _success_clause(evaluation, evaluation_before, training),
+                    _success_clause(evaluation, evaluation_before, training, posthoc),
                     _progress_clause(signal_means, means_before, baseline_name, ranges, rates),
                     tested=noise is not None,
                     not_applied=not_applied,
@@ -517,6 +551,7 @@ def detect_stages(
                 change_uncertainty=uncertainty,
                 evaluation_success=evaluation,
                 training_success=training,
+                posthoc_success=posthoc,
             )
         )
         previous_means = weight_means

@@ -199,6 +199,37 @@ def test_success_is_counted_over_the_whole_stage_not_read_at_its_ends(tmp_path):
     assert "rose" not in first.sentence + second.sentence
 
 
+def test_a_stage_counts_the_post_hoc_episodes_of_its_checkpoints(tmp_path):
+    """The post hoc evaluations (`cac-explain evaluate`) of the checkpoints inside a stage are
+    counted in it and said in its sentence, each protocol by its name."""
+    from cac_explain.runs.posthoc import POSTHOC_VERSION, save_evaluation
+
+    names = {"action_names": ["a", "b"], "observation_names": []}
+    with RunBuilder(tmp_path / "run", config={"causal_interval": 5000}, **names) as run:
+        for i, weights in enumerate(np.repeat([[1.3, 0.7], [0.7, 1.3]], 6, axis=0)):
+            run.interval((i + 1) * 5000, weights)
+    planted = {  # checkpoint -> protocol -> successes of four episodes
+        10_000: {"stochastic": [1, 0, 0, 0], "held-out": [0, 0, 0, 0]},
+        30_000: {"stochastic": [1, 1, 0, 0]},
+        50_000: {"stochastic": [1, 1, 1, 1], "held-out": [1, 0, 0, 0]},
+    }
+    for step, protocols in planted.items():
+        for protocol, outcomes in protocols.items():
+            rows = [{"episode": k, "seed": k, "success": bool(hit), "return": 1.0, "length": 1}
+                    for k, hit in enumerate(outcomes)]  # fmt: skip
+            save_evaluation(tmp_path / "run", {
+                "version": POSTHOC_VERSION, "protocol": protocol, "step": step,
+                "settings": {"episodes": 4, "seed": 0}, "episodes": rows,
+            })  # fmt: skip
+    first, second = detect_stages(tmp_path / "run")
+    assert first.posthoc_success == {"stochastic": (3, 8), "held-out": (0, 4)}
+    assert second.posthoc_success == {"stochastic": (4, 4), "held-out": (1, 4)}
+    assert first.sentence.endswith(
+        "post hoc the stochastic policy succeeded in 3 of 8 episodes and the deterministic"
+        " policy in 0 of 4 on held-out configurations"
+    )
+
+
 def test_a_stage_record_is_plain_json(tmp_path):
     stage = detect_stages(write_staged_run(tmp_path / "run"))[0]
     assert isinstance(stage, Stage)
@@ -207,6 +238,7 @@ def test_a_stage_record_is_plain_json(tmp_path):
     assert set(decoded) == {
         "index", "start_step", "end_step", "mean_weights", "changes", "dominant", "progress",
         "sentence", "change_uncertainty", "evaluation_success", "training_success",
+        "posthoc_success",
     }  # fmt: skip
     with pytest.raises(pydantic.ValidationError, match="frozen"):
         stage.start_step = 1
