@@ -5,10 +5,14 @@ over training (the first and the newest always), cast to `--dtype`, and the stor
 (`checks/`, as `cac-explain stage-checks` writes them). Resume states (optimisers, replay buffer)
 are left behind: a shipped run is for reading and explaining, not for resuming. With `--command`
 (the exact command that trained it) a README.md is written: the command, the settings, the
-machine and wall time (from run.json and the training records), the evaluations and what is
-shipped.
+machine and wall time (from run.json and the training records), the evaluations, the post hoc
+evaluations where the run has them (`cac-explain evaluate`), and what is shipped; `--provenance`
+adds a line on where the run came from (the commit it trained from, whether it was continued or
+retrained). `--refresh-readme DEST_DIR` writes a shipped run's README again from what it holds
+now (after `cac-explain evaluate` ran on it), keeping its command and provenance lines.
 Usage: python scripts/ship_run.py SOURCE_RUN DEST_DIR [--checkpoints 25] [--dtype float16]
-       [--command "cac-explain sweep ..."]
+       [--command "cac-explain sweep ..."] [--provenance "..."]
+       python scripts/ship_run.py --refresh-readme DEST_DIR
 """
 
 from __future__ import annotations
@@ -36,7 +40,9 @@ def spread(steps: list[int], count: int) -> list[int]:
     return sorted({min(steps, key=lambda s, w=w: abs(s - w)) for w in wanted})
 
 
-def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
+def describe(
+    run: Run, command: str, dtype: str, n_checkpoints: int, provenance: str | None = None
+) -> str:
     """The shipped run's README: what was trained, how, where, how long, how it did."""
     config = run.config
     agent = config.get("agent") or {}
@@ -62,6 +68,7 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         f"steps (of {config.get('total_steps', 0):,} planned).",
         "",
         f"- Command: `{command}`",
+        *([f"- Provenance: {provenance}"] if provenance else []),
         f"- Preset `{config.get('preset')}`: networks {hidden}, batch {agent.get('batch_size')}, "
         f"N_c = {config.get('causal_samples')}, I = {config.get('causal_interval')}, "
         f"{config.get('random_steps', config.get('learning_starts'))} random steps, updates "
@@ -83,6 +90,7 @@ def describe(run: Run, command: str, dtype: str, n_checkpoints: int) -> str:
         f"{np.nanmean([r for r in returns if r is not None]) if returns else float('nan'):.1f}."
         + _repeated_episodes_note(evaluations, config.get("eval_episodes")),
         *_training_episodes_line(run, last_step),
+        *_posthoc_line(run),
         f"- Shipped: `run.json`, the timeline ({len(run.records('timeline'))} intervals), "
         f"evaluations and training scalars up to {last_step:,} steps, {n_checkpoints} "
         f"policy-only checkpoints ({dtype} safetensors)"
@@ -121,6 +129,34 @@ def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> st
     )
 
 
+def _posthoc_line(run: Run) -> list[str]:
+    """The run's post hoc evaluations (`cac-explain evaluate`), per protocol: the checkpoints
+    evaluated and the episodes that succeeded at the last of them."""
+    episodes = run.posthoc_evaluations
+    if episodes.empty:
+        return []
+    said = []
+    labels = {"stochastic": "the stochastic policy on its own configuration",
+              "held-out": "the deterministic policy on held-out configurations"}  # fmt: skip
+    for protocol, label in labels.items():
+        mine = episodes[episodes["protocol"] == protocol]
+        if mine.empty:
+            continue
+        last = mine[mine["step"] == mine["step"].max()]
+        at = f"{int(last['step'].iloc[0]):,} steps"
+        outcome = (
+            f"mean return {last['return'].mean():.1f} at {at}"
+            if last["success"].isna().any()
+            else f"{int(last['success'].astype(bool).sum())} of {len(last)} succeeding at {at}"
+        )
+        said.append(
+            f"{label}: {mine['step'].nunique()} checkpoints of {last['episode'].nunique()} "
+            f"episodes, {outcome}"
+        )
+    heading = "- Post hoc evaluation (`cac-explain evaluate`, docs/evaluation.md): "
+    return [heading + "; ".join(said) + "."]
+
+
 def _training_episodes_line(run: Run, last_step: int) -> list[str]:
     """How many training episodes (the exploring policy) succeeded, over the run and in the last
     tenth of its steps (the window `cac-explain compare` scores)."""
@@ -141,12 +177,20 @@ def _training_episodes_line(run: Run, last_step: int) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("source", type=Path)
-    parser.add_argument("dest", type=Path)
+    parser.add_argument("source", type=Path, nargs="?")
+    parser.add_argument("dest", type=Path, nargs="?")
     parser.add_argument("--checkpoints", type=int, default=25)
     parser.add_argument("--dtype", choices=("float16", "float32"), default="float16")
     parser.add_argument("--command", help="the command that trained the run (for its README)")
+    parser.add_argument("--provenance", help="where the run came from (for its README)")
+    parser.add_argument("--refresh-readme", type=Path, metavar="DEST_DIR",
+                        help="rewrite a shipped run's README from what it holds now")  # fmt: skip
     args = parser.parse_args()
+    if args.refresh_readme is not None:
+        refresh_readme(args.refresh_readme)
+        return
+    if args.source is None or args.dest is None:
+        parser.error("SOURCE_RUN and DEST_DIR are required unless --refresh-readme is given")
 
     run = open_run(args.source, strict=True)
     if args.dest.exists():
@@ -171,7 +215,9 @@ def main() -> None:
     if (args.source / CHECKS_DIR).is_dir():
         shutil.copytree(args.source / CHECKS_DIR, args.dest / CHECKS_DIR)
     if args.command:
-        readme = describe(open_run(args.dest, strict=True), args.command, args.dtype, len(kept))
+        readme = describe(
+            open_run(args.dest, strict=True), args.command, args.dtype, len(kept), args.provenance
+        )
         (args.dest / "README.md").write_text(readme)
     size = sum(f.stat().st_size for f in args.dest.rglob("*") if f.is_file())
     print(
@@ -179,6 +225,26 @@ def main() -> None:
             {"dest": str(args.dest), "last_step": last_step, "checkpoints": kept, "bytes": size}
         )
     )
+
+
+def refresh_readme(dest: Path) -> None:
+    """Write ``dest``'s README again, keeping the command and provenance it names."""
+    lines = (dest / "README.md").read_text().splitlines()
+
+    def said(prefix: str) -> str | None:
+        found = [line[len(prefix) :] for line in lines if line.startswith(prefix)]
+        return found[0] if found else None
+
+    command = said("- Command: `")
+    if command is None:
+        raise SystemExit(f"{dest / 'README.md'} names no command to keep")
+    run = open_run(dest, strict=True)
+    dtypes = {load_tensors(path)[1].get("dtype") for _, path in run.checkpoints}
+    readme = describe(
+        run, command.rstrip("`"), "/".join(sorted(map(str, dtypes))), len(run.checkpoints),
+        said("- Provenance: "),
+    )  # fmt: skip
+    (dest / "README.md").write_text(readme)
 
 
 if __name__ == "__main__":

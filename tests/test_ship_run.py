@@ -51,3 +51,24 @@ def test_a_shipped_run_reads_as_the_run_it_came_from_without_its_resume_state(tm
     assert "400 environment steps (of 400 planned)" in readme
     assert "3 policy-only checkpoints (float16 safetensors)" in readme
     assert "cannot be resumed" in readme
+
+    # Evaluated where it is shipped, its README is written again with the post hoc results,
+    # keeping its command and provenance.
+    cli = "import sys; from cac_explain.cli import main; sys.exit(main(sys.argv[1:]))"
+    reply = subprocess.run(
+        [sys.executable, "-c", cli, "evaluate", str(dest), "--episodes", "1", "--steps", "400",
+         "--workers", "1", "--no-progress"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert reply.returncode == 0, reply.stderr
+    text = readme.replace("- Command:", "- Provenance: retrained from step 0\n- Command:", 1)
+    (dest / "README.md").write_text(text)
+    reply = subprocess.run([sys.executable, str(SCRIPT), "--refresh-readme", str(dest)],
+                           capture_output=True, text=True)  # fmt: skip
+    assert reply.returncode == 0, reply.stderr
+    refreshed = (dest / "README.md").read_text()
+    assert f"`{command}`" in refreshed and "- Provenance: retrained from step 0" in refreshed
+    assert (
+        "the stochastic policy on its own configuration: 1 checkpoints of 1 episodes, mean return"
+        in refreshed
+    )
