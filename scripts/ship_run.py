@@ -144,11 +144,13 @@ def _posthoc_line(run: Run) -> list[str]:
             continue
         last = mine[mine["step"] == mine["step"].max()]
         at = f"{int(last['step'].iloc[0]):,} steps"
-        outcome = (
-            f"mean return {last['return'].mean():.1f} at {at}"
-            if last["success"].isna().any()
-            else f"{int(last['success'].astype(bool).sum())} of {len(last)} succeeding at {at}"
-        )
+        if last["success"].isna().any():
+            outcome = f"mean return {last['return'].mean():.1f} at {at}"
+        else:
+            outcome = f"{int(last['success'].astype(bool).sum())} of {len(last)} succeeding at {at}"
+            per_step = mine.groupby("step")["success"].apply(lambda s: int(s.astype(bool).sum()))
+            if len(per_step) > 1 and per_step.max() > 0:
+                outcome += f" (most: {per_step.max()} at {int(per_step.idxmax()):,} steps)"
         said.append(
             f"{label}: {mine['step'].nunique()} checkpoints of {last['episode'].nunique()} "
             f"episodes, {outcome}"

@@ -87,15 +87,16 @@ def test_the_shipped_study_is_compact():
         assert (run / "README.md").is_file()
 
 
-def test_the_final_checkpoints_carry_their_post_hoc_evaluations():
-    """Both protocols of `cac-explain evaluate`, 20 episodes each, at the checkpoints of the final
-    window (the last 10 % of the budget) of every shipped run."""
+def test_every_checkpoint_carries_its_post_hoc_evaluations():
+    """Both protocols of `cac-explain evaluate`, 20 episodes each, at every shipped checkpoint
+    (`cac-explain evaluate checkpoints/hammer-study --episodes 20`), and the README says so."""
     from cac_explain.runs import open_run
 
     for run_dir in RUNS.values():
         run = open_run(run_dir)
-        last = run.checkpoints[-1][0]
-        final = [step for step, _ in run.checkpoints if step > 0.9 * last]
+        final = [step for step, _ in run.checkpoints]
+        readme = (run_dir / "README.md").read_text()
+        assert "- Post hoc evaluation (`cac-explain evaluate`" in readme
         episodes = run.posthoc_evaluations
         for protocol in ("stochastic", "held-out"):
             mine = episodes[episodes["protocol"] == protocol]

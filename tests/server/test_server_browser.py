@@ -794,7 +794,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         "() => document.getElementById('timeline-plot').data"
         ".some(t => t.name === 'evaluation success (deterministic)')"
     )
-    # The shipped study's post hoc evaluations (the final window's checkpoints), each named.
+    # The shipped study's post hoc evaluations (every checkpoint), each named.
     posthoc = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
         ".filter(t => t.name.startsWith('post hoc')).map(t => [t.name, t.x, t.customdata])"
@@ -803,7 +803,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         "post hoc: stochastic policy, own configuration",
         "post hoc: deterministic, held-out configurations",
     ]
-    assert all(steps == [475_000, 500_000] for _, steps, _ in posthoc)
+    assert all(len(steps) == 20 and steps[-1] == 500_000 for _, steps, _ in posthoc)
     assert all(episodes == 20 for _, _, cells in posthoc for _, episodes in cells)
     # Half way along the run shown now (another seed's, where the seeds card picked one).
     halfway = int(page.locator("#slider").get_attribute("max")) // 2

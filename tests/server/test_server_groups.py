@@ -96,10 +96,11 @@ def test_the_shipped_studys_group_counts_its_training_episodes_between_evaluatio
     assert len(per_seed) == len(group["run_ids"]) >= 2
     np.testing.assert_allclose(band["mean"], np.mean(per_seed, axis=0), atol=1e-12)
     assert 0 < max(band["mean"]) < 1
-    # The post hoc success over seeds at the final window's checkpoints, with the seeds' range.
+    # The post hoc success over seeds at every checkpoint, with the seeds' range.
     for protocol in ("stochastic", "held-out"):
         posthoc = view["progress"][f"posthoc_{protocol.replace('-', '_')}"]
-        assert posthoc["steps"] == [475_000, 500_000]
+        checkpoints = open_run(next(SHIPPED_STUDY.glob("hammer-v3-cac-s*"))).checkpoints
+        assert posthoc["steps"] == [step for step, _ in checkpoints]  # every one evaluated
         rates = []
         for path in sorted(SHIPPED_STUDY.glob("hammer-v3-cac-s*")):
             episodes = open_run(path).posthoc_evaluations.query("protocol == @protocol")
