@@ -39,22 +39,12 @@ def _steps(text: str | None) -> list[int] | None:
 
 def run(args: argparse.Namespace) -> int:
     import sys
-    from pathlib import Path
 
     from cac_explain.explain.posthoc import plan_jobs, protocols_of, run_jobs
-    from cac_explain.runs import RunStoreError, find_runs, open_run
-    from cac_explain.runs.layout import is_run
+    from cac_explain.runs import RunStoreError, open_runs
 
     try:
-        run_paths: list[Path] = []
-        for path in map(Path, args.paths):
-            if not path.exists():
-                raise FileNotFoundError(f"{path} does not exist")
-            found = [path] if is_run(path) else find_runs(path)
-            if not found:
-                raise ValueError(f"no runs in {path}")
-            run_paths.extend(found)
-        runs = [open_run(path) for path in dict.fromkeys(p.resolve() for p in run_paths)]
+        runs = open_runs(args.paths)
         jobs, done = plan_jobs(
             runs,
             protocols=protocols_of(args.protocol),

@@ -50,21 +50,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _groups(paths: list[str]) -> list[tuple[str, str, list[tuple[str, Any]]]]:
-    from pathlib import Path
-
     from cac_explain.explain.groups import group_members
-    from cac_explain.runs import find_runs, open_run
-    from cac_explain.runs.layout import is_run
+    from cac_explain.runs import open_runs
 
-    run_paths: list[Path] = []
-    for path in map(Path, paths):
-        if not path.exists():
-            raise FileNotFoundError(f"{path} does not exist")
-        found = [path] if is_run(path) else find_runs(path)
-        if not found:
-            raise ValueError(f"no runs in {path}")
-        run_paths.extend(found)
-    runs = [open_run(path) for path in dict.fromkeys(p.resolve() for p in run_paths)]
+    runs = open_runs(paths)
     ids = [run.path.name for run in runs]
     return [
         (group.task_id, group.variant, [(ids[i], runs[i]) for i in group.members])

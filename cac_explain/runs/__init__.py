@@ -18,7 +18,7 @@ from cac_explain.runs.errors import (
     StepOrderError,
 )
 from cac_explain.runs.layout import FORMAT_VERSION, STREAMS
-from cac_explain.runs.reader import Run, find_runs, open_run
+from cac_explain.runs.reader import Run, find_runs, open_run, open_runs
 from cac_explain.runs.records import CorruptLine
 from cac_explain.runs.run_info import package_versions
 from cac_explain.runs.sweep_manifest import (
@@ -69,6 +69,7 @@ __all__ = [
     "find_sweeps",
     "mark_trial_failed",
     "open_run",
+    "open_runs",
     "package_versions",
     "read_sweep",
     "write_sweep",

@@ -331,3 +331,18 @@ def find_runs(folder: str | os.PathLike[str]) -> list[Path]:
         else:
             subfolders[:] = [name for name in subfolders if not name.startswith(".")]
     return sorted(found)
+
+
+def open_runs(paths: Sequence[str | os.PathLike[str]]) -> list[Run]:
+    """The runs that ``paths`` name, each a run directory or a folder searched for runs
+    (`find_runs`), each run once. FileNotFoundError for a path that does not exist, ValueError
+    for one that holds no run."""
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if not path.exists():
+            raise FileNotFoundError(f"{path} does not exist")
+        runs = [path] if (path / RUN_FILE).is_file() else find_runs(path)
+        if not runs:
+            raise ValueError(f"no runs in {path}")
+        found.extend(runs)
+    return [open_run(path) for path in dict.fromkeys(p.resolve() for p in found)]
