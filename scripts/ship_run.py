@@ -26,10 +26,9 @@ import numpy as np
 import pandas as pd
 import torch
 
-from cac_explain.explain.stage_checks import CHECKS_DIR
 from cac_explain.runs import STREAMS, Run, open_run
 from cac_explain.runs.checkpoints import load_tensors, save_tensors
-from cac_explain.runs.layout import RUN_FILE, policy_path, stream_path
+from cac_explain.runs.layout import CHECKS_DIR, RUN_FILE, policy_path, stream_path
 
 
 def spread(steps: list[int], count: int) -> list[int]:

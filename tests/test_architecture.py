@@ -77,6 +77,17 @@ def test_no_reader_module_imports_the_trainer_even_lazily(package):
     assert not {path: bad for path, bad in offenders.items() if bad}
 
 
+def test_the_causal_library_imports_nothing_of_the_run_store_or_above():
+    """`causal/` is a library on the ground floor: the run store reads its method names, never the
+    other way round."""
+    allowed = ("cac_explain.causal", "cac_explain.extras", "cac_explain.lazy", "cac_explain.numbers")
+    offenders = {
+        path: sorted(n for n in names if n.startswith("cac_explain") and not n.startswith(allowed))
+        for path, names in _imports_in("cac_explain.causal").items()
+    }
+    assert not {path: bad for path, bad in offenders.items() if bad}
+
+
 def test_no_module_imports_a_private_name_of_another():
     """A leading underscore means "this module's own": another module that needs it needs a
     public name. Read from the source, lazy imports inside functions included."""

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
@@ -28,13 +28,7 @@ from cac_explain.causal.direct_lingam import (
     adaptive_lasso_adjacency,
     constant_columns,
 )
-from cac_explain.runs.config import CAUSAL_METHODS
-
-Method = Literal["directlingam", "lingam", "ace", "dagma"]
-# "ace" reproduces the official ACE code: lingam on the raw columns, constant ones included (which
-# on Meta-World yields lingam's identity order and so the regression of r on every column).
-# "dagma": linear DAGMA on the standardised varying columns (the paper's ablation G.2).
-METHODS: tuple[str, ...] = CAUSAL_METHODS  # named once, in the run's contract
+from cac_explain.causal.methods import METHODS, Method
 
 
 @dataclass(frozen=True)

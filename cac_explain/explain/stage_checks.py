@@ -30,12 +30,12 @@ from pydantic import Field, computed_field
 
 from cac_explain.explain.schema import ExplainResult
 from cac_explain.runs.atomic import write_bytes
+from cac_explain.runs.layout import CHECKS_DIR
 
 if TYPE_CHECKING:
     from cac_explain.explain.intervention import InterventionResult
     from cac_explain.runs import Run
 
-CHECKS_DIR = "checks"
 # The settings of a stage check: the dashboard's defaults (`cac-explain intervene`'s too).
 STAGE_CHECK_EPISODES = 10
 STAGE_CHECK_NOISE_SCALE = 1.0

@@ -18,7 +18,6 @@ import contextlib
 import json
 import os
 import shutil
-import tempfile
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -53,11 +52,10 @@ from cac_explain.rendering.offscreen import (
     camera_key,
 )
 from cac_explain.rendering.rollout import Rollout, read_info, record_rollout
-from cac_explain.runs.atomic import discard_dir, replace_dir, replace_file
+from cac_explain.runs.atomic import discard_dir, replace_dir, replace_file, staging_dir
 from cac_explain.runs.errors import NoCheckpointError
+from cac_explain.runs.layout import FRAMES_INFO, ROLLOUTS_DIR
 
-ROLLOUTS_DIR = "rollouts"
-FRAMES_INFO = "frames.json"
 THUMBNAIL = "thumbnail.jpg"
 THUMBNAIL_WIDTH = 160
 # Helpers draw a block in well under a second; one that takes this long over it is stuck.
@@ -162,7 +160,7 @@ class RolloutCache:
             self.run_path, step, episode=self.episode, max_steps=max_steps, progress=progress
         )
         directory.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=directory.parent))
+        staging = staging_dir(directory)
         try:
             rollout.to_files(staging)
             replace_dir(staging, directory, keep_existing=False)
@@ -197,7 +195,7 @@ class RolloutCache:
                 progress(1.0)
             return target
         rollout = self.get_or_record(step)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+        staging = staging_dir(target)
         try:
             started = time.perf_counter()
             helper_frames = _render_jpegs(

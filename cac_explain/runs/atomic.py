@@ -56,6 +56,14 @@ def write_bytes(path: Path, data: bytes, *, durable: bool = True) -> None:
     replace_file(path, lambda temp: temp.write_bytes(data), durable=durable)
 
 
+def staging_dir(target: Path) -> Path:
+    """A new, empty, hidden staging folder beside `target` (a temp entry, `is_temp_entry`), to
+    fill and then rename into place with `replace_dir`."""
+    import tempfile
+
+    return Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
+
+
 def replace_dir(staging: Path, target: Path, *, keep_existing: bool) -> None:
     """Rename a complete staging folder into place. With `keep_existing`, a target another writer
     finished first is kept (the caller then discards its staging folder)."""

@@ -23,11 +23,12 @@ from cac_explain.agents.config import (
     TD3Config,
     config_class_of,
 )
+from cac_explain.causal.methods import METHODS
 from cac_explain.envs.base import TASK_VARIATIONS
 from cac_explain.envs.seeding import episode_seed
 
-# The causal discovery methods (`cac_explain.causal.causal_weights(method=...)` reads this).
-CAUSAL_METHODS: tuple[str, ...] = ("directlingam", "lingam", "ace", "dagma")
+# The causal discovery methods, named once in the causal library (`causal/methods.py`).
+CAUSAL_METHODS: tuple[str, ...] = METHODS
 # Meta-World's own episode limit, what runs that stored no `metaworld_episode_steps` trained with.
 METAWORLD_SUITE_EPISODE_STEPS = 500
 # What runs that stored no `task_variation` trained with.

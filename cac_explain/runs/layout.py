@@ -13,7 +13,14 @@ LOCK_FILE = ".writer.lock"
 STREAMS = ("timeline", "eval", "train")
 CHECKPOINT_DIR = "checkpoints"
 RESUME_DIR = "resume"
+# What readers add beside the trainer's files: stored interventional checks
+# (`explain.stage_checks`), post hoc evaluations (`runs.posthoc`), and the render cache
+# (`rendering.cache`: one folder of recorded rollouts, each frames folder marked complete by its
+# info file).
+CHECKS_DIR = "checks"
 POSTHOC_DIR = "posthoc"
+ROLLOUTS_DIR = "rollouts"
+FRAMES_INFO = "frames.json"
 
 _POLICY_NAME = re.compile(r"^policy-(\d{9})\.safetensors$")
 _RESUME_NAME = re.compile(r"^state-(\d{9})\.json$")

@@ -10,7 +10,6 @@ from support.runs import staged_seed_run
 
 from cac_explain.explain.groups import group_stages, seed_series
 from cac_explain.explain.stage_checks import (
-    CHECKS_DIR,
     StageCheckRun,
     StagePair,
     aggregate,
@@ -20,6 +19,7 @@ from cac_explain.explain.stage_checks import (
     stored_check,
 )
 from cac_explain.runs import open_run
+from cac_explain.runs.layout import CHECKS_DIR
 
 SHORT = 5  # env steps per check episode: real rollouts, kept short
 

@@ -20,8 +20,7 @@ from hardening_support import (
 )
 from support.server import Response, Server
 
-from cac_explain.rendering.cache import ROLLOUTS_DIR
-from cac_explain.runs.layout import policy_path
+from cac_explain.runs.layout import ROLLOUTS_DIR, policy_path
 
 SECRET = b"TOP-SECRET: a file outside every served run"
 RUN_ID = "served"

@@ -20,7 +20,7 @@ from hardening_support import (
 )
 from support.server import Server
 
-from cac_explain.rendering.cache import ROLLOUTS_DIR
+from cac_explain.runs.layout import ROLLOUTS_DIR
 
 UNKNOWN_TASK = "metaworld/juggle-v9"
 RUN_ID = "juggler"

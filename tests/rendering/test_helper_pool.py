@@ -13,7 +13,6 @@ from rendering_runs import CHECKPOINT_STEPS, write_run
 
 from cac_explain.envs import make
 from cac_explain.rendering import RolloutCache
-from cac_explain.rendering.cache import FRAMES_INFO
 from cac_explain.rendering.drawing import (
     BLOCK_FRAMES,
     CANCEL_FILE,
@@ -27,6 +26,7 @@ from cac_explain.rendering.drawing import (
     unfinished_blocks,
 )
 from cac_explain.rendering.helper_pool import RenderHelpers, ShareRequest
+from cac_explain.runs.layout import FRAMES_INFO
 
 WIDTH, HEIGHT = 96, 72
 FRAMES = 120  # twelve blocks: enough for a warm helper to take some

@@ -15,7 +15,7 @@ from cac_explain.rendering import (
     RolloutCache,
     UnsafePathError,
 )
-from cac_explain.rendering.cache import FRAMES_INFO
+from cac_explain.runs.layout import FRAMES_INFO
 
 STEP = CHECKPOINT_STEPS[0]
 WIDTH, HEIGHT = 64, 48
