@@ -80,7 +80,7 @@ def test_no_reader_module_imports_the_trainer_even_lazily(package):
 def test_the_causal_library_imports_nothing_of_the_run_store_or_above():
     """`causal/` is a library on the ground floor: the run store reads its method names, never the
     other way round."""
-    allowed = ("cac_explain.causal", "cac_explain.extras", "cac_explain.lazy", "cac_explain.numbers")
+    allowed = tuple(f"cac_explain.{name}" for name in ("causal", "extras", "lazy", "numbers"))
     offenders = {
         path: sorted(n for n in names if n.startswith("cac_explain") and not n.startswith(allowed))
         for path, names in _imports_in("cac_explain.causal").items()
