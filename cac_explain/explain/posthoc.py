@@ -13,11 +13,12 @@ Two protocols here, each N episodes per checkpoint, recorded per episode:
   the run trained succeeds where it trained.
 - ``held-out``: the deterministic policy on configurations the run never trained on. A task is
   built and reset with held-out seed k, ``HELD_OUT_SEED_BASE + k``, the same for every run (so
-  runs of a study face the same configurations), disjoint from the seeds of a study's runs
-  (below ``HELD_OUT_SEED_BASE``) and from their episode seeds (`envs.seeding.episode_seed`, whose
-  offsets are 0 and 2**30): under Meta-World's `fixed` variation the seed draws the configuration
-  when the task is built; elsewhere it seeds the reset. Whether the run learnt the task or its one
-  configuration.
+  runs of a study face the same configurations). Under Meta-World's `fixed` variation the seed
+  draws the configuration when the task is built, and a run's own is drawn from its run seed,
+  below ``HELD_OUT_SEED_BASE``. Elsewhere the seed seeds the reset, and a run's episode seeds
+  (`envs.seeding.episode_seed`: ``seed * 1_000_003`` plus the episode, plus 2**30 for
+  evaluations, modulo 2**31) stay below it for run seeds under 536 that play fewer than 1.8
+  million training episodes. Whether the run learnt the task or its one configuration.
 
 Results are stored in the run (`<run>/posthoc/<protocol>-<step>.json`, `runs.posthoc`), written
 atomically, and read back as `Run.posthoc_evaluations`; a re-run skips the checkpoints already done
@@ -66,7 +67,7 @@ def protocols_of(choice: str) -> tuple[str, ...]:
     return PROTOCOLS if choice == "all" else (choice,)
 
 
-def _episode(policy: Any, task: Any, reset_seed: int, act: Callable[[np.ndarray], np.ndarray]):
+def _episode(task: Any, reset_seed: int, act: Callable[[np.ndarray], np.ndarray]):
     """(success or None, return, length) of one episode from ``reset(seed=reset_seed)``."""
     from cac_explain.envs import SUCCESS_KEY
 
@@ -108,7 +109,7 @@ def evaluate_checkpoint(job: PosthocJob) -> dict[str, Any]:
                     return np.clip(action + replay.exploration_noise * noise, -1.0, 1.0)
 
                 reset = replay.reset_seed(episode)
-                success, total, length = _episode(policy, replay.task, reset, act)
+                success, total, length = _episode(replay.task, reset, act)
                 rows.append({"episode": episode, "seed": reset, "success": success,
                              "return": total, "length": length})  # fmt: skip
         else:
@@ -120,7 +121,7 @@ def evaluate_checkpoint(job: PosthocJob) -> dict[str, Any]:
                 seed = held_out_seed(episode)
                 task = make(run.task_id, **{**options, "seed": seed})
                 try:
-                    success, total, length = _episode(policy, task, seed, act)
+                    success, total, length = _episode(task, seed, act)
                 finally:
                     task.close()
                 rows.append({"episode": episode, "seed": seed, "success": success,
