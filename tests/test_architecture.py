@@ -237,3 +237,28 @@ def test_every_api_model_named_like_an_explain_result_is_that_result():
     # The shapes both sides have today: served as the explain layer defines them.
     assert {"Stage", "GroupStage", "StageChecks"} <= set(explain_classes) & set(api_classes)
     assert shapes_defined_twice(explain_classes, api_classes) == []
+
+
+def test_the_export_formats_are_listed_once():
+    """`export/formats.py` is the one table of exports: no other module names a download's media
+    type, and the page's menu has no list of its own (it reads the server's listing)."""
+    from pathlib import Path
+
+    import cac_explain
+    from cac_explain.export.formats import MEDIA_TYPES
+
+    root = Path(cac_explain.__file__).parent
+    # JSON and octet streams are also every API answer's and every binary's: not export-specific.
+    generic = {"application/json", "application/octet-stream"}
+    media_types = {m for m in MEDIA_TYPES.values() if m not in generic}
+    sources = [p for p in root.rglob("*.py") if p != root / "export" / "formats.py"]
+    sources += sorted((root.parent / "web").glob("*.js"))
+    offenders = [
+        f"{path.name}: {media_type}"
+        for path in sources
+        for media_type in media_types
+        if f'"{media_type}"' in path.read_text()
+    ]
+    assert not offenders, offenders
+    menu = (root.parent / "web" / "exports.js").read_text()
+    assert not any(f'format: "{fmt}"' in menu for fmt in MEDIA_TYPES), "a second export list"

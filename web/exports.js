@@ -1,35 +1,9 @@
-// The Export menu: plain download links to /api/runs/{run}/exports, grouped for a paper's needs.
-// The server lists what each run can be exported as; the menu shows the subset people ask for.
+// The Export menu: plain download links to /api/runs/{run}/exports. The server lists what each run
+// can be exported as, from the export table (cac_explain/export/formats.py), the menu's entries
+// first with their heading, label and sizes; the menu shows those, in that order.
 
 import { getJSON, runPath } from "./api.js";
 import { Panel } from "./panel.js";
-
-const GROUPS = [
-  {
-    title: "Paper figure",
-    items: ["pdf", "svg", "png"].flatMap((format) => [
-      { what: "timeline", format, size: "single", label: `${format.toUpperCase()} single column` },
-      { what: "timeline", format, size: "double", label: `${format.toUpperCase()} double column` },
-    ]),
-  },
-  {
-    title: "Timeline data",
-    items: [
-      { what: "timeline", format: "csv", label: "CSV" },
-      { what: "timeline", format: "parquet", label: "Parquet" },
-      { what: "timeline", format: "json", label: "JSON" },
-    ],
-  },
-  { title: "Metrics", items: [{ what: "curves", format: "csv", label: "CSV" }] },
-  {
-    title: "Stages",
-    items: [
-      { what: "stages", format: "txt", label: "TXT (sentences)" },
-      { what: "stages", format: "json", label: "JSON" },
-    ],
-  },
-  { title: "Rerun", items: [{ what: "timeline", format: "rrd", label: "timeline .rrd" }] },
-];
 
 // The server names the file (Content-Disposition); `download` keeps the page where it is.
 export function downloadLink(href, label) {
@@ -76,7 +50,7 @@ export class ExportMenu extends Panel {
     this.menu = menu;
     this.list = menu.querySelector(".export-list");
     this.runId = null;
-    this.options = new Map(); // `${what}.${format}` -> ExportOption
+    this.options = []; // the ExportOptions the menu lists, in its order
     // A click elsewhere (or on a link: the download has started) closes the menu.
     document.addEventListener("click", (event) => {
       if (!menu.contains(event.target) || event.target instanceof HTMLAnchorElement) {
@@ -90,7 +64,7 @@ export class ExportMenu extends Panel {
     try {
       const options = await getJSON(`${runPath(runId)}/exports`);
       if (runId !== this.runId) return;
-      this.options = new Map(options.map((o) => [`${o.what}.${o.format}`, o]));
+      this.options = options.filter((option) => option.menu);
       this.render();
     } catch (error) {
       console.error("export menu:", error);
@@ -99,17 +73,19 @@ export class ExportMenu extends Panel {
 
   render() {
     this.list.replaceChildren();
-    for (const group of GROUPS) {
-      const items = group.items.filter((item) => this.options.has(`${item.what}.${item.format}`));
-      if (!items.length) continue;
-      const heading = document.createElement("div");
-      heading.className = "export-group";
-      heading.textContent = group.title;
-      this.list.append(heading);
-      for (const item of items) {
-        const option = this.options.get(`${item.what}.${item.format}`);
-        const query = item.size ? `?size=${item.size}` : "";
-        this.list.append(downloadLink(option.url + query, item.label));
+    let heading = null;
+    for (const option of this.options) {
+      if (option.menu !== heading?.textContent) {
+        heading = document.createElement("div");
+        heading.className = "export-group";
+        heading.textContent = option.menu;
+        this.list.append(heading);
+      }
+      // A figure comes at each width it is offered in: "PDF single column", "PDF double column".
+      const sized = option.sizes.length > 1;
+      for (const size of option.sizes) {
+        const label = sized ? `${option.label} ${size} column` : option.label;
+        this.list.append(downloadLink(sized ? `${option.url}?size=${size}` : option.url, label));
       }
     }
   }

@@ -7,36 +7,33 @@ import argparse
 import sys
 
 from cac_explain.cli._help import DefaultsHelpFormatter
-
-WHATS = ("timeline", "curves", "stages", "rollout", "group")
-FORMATS = (
-    "csv", "json", "parquet", "txt", "pdf", "svg", "png", "rrd", "mp4", "gif", "ace-csv",
-    "tensorboard",
-)  # fmt: skip
+from cac_explain.export.formats import FILE_FORMATS, WHATS, formats_in_words
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "export",
         help="export a run's timeline, curves, stages or a rollout (CSV, Parquet, PDF, rrd, MP4)",
-        description="Export part of a run. timeline: csv | json | parquet (long format: step, "
-        "dimension, kind, weight, coefficient), pdf | svg | png (the paper figure), rrd, ace-csv. "
-        "curves: csv | json | parquet (eval and train scalars), pdf | svg | png, rrd. stages: "
-        "json | csv | parquet | txt, or pdf | svg | png | mp4 | gif (a filmstrip: each stage's "
-        "checkpoint rolled out, its weights beside). rollout: mp4 | gif (a checkpoint's episode "
-        "with the weights beside it), rrd (the run plus the rollout on an env_step timeline). "
-        "--format tensorboard (with timeline or curves): every record of the run as TensorBoard "
-        "scalars in the folder --out (the [tensorboard] extra). group: the run's group (the runs "
-        "of its task and variant in its folder, one per seed) as pdf | svg | png (mean weights "
-        "with their band, each seed's line, stages marked 'k/n' seeds, success over seeds), "
-        "csv | json | parquet (per step and dimension the mean, band and each seed) or txt (its "
-        "stages in words).",
+        description="Export part of a run (docs/export.md). Each kind and its formats, the "
+        f"first its default: {formats_in_words()}. timeline and curves as tables: long format "
+        "(step, dimension, kind, weight, coefficient) or --layout wide; as pdf | svg | png: the "
+        "paper figure; rrd: the run as a Rerun recording; ace-csv: ACE's causal_weight.csv. "
+        "stages as pdf | svg | png | mp4 | gif: a filmstrip (each stage's checkpoint rolled out, "
+        "its weights beside). rollout: a checkpoint's episode with the weights beside it (rrd: "
+        "the run plus the rollout on an env_step timeline). tensorboard: every record of the run "
+        "as TensorBoard scalars in the folder --out (the [tensorboard] extra). group: the run's "
+        "group (the runs of its task and variant in its folder, one per seed): mean weights with "
+        "their band, each seed's line, stages marked 'k/n' seeds, success over seeds; as a table "
+        "per step and dimension the mean, band and each seed; txt its stages in words.",
         formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("run", help="the run directory")
     parser.add_argument("--what", choices=WHATS, default="timeline", help="what to export")
     parser.add_argument(
-        "--format", dest="fmt", choices=FORMATS, help="the file format (default: per --what)"
+        "--format",
+        dest="fmt",
+        choices=tuple(FILE_FORMATS),
+        help="the file format (default: per --what)",
     )
     parser.add_argument("--step", type=int, help="rollout: the checkpoint nearest this step")
     parser.add_argument(
@@ -70,25 +67,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run_export(args: argparse.Namespace) -> int:
     from cac_explain import open_run
     from cac_explain.export import default_out, export
-    from cac_explain.export.dispatch import DEFAULT_FORMATS, FOLDER_FORMATS
-    from cac_explain.export.group import export_group
+    from cac_explain.export.formats import DEFAULT_FORMATS, FOLDER_FORMATS
     from cac_explain.extras import MissingExtraError
 
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
-        # A group is not in `export`'s table: here it is the runs beside RUN in its folder,
-        # while a server exports the group of the runs it serves (its groups router).
-        fmt = args.fmt or ("pdf" if args.what == "group" else DEFAULT_FORMATS[args.what])
+        fmt = args.fmt or DEFAULT_FORMATS[args.what]
         if to_stdout and fmt in FOLDER_FORMATS:
             raise ValueError(f"{fmt} writes a folder of files, not a stream: name it with --out")
         out = None if to_stdout else args.out or default_out(run, args.what, fmt, size=args.size)
-        if args.what == "group":
-            result = export_group(run, fmt, out, size=args.size)
-        else:
-            result = export(
-                run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
-            )
+        result = export(
+            run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
+        )
     except (ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2

@@ -6,26 +6,68 @@ None, or writes ``out`` and returns its path. Heavy libraries (matplotlib, rerun
 on first use, so importing this package stays cheap.
 """
 
-from cac_explain.export.ace import AceFormatError, export_ace_csv, import_ace_csv, read_ace_csv
-from cac_explain.export.dispatch import DEFAULT_FORMATS, FORMATS, WHATS, default_out, export
-from cac_explain.export.figures import (
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from cac_explain.export.formats import (
+    DEFAULT_FORMATS,
     FIGURE_FORMATS,
-    curves_figure,
-    export_figure,
-    figure_bytes,
-    timeline_figure,
-)
-from cac_explain.export.rerun_export import export_rrd
-from cac_explain.export.style import OKABE_ITO, dimension_styles
-from cac_explain.export.tables import (
+    FORMATS,
     TABLE_FORMATS,
-    export_metrics,
-    export_stages,
-    export_timeline,
-    metrics_table,
-    stages_table,
-    timeline_table,
+    WHATS,
 )
+from cac_explain.lazy import lazy_attributes
+
+# Names imported on first use (PEP 562): the command line reads the export table
+# (`export.formats`) to build its options without paying for pandas.
+_EXPORTS = {
+    "AceFormatError": "ace",
+    "export_ace_csv": "ace",
+    "import_ace_csv": "ace",
+    "read_ace_csv": "ace",
+    "default_out": "dispatch",
+    "export": "dispatch",
+    "curves_figure": "figures",
+    "export_figure": "figures",
+    "figure_bytes": "figures",
+    "timeline_figure": "figures",
+    "export_rrd": "rerun_export",
+    "OKABE_ITO": "style",
+    "dimension_styles": "style",
+    "export_metrics": "tables",
+    "export_stages": "tables",
+    "export_timeline": "tables",
+    "metrics_table": "tables",
+    "stages_table": "tables",
+    "timeline_table": "tables",
+}
+__getattr__ = lazy_attributes(__name__, _EXPORTS)
+
+if TYPE_CHECKING:
+    from cac_explain.export.ace import (
+        AceFormatError,
+        export_ace_csv,
+        import_ace_csv,
+        read_ace_csv,
+    )
+    from cac_explain.export.dispatch import default_out, export
+    from cac_explain.export.figures import (
+        curves_figure,
+        export_figure,
+        figure_bytes,
+        timeline_figure,
+    )
+    from cac_explain.export.rerun_export import export_rrd
+    from cac_explain.export.style import OKABE_ITO, dimension_styles
+    from cac_explain.export.tables import (
+        export_metrics,
+        export_stages,
+        export_timeline,
+        metrics_table,
+        stages_table,
+        timeline_table,
+    )
 
 __all__ = [
     "DEFAULT_FORMATS",

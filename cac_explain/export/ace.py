@@ -16,13 +16,14 @@ import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cac_explain.export.output import as_run, deliver
 
 if TYPE_CHECKING:
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
 
 STEP_COLUMN = "Time Step"
@@ -129,3 +130,8 @@ def export_ace_csv(
     for step, row in zip(timeline["step"], timeline[columns].to_numpy(), strict=True):
         writer.writerow([int(step), ", ".join(repr(float(value)) for value in row)])
     return deliver(buffer.getvalue().encode(), out)
+
+
+def write_ace_csv(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the weights as ACE's causal_weight.csv."""
+    return export_ace_csv(run, out)

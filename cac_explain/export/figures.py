@@ -14,7 +14,7 @@ import os
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import pandas as pd
@@ -26,6 +26,7 @@ from cac_explain.explain.stages import (
     progress_signals,
     signal_label,
 )
+from cac_explain.export.formats import FIGURE_FORMATS
 from cac_explain.export.output import as_run, check_format, deliver
 from cac_explain.export.style import (
     COMPONENT_COLORS,
@@ -39,9 +40,9 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from cac_explain.explain import Stage
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
 
-FIGURE_FORMATS = ("pdf", "svg", "png")
 Size = Literal["single", "double"]
 # Widths of one column of a two-column paper and of the full text width, in inches.
 FIGURE_WIDTHS: dict[str, float] = {"single": 3.5, "double": 7.0}
@@ -334,3 +335,8 @@ def export_figure(
     else:
         raise ValueError(f"a figure shows the timeline or the curves; not {what!r}")
     return deliver(figure_bytes(figure, fmt), out)
+
+
+def write_figure(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the timeline's or the curves' paper figure."""
+    return export_figure(run, fmt, out, options.size, what=what)

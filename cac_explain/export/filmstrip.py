@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cac_explain.explain.stages import format_step
-from cac_explain.export.figures import FIGURE_FORMATS, FIGURE_WIDTHS, figure_bytes, paper_style
+from cac_explain.export.figures import FIGURE_WIDTHS, figure_bytes, paper_style
+from cac_explain.export.formats import FIGURE_FORMATS, FILMSTRIP_FORMATS
 from cac_explain.export.output import as_run, check_format, deliver
 from cac_explain.export.style import dimension_styles
 from cac_explain.export.video import (
@@ -19,7 +20,6 @@ from cac_explain.export.video import (
     FRAME_SIZES,
     GIF_STRIDE,
     PANEL_WIDTHS,
-    VIDEO_FORMATS,
     FrameComposer,
     Panel,
     encode_video,
@@ -32,10 +32,10 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from cac_explain.explain import Stage
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.rendering import Rollout
     from cac_explain.runs import Run
 
-FILMSTRIP_FORMATS = (*FIGURE_FORMATS, *VIDEO_FORMATS)
 FRAMES_PER_STAGE = 50
 # The stage symbols of the figures (circle, triangle, star, ...) as text.
 STAGE_SYMBOLS = ("●", "▲", "★", "◆", "■", "✚", "✖", "▼")
@@ -135,3 +135,8 @@ def stage_frame_indices(length: int) -> list[int]:
     """Up to FRAMES_PER_STAGE frames spread evenly over an episode, its last frame included."""
     count = min(length, FRAMES_PER_STAGE)
     return sorted({int(i) for i in np.rint(np.linspace(0, length - 1, count))})
+
+
+def write_filmstrip(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the stages as a filmstrip (figure or video)."""
+    return export_filmstrip(run, fmt, out, size=options.size)

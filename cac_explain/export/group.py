@@ -51,16 +51,16 @@ from cac_explain.export.figures import (
     shade_stages,
     step_axis,
 )
+from cac_explain.export.formats import GROUP_FORMATS
 from cac_explain.export.output import as_run, check_format, deliver
 from cac_explain.export.style import dimension_styles
-from cac_explain.export.tables import TABLE_FORMATS, encode_frame
+from cac_explain.export.tables import encode_frame
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
-
-GROUP_FORMATS = (*FIGURE_FORMATS, *TABLE_FORMATS, "txt")
 
 
 @dataclass(frozen=True)
@@ -286,3 +286,9 @@ def export_group(
         stages = [stage.to_record() for stage in group.stages]
         data = encode_frame(group_table(group), fmt, {"group": group.summary()}, stages=stages)
     return deliver(data, out)
+
+
+def write_group(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the run's group (the runs of its task and variant in its
+    folder, `seed_group`)."""
+    return export_group(run, fmt, out, size=options.size)

@@ -48,3 +48,9 @@ def check_format(fmt: str, allowed: tuple[str, ...], what: str) -> str:
     if fmt not in allowed:
         raise ValueError(f"{what} exports as {', '.join(allowed)}; not {fmt!r}")
     return fmt
+
+
+def require_checkpoints(run: Run) -> None:
+    """LookupError where a run has no policy checkpoint to roll out."""
+    if not run.checkpoints:
+        raise LookupError(f"{run.path} has no policy checkpoint to roll out")

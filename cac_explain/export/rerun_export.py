@@ -22,17 +22,18 @@ import tempfile
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
-from cac_explain.export.output import as_run, deliver, run_summary
+from cac_explain.export.output import as_run, deliver, require_checkpoints, run_summary
 from cac_explain.export.style import COMPONENT_COLORS, dimension_styles, hex_to_rgb
 
 if TYPE_CHECKING:
     import rerun as rr
 
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
 
 APPLICATION_ID = "cac-explain"
@@ -243,3 +244,14 @@ def export_rollout_rrd(
             )
 
     return save_recording(build, run, out)
+
+
+def write_rrd(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the run as a Rerun recording (timeline and curves alike)."""
+    return export_rrd(run, out)
+
+
+def write_rollout_rrd(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the run plus a checkpoint's rollout as a Rerun recording."""
+    require_checkpoints(run)
+    return export_rollout_rrd(run, out, step=options.step, size=options.size)

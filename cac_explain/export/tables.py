@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import pandas as pd
 
+from cac_explain.export.formats import STAGE_FORMATS, TABLE_FORMATS
 from cac_explain.export.output import as_run, check_format, deliver, run_summary
 
 if TYPE_CHECKING:
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
 
-TABLE_FORMATS = ("csv", "json", "parquet")
-STAGE_FORMATS = (*TABLE_FORMATS, "txt")
 Layout = Literal["long", "wide"]
 # Parquet schema-metadata key holding the run summary (JSON).
 PARQUET_METADATA_KEY = b"cac_explain"
@@ -198,3 +198,18 @@ def export_stages(
     else:
         data = encode_table(stages_table(run), fmt, run)
     return deliver(data, out)
+
+
+def write_timeline(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the timeline as a table."""
+    return export_timeline(run, fmt, out, layout=options.layout)
+
+
+def write_metrics(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the curves (evaluation and train scalars) as a table."""
+    return export_metrics(run, fmt, out, layout=options.layout)
+
+
+def write_stages(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the stages as a table or in words."""
+    return export_stages(run, fmt, out)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,6 +14,7 @@ from cac_explain.export.output import as_run
 from cac_explain.runs.tensorboard import STREAMS, EventWriter, record_scalars
 
 if TYPE_CHECKING:
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.runs import Run
 
 
@@ -59,3 +60,8 @@ def export_tensorboard(
         for step, _, stream, record in events:
             writer.scalars(step, record_scalars(stream, record, run.action_names), wall(step))
     return Path(out)
+
+
+def write_tensorboard(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of every record as TensorBoard scalars in the folder ``out``."""
+    return export_tensorboard(run, out)

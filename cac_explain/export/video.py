@@ -18,21 +18,22 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cac_explain.explain.stages import format_step
-from cac_explain.export.output import as_run, check_format, deliver
+from cac_explain.export.formats import VIDEO_FORMATS
+from cac_explain.export.output import as_run, check_format, deliver, require_checkpoints
 from cac_explain.export.style import dimension_styles, hex_to_rgb
 
 if TYPE_CHECKING:
     from PIL import Image, ImageDraw, ImageFont
 
+    from cac_explain.export.formats import ExportOptions
     from cac_explain.rendering import Rollout
     from cac_explain.runs import Run
 
-VIDEO_FORMATS = ("mp4", "gif")
 FRAME_SIZES = {"single": (320, 240), "double": (480, 352)}
 PANEL_WIDTHS = {"single": 256, "double": 352}
 FPS = 25
@@ -261,3 +262,9 @@ def export_rollout(
     stride = GIF_STRIDE if fmt == "gif" else 1
     images, _ = _rollout_images(run, step, size, stride)
     return deliver(encode_video(images, fmt, FPS / stride), out)
+
+
+def write_rollout(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of a checkpoint's rollout as a video."""
+    require_checkpoints(run)
+    return export_rollout(run, fmt, out, step=options.step, size=options.size)

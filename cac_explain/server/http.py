@@ -1,6 +1,6 @@
-"""What every router shares about HTTP: the error tables of its routes, download names and media
-types, the checkpoint a URL names, and the rendering package's and the exporters' errors as
-statuses."""
+"""What every router shares about HTTP: the error tables of its routes, download names, the
+checkpoint a URL names, and the rendering package's and the exporters' errors as statuses (media
+types are the export table's, `export.formats`)."""
 
 from __future__ import annotations
 
@@ -15,20 +15,6 @@ from cac_explain.server.registry import ServedRun
 
 NOT_FOUND = {404: {"model": ErrorMessage}}
 NOT_FOUND_OR_CONFLICT = {404: {"model": ErrorMessage}, 409: {"model": ErrorMessage}}
-
-MEDIA_TYPES = {
-    "csv": "text/csv",
-    "ace-csv": "text/csv",
-    "json": "application/json",
-    "parquet": "application/vnd.apache.parquet",
-    "txt": "text/plain; charset=utf-8",
-    "pdf": "application/pdf",
-    "svg": "image/svg+xml",
-    "png": "image/png",
-    "rrd": "application/octet-stream",
-    "mp4": "video/mp4",
-    "gif": "image/gif",
-}
 
 
 def attachment(filename: str) -> str:

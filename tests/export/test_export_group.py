@@ -86,7 +86,7 @@ def test_a_run_alone_is_a_group_of_one_and_bad_formats_are_refused(tmp_path):
     assert seed_group(alone).seeds == [0]
     command = [sys.executable, "-m", "cac_explain", "export", str(alone), "--what", "group"]
     wrong = subprocess.run([*command, "--format", "mp4"], capture_output=True, text=True)
-    assert wrong.returncode == 2 and "a group exports as pdf" in wrong.stderr
+    assert wrong.returncode == 2 and "group exports as pdf" in wrong.stderr
     text = subprocess.run([*command, "--format", "txt", "--out", "-"], capture_output=True,
                           text=True, check=True)  # fmt: skip
     assert text.stdout.startswith("metaworld/hammer-v3 cac: 1 seed (0)\n")

@@ -905,3 +905,60 @@ def test_every_place_that_shows_a_stage_numbers_it_alike(page, start_server, tmp
         (i + 1, s["start_step"], s["end_step"]) for i, s in enumerate(stages)
     ]
     assert not problems, problems
+
+
+# An export added in one place, the export table (`export.formats.add_export`), by an extension.
+TOY_EXPORT = """
+from pathlib import Path
+from cac_explain.export.formats import Export, FileFormat, add_export
+
+def write_toy(run, what, fmt, out, options):
+    data = f"toy export of {run.path.name}".encode()
+    if out is None:
+        return data
+    Path(out).write_bytes(data)
+    return Path(out)
+
+add_export(Export("timeline", "toy", "__main__:write_toy", menu="Toys", label="Toy text"),
+           FileFormat("text/plain; charset=utf-8"))
+"""
+
+
+def test_an_export_added_to_the_table_reaches_the_cli_the_server_and_the_menu(page, trained_run):
+    import subprocess
+    import sys
+
+    from support.server import Server
+
+    cli = (
+        TOY_EXPORT + "\nimport sys\nfrom cac_explain.cli import main\nsys.exit(main(sys.argv[1:]))"
+    )
+    helped = subprocess.run([sys.executable, "-c", cli, "export", "--help"],
+                            capture_output=True, text=True, check=True)  # fmt: skip
+    assert "toy" in helped.stdout and "timeline: csv | json | parquet" in helped.stdout
+    written = subprocess.run([sys.executable, "-c", cli, "export", str(trained_run), "--format",
+                              "toy", "--out", "-"], capture_output=True, text=True)  # fmt: skip
+    assert written.returncode == 0, written.stderr
+    assert written.stdout == f"toy export of {trained_run.name}"
+    with Server(trained_run, setup=TOY_EXPORT) as server:
+        (run_id,) = [run["id"] for run in server.get("/api/runs").json()]
+        options = server.get(f"/api/runs/{run_id}/exports").json()
+        toy = next(o for o in options if o["format"] == "toy")
+        assert (toy["menu"], toy["label"], toy["media_type"]) == (
+            "Toys",
+            "Toy text",
+            "text/plain; charset=utf-8",
+        )
+        download = server.get(toy["url"])
+        assert download.status == 200 and download.body == f"toy export of {run_id}".encode()
+        page.goto(server.url + "/")
+        page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+        page.locator("#export-menu summary").click()
+        link = page.locator("#export-menu a", has_text="Toy text")
+        link.wait_for(timeout=10_000)
+        assert link.get_attribute("href").endswith("/exports/timeline.toy")
+        headings = page.evaluate(
+            "() => [...document.querySelectorAll('#export-menu .export-group')]"
+            ".map(e => e.textContent)"
+        )
+        assert headings == ["Paper figure", "Timeline data", "Metrics", "Stages", "Rerun", "Toys"]

@@ -14,8 +14,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from cac_explain.export import FORMATS
-from cac_explain.export.dispatch import FOLDER_FORMATS
+from cac_explain.export.formats import FOLDER_FORMATS, FORMATS, RUN_ONLY_WHATS
 
 RUN_ID = "reach-cac"
 EXPORTS = f"/api/runs/{RUN_ID}/exports"
@@ -23,8 +22,15 @@ EXPORTS = f"/api/runs/{RUN_ID}/exports"
 RENDERED = {("rollout", fmt) for fmt in FORMATS["rollout"]} | {
     ("stages", fmt) for fmt in ("pdf", "svg", "png", "mp4", "gif")
 }
-# Formats written as folders (TensorBoard logs) are the command line's only: no download.
-FILES = [(w, f) for w, formats in FORMATS.items() for f in formats if f not in FOLDER_FORMATS]
+# Formats written as folders (TensorBoard logs) are the command line's only: no download. A group
+# has its own route (the served runs' group), not a run's exports.
+FILES = [
+    (w, f)
+    for w, formats in FORMATS.items()
+    if w not in RUN_ONLY_WHATS
+    for f in formats
+    if f not in FOLDER_FORMATS
+]
 PLAIN = list(FILES)
 PLAIN = [pair for pair in PLAIN if pair not in RENDERED]
 CONTENT_TYPES = {
@@ -70,8 +76,25 @@ def test_the_list_is_every_what_and_format_of_the_exporter(server):
     reply = server.get(EXPORTS)
     assert reply.status == 200
     options = reply.json()
-    assert [(o["what"], o["format"]) for o in options] == FILES
-    timeline_csv = options[0]
+    pairs = [(o["what"], o["format"]) for o in options]
+    assert sorted(pairs) == sorted(FILES) and len(pairs) == len(FILES)
+    # The page's Export menu entries first, heading by heading, each with its label and sizes.
+    menu = [o for o in options if o["menu"]]
+    assert options[: len(menu)] == menu
+    assert list(dict.fromkeys(o["menu"] for o in menu)) == [
+        "Paper figure",
+        "Timeline data",
+        "Metrics",
+        "Stages",
+        "Rerun",
+    ]
+    assert [(o["format"], o["sizes"]) for o in menu[:3]] == [
+        ("pdf", ["single", "double"]),
+        ("svg", ["single", "double"]),
+        ("png", ["single", "double"]),
+    ]
+    assert all(o["label"] for o in menu) and not any(o["label"] for o in options[len(menu) :])
+    timeline_csv = options[pairs.index(("timeline", "csv"))]
     assert timeline_csv["url"] == f"{EXPORTS}/timeline.csv"
     assert timeline_csv["filename"] == "reach-cac-timeline.csv"
     assert {(o["what"], o["format"]) for o in options if o["needs_rendering"]} == RENDERED

@@ -14,6 +14,8 @@ from typing import Any
 
 START_TIMEOUT = 90.0
 ANNOUNCEMENT = "cac-explain serve:"  # what serve prints before its address once it listens
+# The command line's entry point, as a script's last lines (after a set-up of its own).
+CLI_MAIN = "\nimport sys\nfrom cac_explain.cli import main\nsys.exit(main(sys.argv[1:]))\n"
 
 
 @dataclass
@@ -82,8 +84,13 @@ class Server:
     serve render checkpoints in the background at start (off, so tests see only what they
     asked for)."""
 
-    def __init__(self, *args: str | Path, warm_cache: bool = False) -> None:
-        command = [sys.executable, "-m", "cac_explain", "serve", *map(str, args), "--port", "0"]
+    def __init__(
+        self, *args: str | Path, warm_cache: bool = False, setup: str | None = None
+    ) -> None:
+        # `setup`: Python run in the server's process before the command line is built (an
+        # extension that adds to the package's tables).
+        launcher = ["-m", "cac_explain"] if setup is None else ["-c", setup + CLI_MAIN]
+        command = [sys.executable, *launcher, "serve", *map(str, args), "--port", "0"]
         if not warm_cache:
             command.append("--no-warm-cache")
         self.stdout_lines: list[str] = []

@@ -18,12 +18,13 @@ from cac_explain.export.comparison_figures import (
     comparison_table_bytes,
 )
 from cac_explain.export.figures import FIGURE_FORMATS
+from cac_explain.export.formats import MEDIA_TYPES
 from cac_explain.export.tables import TABLE_FORMATS
 from cac_explain.runs import RunStoreError
 from cac_explain.runs.sweep_manifest import find_sweeps, read_sweep
 from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.deps import MAX_STEP, Comparisons, Registry
-from cac_explain.server.http import MEDIA_TYPES, NOT_FOUND_OR_CONFLICT, attachment
+from cac_explain.server.http import NOT_FOUND_OR_CONFLICT, attachment
 from cac_explain.server.models import ComparisonView, SweepView
 from cac_explain.server.registry import RunRegistry
 

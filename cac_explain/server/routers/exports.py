@@ -14,13 +14,19 @@ from urllib.parse import quote
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from pydantic import BaseModel, Field
 
-from cac_explain.export import FORMATS, default_out, export
-from cac_explain.export.dispatch import FOLDER_FORMATS
-from cac_explain.export.filmstrip import FILMSTRIP_FORMATS
+from cac_explain.export import default_out, export
+from cac_explain.export.formats import (
+    EXPORTS,
+    FORMATS,
+    MEDIA_TYPES,
+    RUN_ONLY_WHATS,
+    Export,
+    export_row,
+    menu_rows,
+)
 from cac_explain.export.video import FRAME_SIZES
 from cac_explain.server.deps import MAX_STEP, Entry, Scenes
 from cac_explain.server.http import (
-    MEDIA_TYPES,
     NOT_FOUND_OR_CONFLICT,
     attachment,
     checkpoint_step,
@@ -46,31 +52,41 @@ class ExportOption(BaseModel):
     needs_rendering: bool = Field(
         description="shows rollouts: 409 until their frames are rendered (see /scenes)"
     )
+    menu: str | None = Field(
+        None, description="the heading the page's Export menu lists it under (null: not listed)"
+    )
+    label: str | None = Field(None, description="its entry in that menu")
+    sizes: list[str] = Field(description="the menu's entries: one per size (single, double)")
 
 
-def _needs_rendering(what: str, fmt: str) -> bool:
-    return what == "rollout" or (what == "stages" and fmt in FILMSTRIP_FORMATS)
+def _downloadable(row: Export) -> bool:
+    return row.what not in RUN_ONLY_WHATS and not row.file_format.folder
 
 
 @router.get(
     "",
     response_model=list[ExportOption],
     responses={404: {"model": ErrorMessage}},
-    summary="every (what, format) the run can be exported as",
+    summary="every (what, format) the run can be exported as: the Export menu's entries first, "
+    "in its order",
 )
 def list_exports(entry: Entry) -> list[ExportOption]:
+    listed = menu_rows()
+    rows = listed + [row for row in EXPORTS if row not in listed]
     return [
         ExportOption(
-            what=what,
-            format=fmt,
-            media_type=MEDIA_TYPES[fmt],
-            filename=default_out(entry.run, what, fmt).name,
-            url=f"/api/runs/{quote(entry.id)}/exports/{what}.{fmt}",
-            needs_rendering=_needs_rendering(what, fmt),
+            what=row.what,
+            format=row.format,
+            media_type=MEDIA_TYPES[row.format],
+            filename=default_out(entry.run, row.what, row.format).name,
+            url=f"/api/runs/{quote(entry.id)}/exports/{row.what}.{row.format}",
+            needs_rendering=row.needs_rendering,
+            menu=row.menu,
+            label=row.label,
+            sizes=list(row.sizes),
         )
-        for what, formats in FORMATS.items()
-        for fmt in formats
-        if fmt not in FOLDER_FORMATS
+        for row in rows
+        if _downloadable(row)
     ]
 
 
@@ -136,19 +152,24 @@ def download_export(
         Query(ge=0, le=MAX_STEP, description="rollout only: the checkpoint (default the last)"),
     ] = None,
 ) -> Response:
-    if what not in FORMATS:
-        raise HTTPException(404, f"no export {what!r}; exports: {', '.join(FORMATS)}")
-    if fmt not in FORMATS[what] or fmt in FOLDER_FORMATS:
-        files = [f for f in FORMATS[what] if f not in FOLDER_FORMATS]
+    whats = [w for w in FORMATS if w not in RUN_ONLY_WHATS]
+    if what not in whats:
+        raise HTTPException(404, f"no export {what!r}; exports: {', '.join(whats)}")
+    try:
+        row = export_row(what, fmt)
+    except ValueError:
+        row = None
+    if row is None or not _downloadable(row):
+        files = [r.format for r in EXPORTS if r.what == what and _downloadable(r)]
         raise HTTPException(
             404,
             f"{what} exports as {', '.join(files)}; not {fmt!r}"
-            + (" (a folder: `cac-explain export RUN --format tensorboard --out DIR`)"
-               if fmt in FOLDER_FORMATS else ""),
+            + (f" (a folder: `cac-explain export RUN --format {fmt} --out DIR`)"
+               if row is not None else ""),
         )  # fmt: skip
     if step is not None and what != "rollout":
         raise HTTPException(422, f"step picks a rollout's checkpoint; {what} exports take none")
-    if _needs_rendering(what, fmt):
+    if row.needs_rendering:
         checkpoints = _rollout_checkpoints(entry, what, step)
         _require_rendered(scenes, entry, checkpoints, what, fmt, size)
         step = checkpoints[0] if what == "rollout" else None

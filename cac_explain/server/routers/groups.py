@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING, Annotated, Literal
 from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import Response
 
+from cac_explain.export.formats import MEDIA_TYPES
 from cac_explain.server.deps import Registry
 from cac_explain.server.http import (
-    MEDIA_TYPES,
     NOT_FOUND_OR_CONFLICT,
     attachment,
     export_errors,
@@ -128,11 +128,12 @@ def download_group(
     fmt: Annotated[str, Path(description="pdf, svg, png, csv, json, parquet or txt")],
     size: Annotated[Literal["single", "double"], Query(description="figure width")] = "single",
 ) -> Response:
-    from cac_explain.export.group import GROUP_FORMATS, export_group, seed_group_of
+    from cac_explain.export.formats import FORMATS
+    from cac_explain.export.group import export_group, seed_group_of
     from cac_explain.runs import open_run
 
-    if fmt not in GROUP_FORMATS:
-        raise HTTPException(404, f"a group exports as {', '.join(GROUP_FORMATS)}; not {fmt!r}")
+    if fmt not in FORMATS["group"]:
+        raise HTTPException(404, f"a group exports as {', '.join(FORMATS['group'])}; not {fmt!r}")
     members, runs = _members(registry, group_id)
     # The exporter reads runs of its own: the registry's are refreshed by its poller.
     with export_errors():
