@@ -262,3 +262,30 @@ def test_the_export_formats_are_listed_once():
     assert not offenders, offenders
     menu = (root.parent / "web" / "exports.js").read_text()
     assert not any(f'format: "{fmt}"' in menu for fmt in MEDIA_TYPES), "a second export list"
+
+
+def test_every_router_is_in_the_one_list_and_every_api_model_in_models():
+    """The app includes `server.routers.ROUTERS`, and a router module outside it would be dead;
+    the API's models live in `server/models.py`, none in a router."""
+    import ast
+    import importlib
+    import pkgutil
+    from pathlib import Path
+
+    from cac_explain.server import routers
+    from cac_explain.server.routers import ROUTERS
+
+    modules = [m.name for m in pkgutil.iter_modules(routers.__path__)]
+    for name in modules:
+        module = importlib.import_module(f"cac_explain.server.routers.{name}")
+        assert module.router in ROUTERS, f"routers/{name}.py is not in ROUTERS"
+    assert len(ROUTERS) == len(modules)
+    folder = Path(routers.__file__).parent
+    models = [
+        f"{path.name}: {node.name}"
+        for path in sorted(folder.glob("*.py"))
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.ClassDef)
+        and any(getattr(base, "id", None) == "BaseModel" for base in node.bases)
+    ]
+    assert not models, models

@@ -22,20 +22,7 @@ from cac_explain.server.comparison_service import ComparisonService
 from cac_explain.server.intervention_service import InterventionService
 from cac_explain.server.limits import DEFAULT_RENDER_CACHE_MB
 from cac_explain.server.registry import RunRegistry
-from cac_explain.server.routers import (
-    checkpoints,
-    compare,
-    events,
-    exports,
-    groups,
-    interventions,
-    metrics,
-    runs,
-    scene,
-    stage_checks,
-    timeline,
-    viser,
-)
+from cac_explain.server.routers import ROUTERS
 from cac_explain.server.scene_service import SceneService
 
 
@@ -118,15 +105,8 @@ def create_app(
     # ETags of cached responses include this, so a restarted server never answers 304 for a
     # version number that meant other data before.
     app.state.boot_id = secrets.token_hex(4)
-    for router in (runs.router, timeline.router, metrics.router, checkpoints.router, scene.router):
+    for router in ROUTERS:
         app.include_router(router)
-    app.include_router(exports.router)
-    app.include_router(compare.router)
-    app.include_router(groups.router)
-    app.include_router(interventions.router)
-    app.include_router(stage_checks.router)
-    app.include_router(events.router)
-    app.include_router(viser.router)
     # plotly.min.js is 4.8 MB and the JSON of a long run several hundred kB: compressed, they
     # load in a fraction of the time (event streams are left uncompressed by the middleware).
     app.add_middleware(GZipMiddleware, minimum_size=2048, compresslevel=6)

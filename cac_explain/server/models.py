@@ -453,3 +453,19 @@ class GroupView(BaseModel):
         "evaluate): posthoc_stochastic and posthoc_held_out"
     )
     checks: StageChecks
+
+
+class ExportOption(BaseModel):
+    what: str = Field(description="timeline, curves, stages or rollout")
+    format: str
+    media_type: str
+    filename: str = Field(description="the name the download is saved under")
+    url: str = Field(description="GET it for the file; add ?size=double for the wide version")
+    needs_rendering: bool = Field(
+        description="shows rollouts: 409 until their frames are rendered (see /scenes)"
+    )
+    menu: str | None = Field(
+        None, description="the heading the page's Export menu lists it under (null: not listed)"
+    )
+    label: str | None = Field(None, description="its entry in that menu")
+    sizes: list[str] = Field(description="the menu's entries: one per size (single, double)")

@@ -12,7 +12,6 @@ from typing import Annotated, Literal
 from urllib.parse import quote
 
 from fastapi import APIRouter, HTTPException, Path, Query, Response
-from pydantic import BaseModel, Field
 
 from cac_explain.export import default_out, export
 from cac_explain.export.formats import (
@@ -33,7 +32,7 @@ from cac_explain.server.http import (
     export_errors,
     rendering_errors,
 )
-from cac_explain.server.models import ErrorMessage
+from cac_explain.server.models import ErrorMessage, ExportOption
 from cac_explain.server.registry import ServedRun
 from cac_explain.server.scene_service import RenderingUnavailable, SceneService
 
@@ -41,22 +40,6 @@ router = APIRouter(prefix="/api/runs/{run_id}/exports", tags=["exports"])
 
 ERRORS = NOT_FOUND_OR_CONFLICT
 FrameSize = Literal["single", "double"]
-
-
-class ExportOption(BaseModel):
-    what: str = Field(description="timeline, curves, stages or rollout")
-    format: str
-    media_type: str
-    filename: str = Field(description="the name the download is saved under")
-    url: str = Field(description="GET it for the file; add ?size=double for the wide version")
-    needs_rendering: bool = Field(
-        description="shows rollouts: 409 until their frames are rendered (see /scenes)"
-    )
-    menu: str | None = Field(
-        None, description="the heading the page's Export menu lists it under (null: not listed)"
-    )
-    label: str | None = Field(None, description="its entry in that menu")
-    sizes: list[str] = Field(description="the menu's entries: one per size (single, double)")
 
 
 def _downloadable(row: Export) -> bool:
