@@ -760,14 +760,17 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         assert seed_entries == [f"seed {seed}" for seed in range(seeds)]
         picker = page.locator("#group-seed option").all_inner_texts()
         assert len(picker) == seeds
-        # Under the weights, the evaluations' success and the training episodes' over seeds.
+        # Under the weights, every success signal over seeds, each named: the evaluations', the
+        # training episodes' and the two post hoc protocols' (the study ships them).
         progress = page.evaluate(
             "() => document.getElementById('group-progress').data"
             ".filter(t => t.showlegend !== false).map(t => t.name)"
         )
         assert progress == [
-            "evaluation success (mean over seeds)",
+            "evaluation success (deterministic) (mean over seeds)",
             "training-episode success (mean over seeds)",
+            "post hoc: stochastic, own configuration (mean over seeds)",
+            "post hoc: deterministic, held-out configurations (mean over seeds)",
         ], progress
         stages = page.locator("#group-stages li").all_inner_texts()
         assert stages and all(
@@ -797,7 +800,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     # The shipped study's post hoc evaluations (every checkpoint), each named.
     posthoc = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
-        ".filter(t => t.name.startsWith('post hoc')).map(t => [t.name, t.x, t.customdata])"
+        ".filter(t => (t.name || '').startsWith('post hoc')).map(t => [t.name, t.x, t.customdata])"
     )
     assert [name for name, _, _ in posthoc] == [
         "post hoc: stochastic policy, own configuration",

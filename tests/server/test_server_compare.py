@@ -68,11 +68,15 @@ def test_a_selection_and_its_downloads(compare_server):
     assert set(view["files"]) >= {"curves.parquet", "aggregates.svg", "runs.json"}
 
 
-def test_every_file_the_card_links_to_downloads(compare_server):
-    """`curves` and `aggregates` are tables and figures: each name answers as its format says."""
-    query = "runs=hammer-v3-cac-s0,hammer-v3-sac-s0&reps=200"
+@pytest.mark.parametrize("metric", ["auto", "return"])
+def test_every_file_the_card_links_to_downloads(compare_server, metric):
+    """`curves` and `aggregates` are tables and figures: each name answers as its format says.
+    Scored by return, Meta-World's runs have no fixed reference and so no aggregates: their
+    figure is not offered."""
+    query = f"runs=hammer-v3-cac-s0,hammer-v3-sac-s0&reps=200&metric={metric}"
     view = compare_server.get(f"/api/comparison?{query}").json()
     magic = {"pdf": b"%PDF", "png": b"\x89PNG", "svg": b"<?xml", "parquet": b"PAR1", "json": b"{"}
+    assert ("aggregates.pdf" in view["files"]) == (metric == "auto")
     for name in view["files"]:
         reply = compare_server.get(f"/api/comparison/files/{name}?{query}")
         assert reply.status == 200, (name, reply.body[:200])

@@ -121,7 +121,7 @@ def _view(selected: list[tuple[str, FilePath, int]], comparison: Comparison) -> 
         improvement=comparison.table_records("improvement"),
         seeds_needed=comparison.table_records("seeds_needed"),
         compute_time=comparison.table_records("compute_time"),
-        files=FILES,
+        files=[name for name in FILES if _drawable(comparison, name)],
     )
 
 
@@ -179,6 +179,20 @@ def get_comparison_file(
         media_type=MEDIA_TYPES[fmt],
         headers={"Content-Disposition": attachment(f"comparison-{name}")},
     )
+
+
+def _drawable(comparison: Comparison, name: str) -> bool:
+    """Whether the file has something in it: a figure of an empty table (no aggregates where no
+    task's scores have a fixed scale, no curves before an evaluation) is left off the list."""
+    stem, fmt = name.rsplit(".", 1)
+    if fmt in TABLE_FORMATS:
+        return True
+    tables = {
+        "curves": comparison.curves,
+        "aggregates": comparison.aggregates,
+        "compute-time": comparison.compute_time.dropna(subset=["wall_hours"]),
+    }
+    return not tables[stem].empty
 
 
 def _sweep_dirs(registry: RunRegistry) -> list[FilePath]:
