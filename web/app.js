@@ -177,7 +177,7 @@ async function loadRunData() {
   elements.slider.max = String(Math.max(0, timeline.steps.length - 1));
   elements.prevStage.disabled = elements.nextStage.disabled = state.stages.length < 2;
   const cursor = timeline.steps[state.index] ?? 0;
-  await drawTimeline(elements.timeline, timeline, metrics, state.stages, cursor, elements.showSignals.checked);
+  await drawTimeline(elements.timeline, timeline, state.metrics, state.stages, cursor, elements.showSignals.checked);
   elements.explorationNote.textContent = exploration.weights_applied
     ? "(CAC: the causal weights scale each dimension's entropy term)"
     : "(the causal weights above are recorded, not applied: this agent's entropy term is unweighted)";

@@ -316,6 +316,12 @@ def test_the_compare_card_draws_curves_aggregates_time_and_sweeps(page, start_se
     page.wait_for_selector("#compare-card[data-ready=true]", state="attached", timeout=60_000)
     status = page.locator("#compare-status").inner_text()
     assert status.startswith("3 runs · 2 tasks · 2 variants"), status
+    # The shown shipped run's post hoc evaluations are on its timeline from the first drawing.
+    posthoc = page.evaluate(
+        "() => document.getElementById('timeline-plot').data"
+        ".filter(t => (t.name || '').startsWith('post hoc')).length"
+    )
+    assert posthoc == 2
     curve_names = page.evaluate(
         "() => document.getElementById('compare-curves').data.filter(t => t.name).map(t => t.name)"
     )
