@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cac_explain.explain.intervention import InterventionResult
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -62,44 +65,44 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.to_record()))
     else:
-        print(format_table(result.to_record()))
+        print(format_table(result))
     return 0
 
 
-def format_table(record: dict[str, Any]) -> str:
+def format_table(result: InterventionResult) -> str:
     """The per-dimension table and the rank correlation, as the CLI prints them."""
-    settings = record["settings"]
-    confidence = round(100 * settings["confidence"])
+    settings = result.settings
+    confidence = round(100 * settings.confidence)
     applied = {True: "applied", False: "recorded, not applied", None: "none"}
     lines = [
-        f"{record['task_id']}  checkpoint {record['step']}  weights of the timeline record at "
-        f"{record['timeline_step']} ({applied[record['weights_applied']]})",
-        f"{settings['episodes']} episodes x {settings['max_episode_steps']} steps, noise scale "
-        f"{settings['noise_scale']} ({settings['perturbation']}), seed {settings['seed']}; "
-        f"baseline return {_mean(record['baseline_returns']):.2f}",
+        f"{result.task_id}  checkpoint {result.step}  weights of the timeline record at "
+        f"{result.timeline_step} ({applied[result.weights_applied]})",
+        f"{settings.episodes} episodes x {settings.max_episode_steps} steps, noise scale "
+        f"{settings.noise_scale} ({settings.perturbation}), seed {settings.seed}; "
+        f"baseline return {_mean(result.baseline_returns):.2f}",
         "",
         f"{'dimension':<18} {'weight':>7}  {'d return':>9} {f'{confidence}% CI':>21}  "
         f"{'d reward/step':>13} {f'{confidence}% CI':>21}  {'|d action|':>10}",
     ]
-    weights = record["weights"]
-    for d, name in enumerate(record["action_names"]):
+    weights = result.weights
+    for d, name in enumerate(result.action_names):
         weight = "-" if weights is None else f"{weights[d]:.3f}"
-        lo, hi = record["return_ci"][d]
-        rlo, rhi = record["reward_ci"][d]
+        lo, hi = result.return_ci[d]
+        rlo, rhi = result.reward_ci[d]
         lines.append(
-            f"{name:<18} {weight:>7}  {record['return_effects'][d]:>9.2f} "
-            f"{f'[{lo:.2f}, {hi:.2f}]':>21}  {record['reward_effects'][d]:>13.4f} "
-            f"{f'[{rlo:.4f}, {rhi:.4f}]':>21}  {record['action_shift'][d]:>10.4f}"
+            f"{name:<18} {weight:>7}  {result.return_effects[d]:>9.2f} "
+            f"{f'[{lo:.2f}, {hi:.2f}]':>21}  {result.reward_effects[d]:>13.4f} "
+            f"{f'[{rlo:.4f}, {rhi:.4f}]':>21}  {result.action_shift[d]:>10.4f}"
         )
-    rho, p = record["spearman_rho"], record["spearman_p"]
+    rho, p = result.spearman_rho, result.spearman_p
     label = "Spearman rho (weights vs |d return|)"
     lines.append("")
     if rho is None:
         lines.append(f"{label}: undefined (constant weights or effects)")
     else:
-        test = "exact permutation" if len(record["action_names"]) <= 8 else "t approximation"
+        test = "exact permutation" if len(result.action_names) <= 8 else "t approximation"
         lines.append(f"{label}: {rho:.3f}, p = {p:.3f} ({test})")
-    lines.append(f"({record['seconds']:.1f} s)")
+    lines.append(f"({result.seconds:.1f} s)")
     return "\n".join(lines)
 
 

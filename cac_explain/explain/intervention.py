@@ -32,12 +32,12 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
+from pydantic import BeforeValidator, Field
 
-from cac_explain.numbers import finite_or_none
+from cac_explain.explain.schema import ExplainResult
 
 if TYPE_CHECKING:
     from cac_explain.runs import Run
@@ -45,57 +45,78 @@ if TYPE_CHECKING:
 _EXACT_PERMUTATION_LIMIT = 8  # 8! = 40,320 rank permutations
 
 
-@dataclass(frozen=True)
-class InterventionResult:
-    """The outcome of `intervention_check`; arrays are indexed by action dimension (and episode)."""
+def _none_if_not_finite(value: Any) -> Any:
+    # Anything but a float is left to the float check, which refuses what is not a number.
+    return None if isinstance(value, float) and not math.isfinite(value) else value
 
-    run_path: str
+
+# A measured number, None where it is not finite (a policy or simulation gone to NaN): JSON has
+# no NaN, so a result read back from its record equals it, and the checks stored before this
+# model, which wrote None for every non-finite number, still load.
+Measure = Annotated[float | None, BeforeValidator(_none_if_not_finite)]
+Interval = tuple[Measure, Measure]
+
+
+class InterventionSettings(ExplainResult):
+    """How a check was run."""
+
+    episodes: int = Field(description="episodes, each run unperturbed and once per dimension")
+    noise_scale: float = Field(description="the perturbation in units of the policy's own std")
+    seed: int = Field(description="seed of the perturbation noise and of the bootstrap")
+    max_episode_steps: int = Field(description="the episodes' cut (the task's limit if none asked)")
+    bootstrap_resamples: int
+    confidence: float = Field(description="the level of the bootstrap intervals")
+    perturbation: str = Field(
+        description="what the noise is scaled by: the policy's std ('tanh_gaussian_std', "
+        "'clipped_gaussian_std') or a deterministic head's 'exploration_noise=...'"
+    )
+    reset_seeds: str = Field(description="where the episodes start")
+
+
+class InterventionResult(ExplainResult):
+    """The outcome of `intervention_check`. Lists are indexed by action dimension (A, in
+    ``action_names`` order), then by episode (K); ``np.asarray`` makes arrays of them.
+
+    It holds no path: a check stored in a run belongs to the folder it is in (a run can move),
+    and the API names runs by id."""
+
     task_id: str
-    step: int
+    step: int = Field(description="the checkpoint checked")
     action_names: list[str]
-    timeline_step: int | None  # the timeline record the weights come from; None: no record
-    weights: np.ndarray | None  # (A,)
-    action_coefficients: np.ndarray | None  # (A,), the reward row of that record
-    weights_applied: bool | None  # whether training used them (CAC) or only recorded them
-    baseline_returns: np.ndarray  # (K,)
-    perturbed_returns: np.ndarray  # (A, K)
-    baseline_mean_rewards: np.ndarray  # (K,), reward per step
-    perturbed_mean_rewards: np.ndarray  # (A, K)
-    return_effects: np.ndarray  # (A,), mean over episodes of R_d - R
-    return_ci: np.ndarray  # (A, 2)
-    reward_effects: np.ndarray  # (A,), mean over episodes of the change in reward per step
-    reward_ci: np.ndarray  # (A, 2)
-    action_shift: np.ndarray  # (A,), mean |perturbed - unperturbed action| per step, action units
-    spearman_rho: float | None  # weights against |return_effects|; None if either is constant
-    spearman_p: float | None
-    settings: dict[str, Any] = field(default_factory=dict)
-    seconds: float = 0.0
-
-    def to_record(self) -> dict[str, Any]:
-        """A JSON-serialisable dict (NaN becomes None)."""
-        return {
-            "run_path": self.run_path,
-            "task_id": self.task_id,
-            "step": self.step,
-            "action_names": list(self.action_names),
-            "timeline_step": self.timeline_step,
-            "weights": _list(self.weights),
-            "action_coefficients": _list(self.action_coefficients),
-            "weights_applied": self.weights_applied,
-            "baseline_returns": _list(self.baseline_returns),
-            "perturbed_returns": _list(self.perturbed_returns),
-            "baseline_mean_rewards": _list(self.baseline_mean_rewards),
-            "perturbed_mean_rewards": _list(self.perturbed_mean_rewards),
-            "return_effects": _list(self.return_effects),
-            "return_ci": _list(self.return_ci),
-            "reward_effects": _list(self.reward_effects),
-            "reward_ci": _list(self.reward_ci),
-            "action_shift": _list(self.action_shift),
-            "spearman_rho": finite_or_none(self.spearman_rho),
-            "spearman_p": finite_or_none(self.spearman_p),
-            "settings": dict(self.settings),
-            "seconds": self.seconds,
-        }
+    timeline_step: int | None = Field(
+        description="the timeline record the weights come from (null: none at or before step)"
+    )
+    weights: list[Measure] | None = Field(description="(A,) that record's weights")
+    action_coefficients: list[Measure] | None = Field(
+        description="(A,) that record's reward row B_{a->r|s}"
+    )
+    weights_applied: bool | None = Field(
+        description="whether training used the weights (CAC) or only recorded them (SAC, TD3)"
+    )
+    baseline_returns: list[Measure] = Field(description="(K,) return of each unperturbed episode")
+    perturbed_returns: list[list[Measure]] = Field(
+        description="(A, K) return of each episode with that dimension perturbed"
+    )
+    baseline_mean_rewards: list[Measure] = Field(description="(K,) reward per step, unperturbed")
+    perturbed_mean_rewards: list[list[Measure]] = Field(description="(A, K) reward per step")
+    return_effects: list[Measure] = Field(description="(A,) mean over episodes of R_d - R")
+    return_ci: list[Interval] = Field(description="(A,) bootstrap interval of each return effect")
+    reward_effects: list[Measure] = Field(
+        description="(A,) mean over episodes of the change in reward per step"
+    )
+    reward_ci: list[Interval] = Field(description="(A,) bootstrap interval of each reward effect")
+    action_shift: list[Measure] = Field(
+        description="(A,) mean |perturbed - unperturbed action| per step, in action units"
+    )
+    spearman_rho: Measure = Field(
+        description="Spearman rho, weights vs |return_effects| (null: no weights, or either "
+        "constant, where no rank correlation exists)"
+    )
+    spearman_p: Measure = Field(
+        description="its two-sided p-value: exact up to 8 dimensions, the t approximation above"
+    )
+    settings: InterventionSettings
+    seconds: float = Field(description="how long the check took")
 
 
 def intervention_check(
@@ -178,39 +199,38 @@ def intervention_check(
             coefficients = np.asarray(record["action_coefficients"], dtype=np.float64)
         rho, p_value = spearman(weights, np.abs(return_effects))
     return InterventionResult(
-        run_path=str(run.path),
         task_id=run.task_id,
         step=step,
         action_names=action_names,
         timeline_step=timeline_step,
-        weights=weights,
-        action_coefficients=coefficients,
+        weights=None if weights is None else weights.tolist(),
+        action_coefficients=None if coefficients is None else coefficients.tolist(),
         weights_applied=applied,
-        baseline_returns=returns[0],
-        perturbed_returns=returns[1:],
-        baseline_mean_rewards=mean_rewards[0],
-        perturbed_mean_rewards=mean_rewards[1:],
-        return_effects=return_effects,
-        return_ci=interval(return_differences),
-        reward_effects=reward_differences.mean(axis=1),
-        reward_ci=interval(reward_differences),
-        action_shift=shifts.mean(axis=1),
+        baseline_returns=returns[0].tolist(),
+        perturbed_returns=returns[1:].tolist(),
+        baseline_mean_rewards=mean_rewards[0].tolist(),
+        perturbed_mean_rewards=mean_rewards[1:].tolist(),
+        return_effects=return_effects.tolist(),
+        return_ci=interval(return_differences).tolist(),
+        reward_effects=reward_differences.mean(axis=1).tolist(),
+        reward_ci=interval(reward_differences).tolist(),
+        action_shift=shifts.mean(axis=1).tolist(),
         spearman_rho=rho,
         spearman_p=p_value,
-        settings={
-            "episodes": episodes,
-            "noise_scale": noise_scale,
-            "seed": seed,
-            "max_episode_steps": limit,
-            "bootstrap_resamples": bootstrap_resamples,
-            "confidence": confidence,
-            "perturbation": (
+        settings=InterventionSettings(
+            episodes=episodes,
+            noise_scale=noise_scale,
+            seed=seed,
+            max_episode_steps=limit,
+            bootstrap_resamples=bootstrap_resamples,
+            confidence=confidence,
+            perturbation=(
                 f"{policy.distribution}_std"
                 if policy.distribution != "deterministic"
                 else f"exploration_noise={exploration_noise}"
             ),
-            "reset_seeds": "evaluation episodes 0..episodes-1",
-        },
+            reset_seeds="evaluation episodes 0..episodes-1",
+        ),
         seconds=time.perf_counter() - started,
     )
 
@@ -281,12 +301,3 @@ def spearman(x: np.ndarray, y: np.ndarray) -> tuple[float | None, float | None]:
     centred = permuted - rank_y.mean()
     rhos = centred @ centred_x / (np.linalg.norm(centred, axis=1) * np.linalg.norm(centred_x))
     return rho, float(np.mean(np.abs(rhos) >= abs(rho) - 1e-12))
-
-
-def _list(values: np.ndarray | None) -> list[Any] | None:
-    if values is None:
-        return None
-    array = np.asarray(values, dtype=np.float64)
-    out = array.astype(object)
-    out[~np.isfinite(array)] = None
-    return out.tolist()

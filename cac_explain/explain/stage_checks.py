@@ -18,22 +18,21 @@ atomically), so a study ships with its checks and a server shows them without ru
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from pydantic import Field, computed_field
 
+from cac_explain.explain.intervention import InterventionResult, intervention_check
 from cac_explain.explain.schema import ExplainResult
 from cac_explain.runs.atomic import write_bytes
 from cac_explain.runs.layout import CHECKS_DIR
 
 if TYPE_CHECKING:
-    from cac_explain.explain.intervention import InterventionResult
     from cac_explain.runs import Run
 
 # The settings of a stage check: the dashboard's defaults (`cac-explain intervene`'s too).
@@ -65,14 +64,12 @@ def save_check(
     directory.mkdir(exist_ok=True)
     name = check_name(
         result.step,
-        settings["episodes"],
-        settings["noise_scale"],
-        settings["seed"],
+        settings.episodes,
+        settings.noise_scale,
+        settings.seed,
         max_episode_steps,
     )
-    record = result.to_record()
-    record.pop("run_path", None)  # a run can move; the check belongs to the folder it is in
-    write_bytes(directory / name, (json.dumps(record) + "\n").encode())
+    write_bytes(directory / name, (json.dumps(result.to_record()) + "\n").encode())
     return directory / name
 
 
@@ -84,18 +81,16 @@ def stored_check(
     noise_scale: float = STAGE_CHECK_NOISE_SCALE,
     seed: int = STAGE_CHECK_SEED,
     max_episode_steps: int | None = None,
-) -> dict[str, Any] | None:
+) -> InterventionResult | None:
     """The stored check of `step` with these settings, or None (also for a torn or foreign
     file: the check is simply run again)."""
     name = check_name(step, episodes, noise_scale, seed, max_episode_steps)
     path = Path(run_path) / CHECKS_DIR / name
     try:
-        record = json.loads(path.read_text())
+        result = InterventionResult.model_validate_json(path.read_bytes())
     except (FileNotFoundError, NotADirectoryError, ValueError):
         return None
-    if not isinstance(record, dict) or record.get("step") != step:
-        return None
-    return record
+    return result if result.step == step else None
 
 
 class StageSpan(Protocol):
@@ -288,20 +283,16 @@ def aggregate(
     )
 
 
-def pair_of(record: dict[str, Any], run_id: str, seed: int | None, stage: int) -> StagePair:
-    """A stored check's (seed, stage) pair."""
-
-    def finite(value: Any) -> float | None:
-        return None if value is None or not math.isfinite(float(value)) else float(value)
-
+def pair_of(result: InterventionResult, run_id: str, seed: int | None, stage: int) -> StagePair:
+    """A check's (seed, stage) pair."""
     return StagePair(
         run_id=run_id,
         seed=seed,
         stage=stage,
-        checkpoint=int(record["step"]),
-        rho=finite(record.get("spearman_rho")),
-        p_value=finite(record.get("spearman_p")),
-        weights_applied=record.get("weights_applied"),
+        checkpoint=result.step,
+        rho=result.spearman_rho,
+        p_value=result.spearman_p,
+        weights_applied=result.weights_applied,
     )
 
 
@@ -313,9 +304,9 @@ def stage_pairs(
     wanted = group_checkpoints(runs, stages)
     done = []
     for run, stage, checkpoint in wanted:
-        record = stored_check(run.path, checkpoint)
-        if record is not None:
-            done.append(pair_of(record, run.run_id, run.seed, stage))
+        result = stored_check(run.path, checkpoint)
+        if result is not None:
+            done.append(pair_of(result, run.run_id, run.seed, stage))
     return wanted, done
 
 
@@ -341,13 +332,11 @@ def check_group(
     """Run (and store) every missing check of the group's (seed, stage) pairs, then aggregate.
     `progress(done, total, what)` is told before each check. `max_episode_steps` cuts the
     episodes short (tests); such checks are stored under their own name."""
-    from cac_explain.explain.intervention import intervention_check
-
     wanted = group_checkpoints(runs, stages)
     pairs: list[StagePair] = []
     for index, (run, stage, checkpoint) in enumerate(wanted):
-        record = stored_check(run.path, checkpoint, max_episode_steps=max_episode_steps)
-        if record is None:
+        result = stored_check(run.path, checkpoint, max_episode_steps=max_episode_steps)
+        if result is None:
             if progress is not None:
                 what = f"{run.run_id} checkpoint {checkpoint} (stage {stage})"
                 progress(index, len(wanted), what)
@@ -360,6 +349,5 @@ def check_group(
                 max_episode_steps=max_episode_steps,
             )
             save_check(run.path, result, max_episode_steps)
-            record = result.to_record()
-        pairs.append(pair_of(record, run.run_id, run.seed, stage))
+        pairs.append(pair_of(result, run.run_id, run.seed, stage))
     return aggregate(pairs, len(wanted))

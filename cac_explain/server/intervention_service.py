@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cac_explain.jobs import Job, JobQueue
+
+if TYPE_CHECKING:
+    from cac_explain.explain.intervention import InterventionResult
 
 
 @dataclass(frozen=True)
@@ -55,7 +58,7 @@ class InterventionService:
         assert found is not None
         return found
 
-    def _run(self, job: Job[CheckKey]) -> dict[str, Any]:
+    def _run(self, job: Job[CheckKey]) -> InterventionResult:
         from cac_explain.explain.intervention import intervention_check
 
         key = job.key
@@ -63,10 +66,7 @@ class InterventionService:
         def progress(done: int, total: int) -> None:
             self._queue.report(job, progress=done / total, detail=f"{done} of {total} rollouts")
 
-        result = intervention_check(key.run_path, key.step, progress=progress, **key.settings())
-        record = result.to_record()
-        record.pop("run_path", None)  # the page knows the run by id, not by path
-        return record
+        return intervention_check(key.run_path, key.step, progress=progress, **key.settings())
 
     def close(self) -> None:
         """Cancel the queued checks and the running one, which stops after its current rollout
@@ -77,7 +77,7 @@ class InterventionService:
 def _stored(key: CheckKey) -> dict[str, Any] | None:
     from cac_explain.explain.stage_checks import stored_check
 
-    record = stored_check(key.run_path, key.step, **key.settings())
-    if record is None:
+    result = stored_check(key.run_path, key.step, **key.settings())
+    if result is None:
         return None
-    return {"state": "done", "progress": 1.0, "detail": "stored in the run", "result": record}
+    return {"state": "done", "progress": 1.0, "detail": "stored in the run", "result": result}

@@ -1,7 +1,8 @@
 """Response models of the dashboard API: what each endpoint promises, shown in /docs.
 
-The explain layer's results (`Stage`, `GroupStage`, `StagePair`, `StageChecks`) are served as
-they are: they are pydantic models themselves, defined once in `cac_explain.explain`.
+The explain layer's results (`Stage`, `GroupStage`, `StagePair`, `StageChecks`,
+`InterventionResult`) are served as they are: they are pydantic models themselves, defined once
+in `cac_explain.explain`.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from typing import Literal
 from pydantic import BaseModel, Field
 
 from cac_explain.explain.groups import GroupStage
+from cac_explain.explain.intervention import InterventionResult
 from cac_explain.explain.stage_checks import StageChecks
 from cac_explain.explain.stages import Stage
 
@@ -393,9 +395,9 @@ class InterventionJob(BaseModel):
     detail: str | None = Field(None, description="e.g. '12 of 25 rollouts'")
     ahead: int | None = Field(None, description="checks queued before this one")
     error: str | None
-    result: dict | None = Field(
-        description="InterventionResult.to_record(): per dimension the effects on return and "
-        "reward with CIs, the stage's weights, Spearman rho and p"
+    result: InterventionResult | None = Field(
+        description="once done: per dimension the effects on return and reward with their "
+        "intervals, the stage's weights, Spearman rho and p"
     )
 
 

@@ -7,9 +7,15 @@ import pytest
 from support.runs import shipped_run
 
 from cac_explain.cli import main
-from cac_explain.explain.intervention import intervention_check, spearman, stage_record
+from cac_explain.explain.intervention import (
+    InterventionResult,
+    intervention_check,
+    spearman,
+    stage_record,
+)
 from cac_explain.rendering import NoCheckpointError
 from cac_explain.runs import open_run
+from cac_explain.runs.layout import CHECKS_DIR
 
 RUN = shipped_run("cac")
 # A checkpoint mid-training (the study's checkpoints fall on causal intervals).
@@ -24,20 +30,19 @@ def result():
 def test_effects_are_finite_with_ordered_intervals(result):
     n_actions = len(result.action_names)
     assert result.action_names == open_run(RUN).action_names and n_actions == 4
-    assert result.perturbed_returns.shape == (n_actions, 3)
-    assert result.baseline_returns.shape == (3,)
+    perturbed, baseline = np.asarray(result.perturbed_returns), np.asarray(result.baseline_returns)
+    assert perturbed.shape == (n_actions, 3) and baseline.shape == (3,)
     for effects, ci in ((result.return_effects, result.return_ci),
                         (result.reward_effects, result.reward_ci)):  # fmt: skip
+        effects, ci = np.asarray(effects), np.asarray(ci)
         assert np.isfinite(effects).all() and np.isfinite(ci).all()
         assert (ci[:, 0] <= effects + 1e-12).all() and (effects <= ci[:, 1] + 1e-12).all()
     # Every dimension was actually perturbed, and the paired differences are the effects.
-    assert (result.action_shift > 0).all()
-    np.testing.assert_allclose(
-        result.return_effects, (result.perturbed_returns - result.baseline_returns).mean(axis=1)
-    )
+    assert (np.asarray(result.action_shift) > 0).all()
+    np.testing.assert_allclose(result.return_effects, (perturbed - baseline).mean(axis=1))
     # 100 steps per episode: the change in reward per step is the change in return / 100.
-    np.testing.assert_allclose(result.reward_effects, result.return_effects / 100)
-    assert result.settings["episodes"] == 3 and result.settings["max_episode_steps"] == 100
+    np.testing.assert_allclose(result.reward_effects, np.asarray(result.return_effects) / 100)
+    assert result.settings.episodes == 3 and result.settings.max_episode_steps == 100
 
 
 def test_weights_come_from_the_stage_of_the_checkpoint(result):
@@ -49,10 +54,32 @@ def test_weights_come_from_the_stage_of_the_checkpoint(result):
     assert -1 <= rho <= 1 and 0 < p <= 1
 
 
-def test_record_is_json(result):
+def test_the_record_is_json_and_reads_back_as_the_result(result):
     record = json.loads(json.dumps(result.to_record()))
-    assert record["step"] == STEP and record["return_ci"] == pytest.approx(result.return_ci)
-    assert record["seconds"] > 0
+    assert record["step"] == STEP and record["seconds"] > 0
+    assert InterventionResult.model_validate(record) == result
+
+
+def result_with(**changes):
+    """A shipped check with some of its fields replaced, validated as a new result."""
+    path = next(iter(sorted((RUN / CHECKS_DIR).glob("intervention-*.json"))))
+    return InterventionResult.model_validate({**json.loads(path.read_text()), **changes})
+
+
+def test_a_number_that_is_not_finite_is_null_and_reads_back():
+    diverged = result_with(spearman_rho=float("nan"), baseline_returns=[float("inf"), 1.0])
+    assert diverged.spearman_rho is None and diverged.baseline_returns == [None, 1.0]
+    record = json.loads(diverged.model_dump_json())
+    assert record["spearman_rho"] is None and record["baseline_returns"] == [None, 1.0]
+    assert InterventionResult.model_validate(record) == diverged
+
+
+def test_the_shipped_checks_read_unchanged():
+    paths = sorted(RUN.parent.glob(f"*/{CHECKS_DIR}/intervention-*.json"))
+    assert len(paths) >= 6
+    for path in paths:
+        record = json.loads(path.read_text())
+        assert InterventionResult.model_validate(record).to_record() == record, path.name
 
 
 def test_zero_noise_gives_exactly_zero_effects():

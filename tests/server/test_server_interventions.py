@@ -54,3 +54,24 @@ def test_bad_requests_are_clear(server, path, status, says):
     reply = server.post(path)
     assert reply.status == status, reply.body
     assert says in json.dumps(reply.json())
+
+
+def test_the_schema_shows_the_results_shape():
+    from cac_explain.explain.intervention import InterventionResult, InterventionSettings
+    from cac_explain.server import create_app
+
+    schema = create_app([]).openapi()
+    components = schema["components"]["schemas"]
+
+    def named(reference):
+        return components[reference["$ref"].rsplit("/", 1)[-1]]
+
+    route = schema["paths"]["/api/runs/{run_id}/interventions"]
+    for method, status in (("get", "200"), ("post", "202")):
+        job = named(route[method]["responses"][status]["content"]["application/json"]["schema"])
+        result, null = job["properties"]["result"]["anyOf"]
+        assert null == {"type": "null"} and named(result) == components["InterventionResult"]
+    fields = components["InterventionResult"]["properties"]
+    assert set(fields) == set(InterventionResult.model_fields) and "run_path" not in fields
+    assert "(A, K)" in fields["perturbed_returns"]["description"]
+    assert set(named(fields["settings"])["properties"]) == set(InterventionSettings.model_fields)
