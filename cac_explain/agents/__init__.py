@@ -1,4 +1,5 @@
-"""Agents of the training backend: CAC (SAC with causal entropy weights), SAC, TD3, replay buffer.
+"""Agents of the training backend: CAC (SAC with causal entropy weights), SAC, TD3, replay buffer;
+the table of algorithms (`algorithms.py`).
 
 agent = make_agent("cac", obs_dim, act_dim, seed=0)
 agent.set_causal_weights(w)            # CAC only; w has shape (act_dim,) and mean 1
@@ -14,10 +15,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from cac_explain.agents.config import CONFIG_CLASSES
+from cac_explain.agents.algorithms import (
+    ALGORITHMS,
+    Algorithm,
+    algorithm,
+    algorithm_names,
+    register_algorithm,
+)
 from cac_explain.lazy import lazy_attributes
-
-ALGOS: tuple[str, ...] = tuple(CONFIG_CLASSES)
 
 _EXPORTS = {
     "Agent": "base",
@@ -57,10 +62,11 @@ if TYPE_CHECKING:
 __getattr__ = lazy_attributes(__name__, _EXPORTS)
 
 __all__ = [
-    "ALGOS",
+    "ALGORITHMS",
     "TD3",
     "Agent",
     "AgentState",
+    "Algorithm",
     "Batch",
     "CausalSAC",
     "Policy",
@@ -68,9 +74,12 @@ __all__ = [
     "SACConfig",
     "TD3Config",
     "TwinCritic",
+    "algorithm",
+    "algorithm_names",
     "causal_log_prob",
     "make_agent",
     "native_bf16",
+    "register_algorithm",
     "resolve_device",
     "sample_tanh_gaussian",
     "tanh_gaussian_log_prob_per_dim",

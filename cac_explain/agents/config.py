@@ -10,7 +10,7 @@ followed ACE (pytorch_sac-style), kept as the `pytorch-sac` presets so old resul
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
-from typing import Any
+from typing import Any, Protocol
 
 ACTIVATIONS = ("relu", "elu")
 WEIGHT_INITS = ("xavier_uniform", "torch_default")
@@ -188,22 +188,14 @@ class TD3Config:
         return _from_json_dict(cls, {"critic_head_fp32": False, **values})
 
 
-AgentConfig = SACConfig | TD3Config
+class AgentConfig(Protocol):
+    """What the trainer and the run contract ask of every algorithm's hyperparameter class (a
+    frozen dataclass whose fields carry `help` and `choices` metadata, as below)."""
 
-# Each algorithm's hyperparameter class: CAC and SAC are one agent (CAC sets its weights).
-CONFIG_CLASSES: dict[str, type[SACConfig] | type[TD3Config]] = {
-    "cac": SACConfig,
-    "sac": SACConfig,
-    "td3": TD3Config,
-}
+    batch_size: int
+    bf16: bool
 
-
-def config_class_of(algo: str) -> type[SACConfig] | type[TD3Config]:
-    """The hyperparameter class of `algo` (ValueError naming the algorithms otherwise)."""
-    try:
-        return CONFIG_CLASSES[algo]
-    except KeyError:
-        raise ValueError(f"algo must be one of {tuple(CONFIG_CLASSES)}, got {algo!r}") from None
+    def to_dict(self) -> dict[str, Any]: ...
 
 
 def field_help(config_class: type) -> dict[str, tuple[str, tuple[str, ...] | None]]:

@@ -1,28 +1,25 @@
-"""`make_agent`: an agent by algorithm name."""
+"""`make_agent`: an agent by algorithm name (its row of `agents/algorithms.py`)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 
-from cac_explain.agents.config import SACConfig, TD3Config, config_class_of
-from cac_explain.agents.sac import CausalSAC
-from cac_explain.agents.td3 import TD3
+from cac_explain.agents.algorithms import algorithm
+from cac_explain.agents.base import Agent
 
 
 def make_agent(
     algo: str,
     obs_dim: int,
     act_dim: int,
-    config: SACConfig | TD3Config | None = None,
+    config: Any = None,
     *,
     device: torch.device | str = "cpu",
     seed: int = 0,
-) -> CausalSAC | TD3:
-    """'cac': CausalSAC with settable weights; 'sac': CausalSAC with weights fixed to ones;
-    'td3': TD3. `config` defaults to the algorithm's dataclass defaults (the paper preset)."""
-    config_class = config_class_of(algo)
-    if config is not None and not isinstance(config, config_class):
-        raise TypeError(f"{algo} takes a {config_class.__name__}, got {type(config).__name__}")
-    if algo == "td3":
-        return TD3(obs_dim, act_dim, config, device=device, seed=seed)
-    return CausalSAC(obs_dim, act_dim, config, causal=algo == "cac", device=device, seed=seed)
+) -> Agent:
+    """The agent of `algo` ('cac': CausalSAC with settable weights; 'sac': CausalSAC with weights
+    fixed to ones; 'td3': TD3; or any registered algorithm). `config` is an instance of the
+    algorithm's config class, default its dataclass defaults (the paper preset)."""
+    return algorithm(algo).build(obs_dim, act_dim, config, device=device, seed=seed)

@@ -64,11 +64,13 @@ class CausalSAC:
         causal: bool = True,
         device: torch.device | str = "cpu",
         seed: int = 0,
+        algo: str | None = None,
     ) -> None:
         self.config = cfg = config or SACConfig()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.causal = causal
-        self.algo = "cac" if causal else "sac"
+        # The registered name (agents/algorithms.py), which resume states are checked against.
+        self.algo = algo or ("cac" if causal else "sac")
         self.device = resolve_device(device)
         # Initial weights come from a CPU generator: the same seed gives the same network anywhere.
         init_generator = torch.Generator().manual_seed(int(seed))

@@ -26,8 +26,6 @@ _TD3_MODULES = ("actor", "actor_target", "critic", "critic_target")
 
 
 class TD3:
-    algo = "td3"
-
     def __init__(
         self,
         obs_dim: int,
@@ -36,7 +34,9 @@ class TD3:
         *,
         device: torch.device | str = "cpu",
         seed: int = 0,
+        algo: str = "td3",
     ) -> None:
+        self.algo = algo  # the registered name (agents/algorithms.py)
         self.config = cfg = config or TD3Config()
         self.obs_dim, self.act_dim = int(obs_dim), int(act_dim)
         self.device = resolve_device(device)

@@ -1,7 +1,9 @@
-"""`cac-explain train`: CAC, SAC or TD3 on a task, into a resumable run directory.
+"""`cac-explain train`: CAC, SAC, TD3 or any registered algorithm on a task, into a resumable
+run directory.
 
-Every hyperparameter option, its default and its help come from `TrainConfig`, `SACConfig`,
-`TD3Config` and `PRESETS` (runs/config.py, agents/config.py): nothing is restated here.
+Every hyperparameter option, its default and its help come from `TrainConfig`, each registered
+algorithm's config class and `PRESETS` (runs/config.py, agents/algorithms.py, agents/config.py):
+nothing is restated here.
 """
 
 from __future__ import annotations
@@ -14,8 +16,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cac_explain.agents import ALGOS
-from cac_explain.agents.config import SACConfig, TD3Config, config_class_of, field_help
+from cac_explain.agents.algorithms import (
+    ALGORITHMS,
+    algorithm,
+    algorithm_names,
+    config_classes,
+    preset_families,
+)
+from cac_explain.agents.config import field_help
 from cac_explain.cli._help import DefaultsHelpFormatter
 from cac_explain.runs.config import PRESETS, TrainConfig, preset_values
 from cac_explain.training.hooks import TrainingHook
@@ -31,11 +39,12 @@ def _option(name: str) -> str:
 
 
 def _preset_note(name: str, agent: bool) -> str:
-    """Each preset's value of a field, for CAC/SAC and (where different) TD3."""
+    """Each preset's value of a field, per preset family (CAC/SAC, and TD3 where different)."""
     notes = []
     for preset in PRESETS:
         per_algo = []
-        for algo, config_class in (("cac", SACConfig), ("td3", TD3Config)):
+        for row in preset_families().values():
+            algo, config_class = row.name, row.config_class
             if agent and name not in {f.name for f in dataclasses.fields(config_class)}:
                 continue
             values = preset_values(preset, algo)
@@ -103,7 +112,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=DefaultsHelpFormatter,
     )
     parser.add_argument("task", nargs="?", help="task id, e.g. metaworld/hammer-v3 (see `tasks`)")
-    parser.add_argument("--algo", choices=ALGOS, default="cac")
+    parser.add_argument(
+        "--algo",
+        choices=algorithm_names(),
+        default="cac",
+        help="; ".join(f"{row.name}: {row.summary}" for row in ALGORITHMS.values()),
+    )
     parser.add_argument("--run", type=Path, required=True, help="run directory")
     parser.add_argument("--preset", choices=tuple(PRESETS), default="paper")
     parser.add_argument(
@@ -137,16 +151,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             run_group, f.name, f.default, f.metadata["help"], choices, note, str(f.type)
         )
 
-    agent_group = parser.add_argument_group("agent (SACConfig for cac and sac, TD3Config for td3)")
-    sac_help, td3_help = field_help(SACConfig), field_help(TD3Config)
-    for name in [*sac_help, *(n for n in td3_help if n not in sac_help)]:
-        help, choices = sac_help.get(name) or td3_help[name]
-        owner = (
-            ""
-            if name in sac_help and name in td3_help
-            else ("cac/sac: " if name in sac_help else "td3: ")
+    classes = config_classes()
+    users = {
+        config_class: "/".join(
+            r.name for r in ALGORITHMS.values() if r.config_class is config_class
         )
-        default = SACConfig().to_dict().get(name, TD3Config().to_dict().get(name))
+        for config_class in classes
+    }
+    agent_group = parser.add_argument_group(
+        "agent (" + ", ".join(f"{c.__name__} for {users[c]}" for c in classes) + ")"
+    )
+    helps = {config_class: field_help(config_class) for config_class in classes}
+    for name in dict.fromkeys(name for config_class in classes for name in helps[config_class]):
+        owners = [c for c in classes if name in helps[c]]
+        help, choices = helps[owners[0]][name]
+        owner = "" if len(owners) == len(classes) else "/".join(users[c] for c in owners) + ": "
+        default = owners[0]().to_dict()[name]
         if name == "hidden_sizes":
             default = tuple(default)
         note = _preset_note(name, agent=True)
@@ -207,9 +227,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _config_from_args(args: argparse.Namespace, preset_config) -> TrainConfig:
-    config_class = config_class_of(args.algo)
+    config_class = algorithm(args.algo).config_class
     agent_fields = {f.name for f in dataclasses.fields(config_class)}
-    other_fields = {f.name for f in dataclasses.fields(SACConfig) + dataclasses.fields(TD3Config)}
+    other_fields = {f.name for c in config_classes() for f in dataclasses.fields(c)}
     agent: dict[str, Any] = {}
     for name in sorted(other_fields):
         value = getattr(args, name)

@@ -1,9 +1,10 @@
 """The run's contract: every hyperparameter of a training run in one dataclass, the presets,
-and what a reader derives from them.
+what a reader derives from them, and the typed config of an imported run.
 
-The trainer writes `TrainConfig.to_dict()` into run.json; every reader gets the typed config back
-from `Run.train_config` (`TrainConfig.from_dict`, where each legacy default lives) and asks it
-(`weights_applied`, `episode_steps`, `task_options`, `exploration_noise`) instead of reading keys.
+The trainer writes `TrainConfig.to_dict()` into run.json, an importer `ImportedRunConfig.
+to_dict()`; every reader gets the typed config back from `Run.contract` (`from_dict`, where each
+legacy default lives) and asks it (`weights_applied`, `task_options`, `exploration_noise`, ...:
+`RunContract`) instead of reading keys.
 The command line (`cac-explain train --help`) is generated from these fields, their help texts and
 the presets, so a default is written in one place only. No torch: the server and the command line
 import this without it.
@@ -13,16 +14,11 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
-from cac_explain.agents import ALGOS
-from cac_explain.agents.config import (
-    LEGACY_SAC_FIELDS,
-    AgentConfig,
-    SACConfig,
-    TD3Config,
-    config_class_of,
-)
+from cac_explain.agents.algorithms import algorithm
+from cac_explain.agents.config import LEGACY_SAC_FIELDS, AgentConfig, TD3Config
 from cac_explain.causal.methods import METHODS
 from cac_explain.envs.base import TASK_VARIATIONS
 from cac_explain.envs.seeding import episode_seed
@@ -52,8 +48,9 @@ def _field(default: Any, help: str, choices: tuple[str, ...] | None = None) -> A
 class TrainConfig:
     """A training run (Algorithm 1). Defaults are the `paper` preset (Table 1, then ACE's code).
 
-    `agent` is the algorithm's SACConfig or TD3Config; a dict of some of its fields is accepted
-    and completed from that class's defaults.
+    `agent` is an instance of the algorithm's config class (its row of `agents/algorithms.py`:
+    SACConfig for CAC and SAC, TD3Config for TD3); a dict of some of its fields is accepted and
+    completed from that class's defaults.
     """
 
     task_id: str
@@ -121,8 +118,7 @@ class TrainConfig:
     agent: AgentConfig | dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        algorithm(self.algo)  # ValueError naming the algorithms
         for f in dataclasses.fields(self):
             choices = f.metadata.get("choices")
             if choices and getattr(self, f.name) not in choices:
@@ -149,13 +145,18 @@ class TrainConfig:
         object.__setattr__(self, "agent", _agent_config(self.algo, self.agent))
 
     def agent_config(self) -> AgentConfig:
-        assert isinstance(self.agent, (SACConfig, TD3Config))
+        assert isinstance(self.agent, algorithm(self.algo).config_class)
         return self.agent
 
     @property
     def weights_applied(self) -> bool:
         """Whether the causal weights act on the policy (CAC); SAC and TD3 only record them."""
-        return self.algo == "cac"
+        return algorithm(self.algo).applies_weights
+
+    @property
+    def provenance(self) -> None:
+        """A run trained here needs no provenance sentence: its configuration says how."""
+        return None
 
     @property
     def episode_steps(self) -> int | None:
@@ -167,14 +168,9 @@ class TrainConfig:
 
     @property
     def exploration_noise(self) -> float:
-        """The Gaussian exploration noise of TD3 in action units: the run's own for TD3, the
-        TD3 default for SAC and CAC (the unit of the interventional check's perturbation)."""
-        agent = self.agent_config()
-        return (
-            agent.exploration_noise
-            if isinstance(agent, TD3Config)
-            else TD3Config().exploration_noise
-        )
+        """The Gaussian exploration noise in action units: the run's own where its agent has one
+        (TD3), the TD3 default otherwise (the unit of the interventional check's perturbation)."""
+        return getattr(self.agent_config(), "exploration_noise", TD3Config().exploration_noise)
 
     def task_options(self, *, evaluation: bool = False) -> dict[str, Any]:
         """`cac_explain.envs.make` arguments of the task the run trains on, or evaluates on
@@ -218,13 +214,13 @@ class TrainConfig:
         if "random_steps" not in values and "learning_starts" in values:
             values["random_steps"] = values["learning_starts"]
         algo = values.get("algo", "cac")
-        values["agent"] = config_class_of(algo).from_dict(values.get("agent") or {})
+        values["agent"] = algorithm(algo).config_class.from_dict(values.get("agent") or {})
         return cls(**{k: v for k, v in values.items() if k in known})
 
 
 def _agent_config(algo: str, agent: AgentConfig | dict[str, Any] | None) -> AgentConfig:
-    config_class = config_class_of(algo)
-    if isinstance(agent, (SACConfig, TD3Config)):
+    config_class = algorithm(algo).config_class
+    if agent is not None and not isinstance(agent, dict):
         if not isinstance(agent, config_class):
             raise ValueError(f"{algo} takes a {config_class.__name__}, got {type(agent).__name__}")
         return agent
@@ -234,6 +230,114 @@ def _agent_config(algo: str, agent: AgentConfig | dict[str, Any] | None) -> Agen
     if unknown:
         raise ValueError(f"unknown {config_class.__name__} fields: {sorted(unknown)}")
     return config_class(**{**config_class().to_dict(), **overrides})
+
+
+@dataclass(frozen=True)
+class ImportedRunConfig:
+    """The contract of a run an importer wrote (`cac_explain.importers`: ACE, Stable-Baselines3),
+    typed as `TrainConfig` is for a run trained here. It answers the questions every reader asks
+    of a run (`RunContract`); what the source did not record stays None and the reader says so.
+    """
+
+    source: str  # where the run came from, e.g. "Stable-Baselines3"
+    provenance: str  # one sentence said with every figure of the run
+    source_files: tuple[str, ...] = ()  # the files read, by name
+    source_algo: str | None = None  # the source's own name of its algorithm ("sac", "ppo")
+    weights_applied: bool = False  # whether the weights acted in the source's training (ACE)
+    # The `envs.make` arguments of the task its policies act in; None: no policies to replay.
+    policy_task_options: dict[str, Any] | None = None
+    exploration_noise: float | None = None  # action noise of a policy without its own spread
+    causal_interval: int | None = None  # env steps between the weights' rows
+    causal_samples: int | None = None  # N_c of weights computed post hoc
+    causal_method: str | None = None
+    causal_prior: str | None = None
+    causal_bootstrap: int | None = None
+    causal_ci_level: float | None = None
+    eval_episodes: int | None = None
+    obs_stats: str | None = None  # the file of observation statistics its policies read
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "source_files", tuple(self.source_files))
+        if not isinstance(self.source, str) or not isinstance(self.provenance, str):
+            raise ValueError("an imported run names its source and its provenance in words")
+        for name in ("causal_interval", "causal_samples", "eval_episodes", "causal_bootstrap"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
+                raise ValueError(f"{name} must be a whole number, got {value!r}")
+            if value is not None and value < (name == "causal_bootstrap"):
+                raise ValueError(f"{name} must be positive, got {value}")
+        noise = self.exploration_noise
+        if noise is not None and (not isinstance(noise, (int, float)) or isinstance(noise, bool)):
+            raise ValueError(f"exploration_noise must be a number, got {noise!r}")
+        options = self.policy_task_options
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"policy_task_options must be a dict, got {options!r}")
+
+    @property
+    def preset(self) -> None:
+        """An import was trained with no preset of ours."""
+        return None
+
+    @property
+    def total_steps(self) -> None:
+        """An import records no planned budget."""
+        return None
+
+    def task_options(self, *, evaluation: bool = False) -> dict[str, Any]:
+        """`envs.make` arguments of the task its policies act in (an importer records one task
+        for training and evaluation). ValueError where it recorded none (an ACE csv)."""
+        if self.policy_task_options is None:
+            raise ValueError(f"the {self.source} import has no task to replay its policies in")
+        return dict(self.policy_task_options)
+
+    def to_dict(self) -> dict[str, Any]:
+        values = dataclasses.asdict(self)
+        values["source_files"] = list(self.source_files)
+        return values
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], *, algo: str) -> ImportedRunConfig:
+        """From `to_dict()` (run.json), and from the untyped dicts importers wrote before this
+        class existed: their `task_options`, `source_file` and `sb3_algo` keys, no provenance
+        (then "imported from <source>"), and ACE's weights, which ACE applied, unmarked."""
+        values = dict(values)
+        legacy_names = {"task_options": "policy_task_options", "sb3_algo": "source_algo"}
+        for old, new in legacy_names.items():
+            if old in values:
+                values.setdefault(new, values.pop(old))
+        if "source_file" in values:
+            values.setdefault("source_files", [Path(values.pop("source_file")).name])
+        source = values.setdefault("source", f"an import ({algo})")
+        values.setdefault("provenance", f"imported from {source}")
+        values.setdefault("weights_applied", source == ACE_CSV_SOURCE)
+        # Facts a newer importer records that this version does not read are left out.
+        known = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in values.items() if k in known})
+
+
+# The source an ACE causal_weight.csv import names (`importers/ace.py`).
+ACE_CSV_SOURCE = "ACE causal_weight.csv"
+
+
+class RunContract(Protocol):
+    """What every reader asks of a run, whether trained here (`TrainConfig`) or imported
+    (`ImportedRunConfig`); `Run.contract` is one of the two."""
+
+    preset: str | None
+    provenance: str | None
+    total_steps: int | None
+    causal_interval: int | None
+    eval_episodes: int | None
+
+    @property
+    def weights_applied(self) -> bool: ...
+
+    @property
+    def exploration_noise(self) -> float | None: ...
+
+    def task_options(self, *, evaluation: bool = False) -> dict[str, Any]: ...
+
+    def to_dict(self) -> dict[str, Any]: ...
 
 
 # The earlier single warm-up value (random actions and no update for 5000 steps), Meta-World's
@@ -247,8 +351,9 @@ _LEGACY_TRAIN = {
 _FAST_SAC = {"hidden_sizes": [256, 256, 256], "batch_size": 256}
 _FAST_TD3 = {"hidden_sizes": [256, 256], "batch_size": 256}
 
-# A preset sets the TrainConfig fields under "train" and the agent fields under "sac" (CAC and
-# SAC) or "td3"; everything else keeps the paper's value (the dataclass defaults).
+# A preset sets the TrainConfig fields under "train" and the agent fields under each algorithm's
+# `preset_family` ("sac" for CAC and SAC, "td3"); everything else, and every field of a family a
+# preset does not name, keeps the paper's value (the dataclass defaults).
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     # Table 1 exactly (hidden 512, batch 512, lr 3e-4, gamma 0.99, tau 0.005, 1 update per step,
     # value target interval 2, N_c = I = 5000); the ACE code where Table 1 is silent (10000
@@ -278,7 +383,7 @@ def preset_values(preset: str, algo: str) -> dict[str, Any]:
     if preset not in PRESETS:
         raise ValueError(f"unknown preset {preset!r}; choose from {sorted(PRESETS)}")
     entry = PRESETS[preset]
-    return {**entry["train"], "agent": dict(entry["td3" if algo == "td3" else "sac"])}
+    return {**entry["train"], "agent": dict(entry.get(algorithm(algo).preset_family, {}))}
 
 
 def preset_config(preset: str, **overrides: Any) -> TrainConfig:
@@ -286,7 +391,7 @@ def preset_config(preset: str, **overrides: Any) -> TrainConfig:
     algo = overrides.get("algo") or "cac"
     values: dict[str, Any] = {"preset": preset, **preset_values(preset, algo)}
     agent_overrides = overrides.pop("agent", None) or {}
-    if isinstance(agent_overrides, (SACConfig, TD3Config)):
+    if not isinstance(agent_overrides, dict):
         agent_overrides = agent_overrides.to_dict()
     values.update({k: v for k, v in overrides.items() if v is not None})
     values["agent"] = {

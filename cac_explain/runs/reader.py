@@ -17,7 +17,7 @@ from cac_explain.runs.run_info import RunInfoFields, read_run_info
 if TYPE_CHECKING:
     import torch
 
-    from cac_explain.runs.config import TrainConfig
+    from cac_explain.runs.config import ImportedRunConfig, TrainConfig
 
 # Timeline fields that hold one value per named dimension; each becomes ``field[name]`` columns.
 _BOUNDS = ("", "_lo", "_hi")  # a value and its bootstrap interval, where recorded
@@ -84,50 +84,55 @@ class Run(RunInfoFields):
         return f"Run({str(self.path)!r}, task_id={self.task_id!r}, algo={self.algo!r})"
 
     @functools.cached_property
-    def train_config(self) -> TrainConfig:
-        """The typed configuration the run trained with, for runs written before a field existed
-        too (`TrainConfig.from_dict` holds every legacy default). A run that our trainer did not
-        write (an ACE import) has none: ValueError."""
-        from cac_explain.runs.config import TrainConfig
+    def contract(self) -> TrainConfig | ImportedRunConfig:
+        """The run's typed configuration: the `TrainConfig` it trained with (for runs written
+        before a field existed too: `from_dict` holds every legacy default), or for an import the
+        `ImportedRunConfig` its importer wrote. Both answer `RunContract`'s questions."""
+        from cac_explain.runs.config import ImportedRunConfig, TrainConfig
 
         if not self.trained_here:
-            raise ValueError(
-                f"{self.path} was not trained here (algo {self.algo!r}): it has no training "
-                "configuration"
-            )
+            return ImportedRunConfig.from_dict(self.config, algo=self.algo)
         seed = self.seed if self.seed is not None else self.config.get("seed", 0)
         return TrainConfig.from_dict(
             {**self.config, "task_id": self.task_id, "algo": self.algo, "seed": seed}
         )
 
     @property
-    def trained_here(self) -> bool:
-        """Whether our trainer wrote the run (not an import): only then has it a train_config."""
-        from cac_explain.agents import ALGOS
+    def train_config(self) -> TrainConfig:
+        """The `TrainConfig` of a run trained here; ValueError for an import, which has none."""
+        from cac_explain.runs.config import TrainConfig
 
-        return self.algo in ALGOS
+        contract = self.contract
+        if not isinstance(contract, TrainConfig):
+            raise ValueError(
+                f"{self.path} was not trained here (algo {self.algo!r}): it has no training "
+                "configuration"
+            )
+        return contract
+
+    @property
+    def trained_here(self) -> bool:
+        """Whether our trainer wrote the run: its algorithm is a registered one
+        (`agents/algorithms.py`); an importer names its own (``sb3-sac``, ``ace``)."""
+        from cac_explain.agents.algorithms import ALGORITHMS
+
+        return self.algo in ALGORITHMS
 
     def task_options(self, *, evaluation: bool = False) -> dict[str, Any]:
-        """`envs.make` arguments of the task the run's policies act in (`TrainConfig.task_options`
-        for our runs; for an import, the options its importer recorded). ValueError for an
-        import that recorded none (an ACE csv has no policies to replay)."""
-        if self.trained_here:
-            return self.train_config.task_options(evaluation=evaluation)
-        options = self.config.get("task_options")
-        if not isinstance(options, dict):
-            raise ValueError(
-                f"{self.path} (algo {self.algo!r}) has no task to replay its policies in"
-            )
-        return dict(options)
+        """`envs.make` arguments of the task the run's policies act in, or are evaluated in with
+        `evaluation`. ValueError for an import that recorded none (an ACE csv has no policies
+        to replay)."""
+        try:
+            return self.contract.task_options(evaluation=evaluation)
+        except ValueError as error:
+            raise ValueError(f"{self.path}: {error}") from None
 
     @property
     def exploration_noise(self) -> float:
-        """The action noise, in action units, of a policy without its own spread (TD3's); for an
-        import, the scale its importer recorded."""
-        if self.trained_here:
-            return self.train_config.exploration_noise
-        noise = self.config.get("exploration_noise")
-        if not isinstance(noise, (int, float)) or isinstance(noise, bool):
+        """The action noise, in action units, of a policy without its own spread (TD3's): the
+        run's own, the TD3 default for SAC and CAC, or the scale an importer recorded."""
+        noise = self.contract.exploration_noise
+        if noise is None:
             raise ValueError(f"{self.path} (algo {self.algo!r}) recorded no exploration noise")
         return float(noise)
 
@@ -135,32 +140,23 @@ class Run(RunInfoFields):
     def provenance(self) -> str | None:
         """Where a run our trainer did not write came from, in words its importer chose (None
         for our own runs)."""
-        if self.trained_here:
-            return None
-        said = self.config.get("provenance")
-        if isinstance(said, str) and said:
-            return said
-        source = self.config.get("source")
-        return f"imported from {source}" if isinstance(source, str) else f"imported ({self.algo})"
+        return self.contract.provenance
 
     @property
     def causal_interval(self) -> int | None:
         """Env steps between causal steps: the training config's, or the one an import recorded
         (ACE imports: the median spacing of its rows); None where neither says."""
-        if self.trained_here:
-            return self.train_config.causal_interval
-        interval = self.config.get("causal_interval")
-        return interval if isinstance(interval, int) and interval > 0 else None
+        return self.contract.causal_interval
 
     @property
     def total_steps(self) -> int | None:
         """The run's planned budget of env steps (None for an import)."""
-        return self.train_config.total_steps if self.trained_here else None
+        return self.contract.total_steps
 
     @property
     def weights_applied(self) -> bool:
-        """Whether the causal weights acted on the policy in training (our CAC runs)."""
-        return self.trained_here and self.train_config.weights_applied
+        """Whether the causal weights acted on the policy in training (our CAC runs, ACE's)."""
+        return self.contract.weights_applied
 
     @property
     def warnings(self) -> list[CorruptLine]:

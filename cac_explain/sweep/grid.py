@@ -13,8 +13,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from cac_explain.agents.algorithms import ALGORITHMS, algorithm_names
 from cac_explain.causal import METHODS
-from cac_explain.runs.config import ALGOS, PRESETS, TrainConfig, preset_config
+from cac_explain.runs.config import PRESETS, TrainConfig, preset_config
 
 # Paper G.2 (Fig. 5): N_c and I, both 5000 in Table 1, varied around that value.
 NC_I_SAMPLES = (2500, 5000, 10000)
@@ -22,9 +23,6 @@ NC_I_INTERVALS = (2500, 5000, 10000)
 # "ace" is the official ACE code's computation, which TrainConfig selects by causal_prior="raw";
 # the G.2 ablation compares causal discovery methods under the same prior.
 _NOT_DISCOVERY_METHODS = ("ace",)
-# Study points vary only what CAC applies in its updates; SAC and TD3 trials, if asked for, run
-# once per task and seed as the baselines of the study's figure.
-STUDY_ALGOS = ("cac",)
 
 
 @dataclass(frozen=True)
@@ -153,9 +151,9 @@ def expand_grid(
     for name, values in (("task", tasks), ("algorithm", algos), ("seed", seeds)):
         if len(set(values)) != len(values):
             raise ValueError(f"a {name} is listed twice: {list(values)}")
-    unknown_algos = [algo for algo in algos if algo not in ALGOS]
+    unknown_algos = [algo for algo in algos if algo not in ALGORITHMS]
     if unknown_algos:
-        raise ValueError(f"unknown algorithms {unknown_algos}; choose from {ALGOS}")
+        raise ValueError(f"unknown algorithms {unknown_algos}; choose from {algorithm_names()}")
     presets = [preset] if isinstance(preset, str) else list(preset)
     unknown_presets = [name for name in presets if name not in PRESETS]
     if unknown_presets or not presets or len(set(presets)) != len(presets):
@@ -177,8 +175,10 @@ def expand_grid(
     for seed in seeds:
         for task_id in tasks:
             for algo in algos:
-                # A study's baselines (SAC, TD3) keep no study point's settings.
-                points = variants if algo in STUDY_ALGOS else [Variant("", {})]
+                # Study points vary only what an algorithm with `in_study` (CAC) applies in its
+                # updates; the baselines (SAC, TD3) run once per task and seed, the study
+                # figure's reference.
+                points = variants if ALGORITHMS[algo].in_study else [Variant("", {})]
                 for name in presets:
                     preset_label = name if len(presets) > 1 else ""
                     for point in points:

@@ -10,13 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from cac_explain.lazy import lazy_attributes
-from cac_explain.runs.config import (
-    ALGOS,
-    CAUSAL_PRIORS,
-    PRESETS,
-    TrainConfig,
-    preset_config,
-)
+from cac_explain.runs.config import CAUSAL_PRIORS, PRESETS, TrainConfig, preset_config
 
 _EXPORTS = {
     "evaluate": "evaluation",
@@ -36,7 +30,6 @@ if TYPE_CHECKING:
 __getattr__ = lazy_attributes(__name__, _EXPORTS)
 
 __all__ = [
-    "ALGOS",
     "CAUSAL_PRIORS",
     "PRESETS",
     "Progress",
