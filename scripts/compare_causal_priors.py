@@ -29,7 +29,7 @@ def main() -> None:
     args = parser.parse_args()
 
     run = open_run(args.run)
-    interval, samples = run.config["causal_interval"], run.config["causal_samples"]
+    interval, samples = run.train_config.causal_interval, run.train_config.causal_samples
     markers = resume_markers(args.run)
     if not markers:
         raise SystemExit(f"{args.run} has no resume state yet")

@@ -132,32 +132,130 @@ def test_the_server_and_the_cli_share_one_render_budget():
     assert default == serve.render_cache_mb == DEFAULT_RENDER_CACHE_MB > 0
 
 
-# Where the run's contract may be read key by key: the run store itself, and the trainer (and
-# sweep runner) that writes runs.
-_CONTRACT_OWNERS = ("cac_explain/runs/", "cac_explain/training/", "cac_explain/sweep/")
+# Where the run's contract may be read key by key: the run store itself, the trainer (and sweep
+# runner) that writes runs, and the importers that write imported runs.
+_CONTRACT_OWNERS = (
+    "cac_explain/runs/",
+    "cac_explain/training/",
+    "cac_explain/sweep/",
+    "cac_explain/importers/",
+)
+_CONTRACT_DICTS = ("config", "run_info")
+
+
+def _holds_contract(node, names: set[str]) -> bool:
+    """Whether an expression's value is (part of) a run's contract dict: `x.config` or
+    `x.run_info` (not an object's own `self.config`), `x.contract.to_dict()`, a name that holds
+    one, an item or `.get` of one, a call given one (`flat(run.config)`, `zip(runs, configs)`),
+    or a comprehension of those."""
+    import ast
+
+    if isinstance(node, ast.Attribute) and node.attr in _CONTRACT_DICTS:
+        return not (isinstance(node.value, ast.Name) and node.value.id == "self")
+    if isinstance(node, ast.Name):
+        return node.id in names
+    if isinstance(node, ast.Subscript):
+        return _holds_contract(node.value, names)
+    if isinstance(node, ast.Call):
+        func = node.func
+        if isinstance(func, ast.Attribute) and func.attr == "to_dict":
+            return isinstance(func.value, ast.Attribute) and func.value.attr == "contract"
+        if isinstance(func, ast.Attribute) and func.attr in ("get", "items", "values"):
+            return _holds_contract(func.value, names)
+        return any(_holds_contract(arg, names) for arg in node.args)
+    if isinstance(node, (ast.ListComp, ast.GeneratorExp, ast.SetComp)):
+        return _holds_contract(node.elt, names)
+    return False
+
+
+def _contract_names(scope) -> set[str]:
+    """Names in a function that hold (part of) a run's contract dict: assigned one, or looping
+    over one (to a fixed point)."""
+    import ast
+
+    def names_in(target) -> set[str]:
+        return {n.id for n in ast.walk(target) if isinstance(n, ast.Name)}
+
+    def own_nodes(node):
+        # The scope's own statements: a function defined inside it is a scope of its own.
+        for child in ast.iter_child_nodes(node):
+            yield child
+            if not isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+                yield from own_nodes(child)
+
+    def loop_targets(target, iterable) -> set[str]:
+        # `for run, config in zip(runs, configs)`: only `config` holds what `configs` holds.
+        if (
+            isinstance(iterable, ast.Call)
+            and isinstance(iterable.func, ast.Name)
+            and iterable.func.id == "zip"
+            and isinstance(target, ast.Tuple)
+            and len(target.elts) == len(iterable.args)
+        ):
+            return {
+                name
+                for element, source in zip(target.elts, iterable.args, strict=True)
+                if _holds_contract(source, names)
+                for name in names_in(element)
+            }
+        return names_in(target) if _holds_contract(iterable, names) else set()
+
+    nodes = list(own_nodes(scope))
+    names: set[str] = set()
+    while True:
+        before = len(names)
+        for node in nodes:
+            if isinstance(node, ast.Assign) and _holds_contract(node.value, names):
+                for target in node.targets:
+                    names |= names_in(target)
+            elif isinstance(node, (ast.AnnAssign, ast.NamedExpr)) and node.value is not None:
+                if _holds_contract(node.value, names):
+                    names |= names_in(node.target)
+            elif isinstance(node, (ast.For, ast.comprehension)):
+                names |= loop_targets(node.target, node.iter)
+        if len(names) == before:
+            return names
 
 
 def run_contract_reads(source: str) -> list[str]:
     """Places in `source` that read a key of a run's config or info dict (`x.config[...]`,
-    `x.config.get(...)`, the same on `run_info`) or name run.json instead of asking the run."""
+    `x.config.get(...)`, the same on `run_info`), a named key of a local variable that holds
+    one (`config = run.config; config.get("preset")`), or name run.json instead of asking the
+    run."""
     import ast
 
+    tree = ast.parse(source)
+    # Per node, the names that hold a contract in the functions around it (closures included).
+    held_in: dict[int, set[str]] = {}
+    functions = (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)
+    for scope in [tree, *(n for n in ast.walk(tree) if isinstance(n, functions))]:
+        held = _contract_names(scope)
+        for node in ast.walk(scope):
+            held_in[id(node)] = held_in.get(id(node), set()) | held
     found = []
-    for node in ast.walk(ast.parse(source)):
-        target = None
+    for node in ast.walk(tree):
+        target, key = None, None
         if isinstance(node, ast.Subscript):
-            target = node.value
+            target, key = node.value, node.slice
         elif (
             isinstance(node, ast.Call)
             and isinstance(node.func, ast.Attribute)
             and node.func.attr == "get"
         ):
-            target = node.func.value
-        if isinstance(target, ast.Attribute) and target.attr in ("config", "run_info"):
-            found.append(f"line {node.lineno}: .{target.attr} read by key")
+            target, key = node.func.value, node.args[0] if node.args else None
+        if isinstance(target, ast.Attribute) and target.attr in _CONTRACT_DICTS:
+            found.append((node.lineno, f"line {node.lineno}: .{target.attr} read by key"))
+        elif (
+            isinstance(target, ast.Name)
+            and target.id in held_in[id(node)]
+            and isinstance(key, ast.Constant)
+            and isinstance(key.value, str)
+        ):
+            read = f"{target.id}[{key.value!r}] read from the contract"
+            found.append((node.lineno, f"line {node.lineno}: {read}"))
         if isinstance(node, ast.Constant) and node.value == "run.json":
-            found.append(f"line {node.lineno}: 'run.json' named")
-    return found
+            found.append((node.lineno, f"line {node.lineno}: 'run.json' named"))
+    return [text for _, text in sorted(found)]
 
 
 def test_the_contract_check_finds_a_planted_read():
@@ -167,7 +265,29 @@ def test_the_contract_check_finds_a_planted_read():
     assert run_contract_reads("def f(run):\n    return run.train_config.causal_interval\n") == []
 
 
-def test_only_the_run_store_and_the_trainer_read_the_run_contract_by_key():
+def test_the_contract_check_reads_through_local_variables():
+    through_locals = (
+        "def labels(runs):\n"
+        "    configs = [flat(run.config) for run in runs]\n"
+        "    for run, config in zip(runs, configs):\n"
+        "        print(config.get('preset'))\n"
+        "    settings = runs[0].contract.to_dict()\n"
+        "    return settings['seed']\n"
+    )
+    assert run_contract_reads(through_locals) == [
+        "line 4: config['preset'] read from the contract",
+        "line 6: settings['seed'] read from the contract",
+    ]
+    # Every setting compared by name, none read for its meaning: the variant labels' diff.
+    generic = (
+        "def differ(runs):\n"
+        "    configs = [run.contract.to_dict() for run in runs]\n"
+        "    return {k for c in configs for k in c if c.get(k) != configs[0].get(k)}\n"
+    )
+    assert run_contract_reads(generic) == []
+
+
+def test_only_the_run_store_the_trainer_and_the_importers_read_the_run_contract_by_key():
     from pathlib import Path
 
     import cac_explain

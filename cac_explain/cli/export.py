@@ -1,5 +1,4 @@
-"""`cac-explain export RUN ...` (data, figures, recordings, videos of a run) and
-`cac-explain import-ace CSV RUN_DIR` (an ACE causal_weight.csv as a run)."""
+"""`cac-explain export RUN ...`: data, figures, recordings and videos of a run."""
 
 from __future__ import annotations
 
@@ -47,22 +46,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="data tables: one row per (step, dimension) or per step")  # fmt: skip
     parser.set_defaults(handler=run_export)
 
-    importer = subparsers.add_parser(
-        "import-ace",
-        help="read the official ACE code's causal_weight.csv as a run directory",
-        description="Write an ACE causal_weight.csv (columns 'Time Step', 'Causal Weights') as "
-        "a new run directory that `cac-explain export` and the dashboard read.",
-    )
-    importer.add_argument("csv", help="the causal_weight.csv file")
-    importer.add_argument("run_dir", help="the run directory to create (must not exist)")
-    importer.add_argument(
-        "--task", help="task id whose action names to use (see cac-explain tasks)"
-    )
-    importer.add_argument(
-        "--action-names", help="comma-separated action names (default: from --task, else a0..aN)"
-    )
-    importer.set_defaults(handler=run_import)
-
 
 def run_export(args: argparse.Namespace) -> int:
     from cac_explain import open_run
@@ -87,17 +70,4 @@ def run_export(args: argparse.Namespace) -> int:
         sys.stdout.buffer.write(result)
     else:
         print(result)
-    return 0
-
-
-def run_import(args: argparse.Namespace) -> int:
-    from cac_explain.export import AceFormatError, import_ace_csv
-
-    names = [name.strip() for name in args.action_names.split(",")] if args.action_names else None
-    try:
-        path = import_ace_csv(args.csv, args.run_dir, task_id=args.task, action_names=names)
-    except (AceFormatError, ValueError, LookupError, FileNotFoundError) as error:
-        print(f"cac-explain import-ace: {error}", file=sys.stderr)
-        return 2
-    print(path)
     return 0

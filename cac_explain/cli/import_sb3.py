@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from cac_explain.envs import UnknownTaskError
-    from cac_explain.imports.sb3 import SB3FormatError, import_sb3
+    from cac_explain.importers.sb3 import SB3FormatError, import_sb3
     from cac_explain.runs import RunStoreError
 
     bar = None

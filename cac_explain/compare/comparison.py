@@ -172,22 +172,24 @@ def variant_labels(runs: Sequence[Run]) -> list[str]:
     tuning) do not split a variant, so the variant stays one across the tasks it is compared on.
     Runs of different presets are named by the preset (it implies its other settings), plus
     what differs among the runs of one preset."""
-    configs = [_flat_config(run.config) for run in runs]
+    # Every setting of the typed contract, legacy defaults filled in (`Run.contract`), so a run
+    # written before a field existed compares by the value it trained with.
+    configs = [_flat_config(run.contract.to_dict()) for run in runs]
     # As for every setting: presets split an algorithm's variants only where its runs on one
     # task differ in preset.
-    presets: dict[tuple[str, str], set[str]] = {}
-    for run, config in zip(runs, configs, strict=True):
-        presets.setdefault((run.algo, run.task_id), set()).add(repr(config.get("preset")))
+    presets: dict[tuple[str, str], set[str | None]] = {}
+    for run in runs:
+        presets.setdefault((run.algo, run.task_id), set()).add(run.contract.preset)
     presets_differ = {run.algo: False for run in runs}
     for (algo, _), found in presets.items():
         presets_differ[algo] = presets_differ[algo] or len(found) > 1
 
-    def family(run: Run, config: dict[str, Any]) -> str:
-        return str(config.get("preset")) if presets_differ[run.algo] else ""
+    def family(run: Run) -> str:
+        return str(run.contract.preset) if presets_differ[run.algo] else ""
 
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for run, config in zip(runs, configs, strict=True):
-        groups.setdefault((run.algo, family(run, config), run.task_id), []).append(config)
+        groups.setdefault((run.algo, family(run), run.task_id), []).append(config)
     varying: dict[tuple[str, str], set[str]] = {}
     for (algo, preset, _), group in groups.items():
         keys = {k for config in group for k in config} - IDENTITY_KEYS - {"preset"}
@@ -196,7 +198,7 @@ def variant_labels(runs: Sequence[Run]) -> list[str]:
         )
     labels = []
     for run, config in zip(runs, configs, strict=True):
-        preset = family(run, config)
+        preset = family(run)
         details = [f"{k}={_plain(config.get(k))}" for k in sorted(varying[(run.algo, preset)])]
         if preset:
             details.insert(0, preset)

@@ -1,5 +1,6 @@
 """Exports of a run: data (CSV, JSON, Parquet), paper figures (PDF, SVG, PNG), Rerun recordings
-(.rrd), rollout videos (MP4, GIF), and the ACE ``causal_weight.csv`` import. See docs/export.md.
+(.rrd), rollout videos (MP4, GIF), the ACE ``causal_weight.csv`` layout. See docs/export.md; the
+importers (ACE's csv, Stable-Baselines3) are `cac_explain.importers`.
 
 Every ``export_*`` function takes a Run or a run directory and returns the bytes when ``out`` is
 None, or writes ``out`` and returns its path. Heavy libraries (matplotlib, rerun, imageio) load
@@ -22,10 +23,7 @@ from cac_explain.lazy import lazy_attributes
 # Names imported on first use (PEP 562): the command line reads the export table
 # (`export.formats`) to build its options without paying for pandas.
 _EXPORTS = {
-    "AceFormatError": "ace",
     "export_ace_csv": "ace",
-    "import_ace_csv": "ace",
-    "read_ace_csv": "ace",
     "default_out": "dispatch",
     "export": "dispatch",
     "curves_figure": "figures",
@@ -45,12 +43,7 @@ _EXPORTS = {
 __getattr__ = lazy_attributes(__name__, _EXPORTS)
 
 if TYPE_CHECKING:
-    from cac_explain.export.ace import (
-        AceFormatError,
-        export_ace_csv,
-        import_ace_csv,
-        read_ace_csv,
-    )
+    from cac_explain.export.ace import export_ace_csv
     from cac_explain.export.dispatch import default_out, export
     from cac_explain.export.figures import (
         curves_figure,
@@ -76,7 +69,6 @@ __all__ = [
     "OKABE_ITO",
     "TABLE_FORMATS",
     "WHATS",
-    "AceFormatError",
     "curves_figure",
     "default_out",
     "dimension_styles",
@@ -88,9 +80,7 @@ __all__ = [
     "export_stages",
     "export_timeline",
     "figure_bytes",
-    "import_ace_csv",
     "metrics_table",
-    "read_ace_csv",
     "stages_table",
     "timeline_figure",
     "timeline_table",

@@ -1,2 +1,11 @@
-"""Runs of agents trained elsewhere: Stable-Baselines3 checkpoints (`sb3.import_sb3`), their
-causal weights computed post hoc from each checkpoint's own rollouts."""
+"""Runs of agents and data from elsewhere, written as run folders every reader opens.
+
+Each importer writes its run with `runs.RunWriter` and an `runs.config.ImportedRunConfig` (the
+typed contract an import answers, as `TrainConfig` is for a run trained here):
+
+* `ace.import_ace_csv`: the official ACE code's ``causal_weight.csv`` (the weights ACE applied).
+* `sb3.import_sb3`: Stable-Baselines3 checkpoints, their causal weights computed post hoc from
+  each checkpoint's own rollouts.
+
+A new importer is a module here and a command module in `cli/` (docs/extending.md).
+"""

@@ -354,7 +354,7 @@ def import_sb3(
     from cac_explain.envs import make, task_spec
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.runs import RunWriter
-    from cac_explain.runs.config import preset_config
+    from cac_explain.runs.config import ImportedRunConfig, preset_config
     from cac_explain.training.evaluation import evaluate
 
     files = checkpoint_files(sources, obs_stats_given=obs_stats is not None)
@@ -369,9 +369,8 @@ def import_sb3(
         raise SB3FormatError(f"two checkpoints share a step: {steps}")
     algo = algos.pop()
     spec = task_spec(task_id)
-    preset = preset_config(
-        "paper", task_id=task_id, algo="td3" if algo == "td3" else "sac", seed=seed
-    )
+    # The causal step's and the evaluation's settings, which no preset sets per algorithm.
+    preset = preset_config("paper", task_id=task_id, seed=seed)
     samples = causal_samples or preset.causal_samples
     episodes = eval_episodes or preset.eval_episodes
     options = preset.task_options()
@@ -399,28 +398,28 @@ def import_sb3(
             if obs_stats is None
             else read_obs_stats(obs_stats, task.observation_space.shape[0])
         )
-        config = {
-            "source": "Stable-Baselines3",
-            "provenance": "imported from Stable-Baselines3, weights computed post hoc from each "
+        config = ImportedRunConfig(
+            source="Stable-Baselines3",
+            provenance="imported from Stable-Baselines3, weights computed post hoc from each "
             "checkpoint's own rollouts (not applied in training)",
-            "sb3_algo": algo,
-            "source_files": [c.path.name for c in checkpoints],
-            "causal_samples": samples,
-            "causal_method": preset.causal_method,
-            "causal_prior": preset.causal_prior,
-            "causal_bootstrap": preset.causal_bootstrap,
-            "causal_ci_level": preset.causal_ci_level,
-            "eval_episodes": episodes,
-            "exploration_noise": td3_noise,
-            "task_options": options,
-            "obs_stats": None if obs_stats is None else Path(obs_stats).name,
-        }
+            source_algo=algo,
+            source_files=tuple(c.path.name for c in checkpoints),
+            causal_samples=samples,
+            causal_method=preset.causal_method,
+            causal_prior=preset.causal_prior,
+            causal_bootstrap=preset.causal_bootstrap,
+            causal_ci_level=preset.causal_ci_level,
+            eval_episodes=episodes,
+            exploration_noise=td3_noise,
+            policy_task_options=options,
+            obs_stats=None if obs_stats is None else Path(obs_stats).name,
+        )
         with (
             RunWriter.create(
                 run_dir,
                 task_id=task_id,
                 algo=f"sb3-{algo}",
-                config=config,
+                config=config.to_dict(),
                 seed=seed,
                 action_names=list(spec.action_names),
                 observation_names=list(task.observation_names),

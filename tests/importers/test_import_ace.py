@@ -8,7 +8,8 @@ import pytest
 from cac_explain import open_run
 from cac_explain.cli import main
 from cac_explain.explain import detect_stages
-from cac_explain.export import AceFormatError, export_ace_csv, import_ace_csv, read_ace_csv
+from cac_explain.export import export_ace_csv
+from cac_explain.importers.ace import AceFormatError, import_ace_csv, read_ace_csv
 
 
 def write_ace_csv(path, steps, weights, style="ace"):
@@ -39,7 +40,7 @@ def test_import_round_trips(tmp_path, ace_weights):
     columns = [f"weights[a{i}]" for i in range(4)]
     as_written = np.array([[float(str(value)) for value in row] for row in weights])
     np.testing.assert_array_equal(run.timeline[columns].to_numpy(), as_written)
-    assert run.config["causal_interval"] == 10000
+    assert run.causal_interval == 10000 and run.weights_applied
     assert run.provenance.startswith("imported from the ACE code's causal_weight.csv")
     with pytest.raises(ValueError, match="has no task to replay its policies in"):
         run.task_options()

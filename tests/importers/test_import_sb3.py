@@ -22,7 +22,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback  # noqa: E402
 
 from cac_explain.agents import Policy  # noqa: E402
 from cac_explain.explain.intervention import intervention_check  # noqa: E402
-from cac_explain.imports.sb3 import SB3FormatError, import_sb3, read_checkpoint  # noqa: E402
+from cac_explain.importers.sb3 import SB3FormatError, import_sb3, read_checkpoint  # noqa: E402
 from cac_explain.runs import open_run  # noqa: E402
 
 TASK = "gym/InvertedPendulum-v5"
@@ -101,7 +101,7 @@ def test_an_imported_checkpoint_replays_in_the_scene_and_the_check(sac_import):
     with Image.open(next(iter(sorted(frames.glob("*.jpg"))))) as frame:
         assert frame.size == (64, 48)
     result = intervention_check(run, 400, episodes=1, max_episode_steps=5)
-    assert result.weights_applied is False and result.return_effects.shape == (1,)
+    assert result.weights_applied is False and len(result.return_effects) == 1
 
 
 def test_serve_lists_the_import_and_its_stages(sac_import):
@@ -154,7 +154,7 @@ def test_a_ppo_import_acts_and_spreads_as_sb3s_own(tmp_path):
     their_log_std = distribution.stddev.log().numpy()
     np.testing.assert_allclose(log_std.detach().numpy() + np.log(3.0), their_log_std, atol=1e-6)
     result = intervention_check(run, 128, episodes=1, max_episode_steps=5)
-    assert result.settings["perturbation"] == "clipped_gaussian_std"
+    assert result.settings.perturbation == "clipped_gaussian_std"
 
 
 def test_a2c_and_mismatched_tasks_are_refused_in_words(tmp_path, sac_import):
