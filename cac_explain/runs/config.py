@@ -299,7 +299,9 @@ class ImportedRunConfig:
     def from_dict(cls, values: dict[str, Any], *, algo: str) -> ImportedRunConfig:
         """From `to_dict()` (run.json), and from the untyped dicts importers wrote before this
         class existed: their `task_options`, `source_file` and `sb3_algo` keys, no provenance
-        (then "imported from <source>"), and ACE's weights, which ACE applied, unmarked."""
+        (then "imported from <source>"), and ACE's weights, which ACE applied, unmarked. A run
+        without a source was trained by an algorithm not registered here (an extension's, not
+        loaded): its provenance says so."""
         values = dict(values)
         legacy_names = {"task_options": "policy_task_options", "sb3_algo": "source_algo"}
         for old, new in legacy_names.items():
@@ -307,9 +309,14 @@ class ImportedRunConfig:
                 values.setdefault(new, values.pop(old))
         if "source_file" in values:
             values.setdefault("source_files", [Path(values.pop("source_file")).name])
-        source = values.setdefault("source", f"an import ({algo})")
-        values.setdefault("provenance", f"imported from {source}")
-        values.setdefault("weights_applied", source == ACE_CSV_SOURCE)
+        if "source" not in values:  # every importer names one: a trainer's run, unknown here
+            values["source"] = f"an algorithm not registered here ({algo})"
+            values["provenance"] = (
+                f"trained by {algo}, an algorithm not registered in this installation "
+                "(agents/algorithms.py): its training configuration is not read"
+            )
+        values.setdefault("provenance", f"imported from {values['source']}")
+        values.setdefault("weights_applied", values["source"] == ACE_CSV_SOURCE)
         # Facts a newer importer records that this version does not read are left out.
         known = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in values.items() if k in known})
