@@ -409,3 +409,66 @@ def test_every_router_is_in_the_one_list_and_every_api_model_in_models():
         and any(getattr(base, "id", None) == "BaseModel" for base in node.bases)
     ]
     assert not models, models
+
+
+def algorithm_name_lists(source: str, names: set[str]) -> list[str]:
+    """Places in `source` that list or branch on algorithm names: a tuple, list or set of them,
+    a dict keyed by them only, a comparison with one (`algo == "td3"`, `algo in (...)`). A
+    default (`algo="cac"`) names one algorithm and lists none."""
+    import ast
+
+    def is_name(node) -> bool:
+        return isinstance(node, ast.Constant) and node.value in names
+
+    def strings(nodes) -> list:
+        return [n for n in nodes if isinstance(n, ast.Constant) and isinstance(n.value, str)]
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        listed = None
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            listed = strings(node.elts)
+        elif isinstance(node, ast.Dict):
+            listed = strings(key for key in node.keys if key is not None)
+        if listed and all(is_name(n) for n in listed):
+            found.append(f"line {node.lineno}: {[n.value for n in listed]}")
+        if isinstance(node, ast.Compare) and any(map(is_name, [node.left, *node.comparators])):
+            found.append(f"line {node.lineno}: {ast.unparse(node)}")
+    return sorted(set(found))
+
+
+def test_the_algorithm_check_finds_a_planted_list():
+    names = {"cac", "sac", "td3"}
+    planted = (
+        'STUDY_ALGOS = ("cac",)\n'
+        'CONFIG_CLASSES = {"cac": SACConfig, "sac": SACConfig, "td3": TD3Config}\n'
+        'def make(algo="cac"):\n'
+        '    return TD3() if algo == "td3" else SAC()\n'
+    )
+    assert algorithm_name_lists(planted, names) == [
+        "line 1: ['cac']",
+        "line 2: ['cac', 'sac', 'td3']",
+        "line 4: algo == 'td3'",
+    ]
+    # A preset's entries are keyed by preset family beside "train": not a list of algorithms.
+    assert algorithm_name_lists('PRESET = {"train": {}, "sac": {}, "td3": {}}', names) == []
+
+
+def test_the_algorithms_are_listed_once():
+    """`agents/algorithms.py` is the one table of algorithms: no other module lists their names
+    or branches on one. The importers name their sources' algorithms (SB3's "sac", "td3",
+    "ppo"), which are not ours."""
+    from pathlib import Path
+
+    import cac_explain
+    from cac_explain.agents import ALGORITHMS
+
+    root = Path(cac_explain.__file__).parent
+    exempt = (root / "agents" / "algorithms.py", root / "importers")
+    offenders = {
+        str(path.relative_to(root)): found
+        for path in sorted(root.rglob("*.py"))
+        if not any(path == e or e in path.parents for e in exempt)
+        if (found := algorithm_name_lists(path.read_text(), set(ALGORITHMS)))
+    }
+    assert not offenders
