@@ -4,17 +4,28 @@ from __future__ import annotations
 
 import difflib
 import importlib
+from dataclasses import dataclass
 
 from cac_explain.envs.base import TASK_VARIATIONS, Task, TaskSpec
 
-# Suite prefix -> module with `make(name, seed=, render=)` and `task_ids()`. Imported on demand, so
-# that one suite's import cost (or absence) never touches the others.
-SUITE_MODULES: dict[str, str] = {
-    "metaworld": "cac_explain.envs.metaworld",
-    "dmc": "cac_explain.envs.dmc",
-    "gym": "cac_explain.envs.gym_mujoco",
-    "robotics": "cac_explain.envs.robotics",
-    "panda": "cac_explain.envs.panda",
+
+@dataclass(frozen=True)
+class Suite:
+    """A task suite: the module with `make(name, seed=, render=)` and `task_ids()`, imported on
+    demand so that one suite's import cost (or absence) never touches the others, and whether
+    its `make` takes a `task_variation` (the others re-draw every reset and ignore it)."""
+
+    module: str
+    task_variation: bool = False
+
+
+# Suite prefix (the SUITE of SUITE/NAME) -> its row; a new suite is one row (docs/extending.md).
+SUITES: dict[str, Suite] = {
+    "metaworld": Suite("cac_explain.envs.metaworld", task_variation=True),
+    "dmc": Suite("cac_explain.envs.dmc"),
+    "gym": Suite("cac_explain.envs.gym_mujoco"),
+    "robotics": Suite("cac_explain.envs.robotics"),
+    "panda": Suite("cac_explain.envs.panda"),
 }
 
 
@@ -27,17 +38,13 @@ class UnknownTaskError(KeyError):
         hint = f"; did you mean {', '.join(suggestions)}?" if suggestions else ""
         self.message = (
             f"unknown task id {task_id!r}{hint} (ids are SUITE/NAME with SUITE one of "
-            f"{', '.join(SUITE_MODULES)}; `cac-explain tasks` lists them)"
+            f"{', '.join(SUITES)}; `cac-explain tasks` lists them)"
         )
         super().__init__(self.message)
 
     def __str__(self) -> str:
         # KeyError would print the message quoted, as if it were the missing key.
         return self.message
-
-
-# Suites whose `make` takes a `task_variation` (the others re-draw every reset and ignore it).
-_VARIATION_SUITES = ("metaworld",)
 
 
 def make(
@@ -53,14 +60,14 @@ def make(
     `task_variation="fixed"` (the suite's own default) draws one configuration from `seed` and
     keeps it for every episode; `"per-episode"` draws a new one at each seeded reset."""
     suite, _, name = task_id.partition("/")
-    if suite not in SUITE_MODULES or not name:
+    if suite not in SUITES or not name:
         raise _unknown(task_id)
     if max_episode_steps is not None and max_episode_steps < 1:
         raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
     if task_variation not in TASK_VARIATIONS:
         raise ValueError(f"task_variation must be one of {TASK_VARIATIONS}, got {task_variation!r}")
-    module = importlib.import_module(SUITE_MODULES[suite])
-    options = {"task_variation": task_variation} if suite in _VARIATION_SUITES else {}
+    module = importlib.import_module(SUITES[suite].module)
+    options = {"task_variation": task_variation} if SUITES[suite].task_variation else {}
     try:
         task = module.make(name, seed=seed, render=render, **options)
     except KeyError as error:
@@ -94,8 +101,8 @@ def task_spec(task_id: str) -> TaskSpec:
 def listed_task_ids() -> list[str]:
     """The ids of every listed task, from the suite modules' own lists (no suite is imported)."""
     ids: list[str] = []
-    for module_name in SUITE_MODULES.values():
-        ids += importlib.import_module(module_name).task_ids()
+    for suite in SUITES.values():
+        ids += importlib.import_module(suite.module).task_ids()
     return ids
 
 
