@@ -2,7 +2,7 @@
 standardized observation effects, as the timeline record a run stores.
 
 The trainer's causal step (Algorithm 1, every I steps) and the post-hoc weights of an imported
-agent's checkpoints (`imports.sb3`) both call `causal_step_record`, so an imported run's weights
+agent's checkpoints (`importers.sb3`) both call `causal_step_record`, so an imported run's weights
 are computed exactly as a CAC run's are.
 """
 
