@@ -60,6 +60,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "are deleted, their recorded episodes kept (the default holds about a dozen "
         "checkpoints; 0: no limit)",
     )
+    parser.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="serve the dashboard's page from DIR (its index.html and modules) instead of the "
+        "installed one: a copy of the page with cards of your own (docs/extending.md)",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -120,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
         if not find_runs(source):
             print(f"watching {source}: no runs yet; they appear as they start", file=sys.stderr)
     sources = args.runs or [DEFAULT_RUNS]
+    if args.page is not None and not (args.page / "index.html").is_file():
+        return _error(f"{args.page} holds no index.html: --page takes a copy of the page's folder")
 
     try:
         sock = _listening_socket(args.host, args.port)
@@ -153,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
             warm_cache=args.warm_cache,
             render_helpers=args.render_helpers,
             render_cache_mb=args.render_cache_mb or None,
+            page=args.page,
         ),
         log_level="warning",
         timeout_graceful_shutdown=1,

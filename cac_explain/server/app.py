@@ -54,6 +54,7 @@ def create_app(
     warm_cache: bool = True,
     render_helpers: int | None = None,
     render_cache_mb: float | None = DEFAULT_RENDER_CACHE_MB,
+    page: Path | None = None,
 ) -> FastAPI:
     """The dashboard for the runs in ``run_paths`` (run directories, or folders to scan).
 
@@ -62,8 +63,10 @@ def create_app(
     frames (`rendering.helper_pool`; None: one per core beyond the first).
     ``render_cache_mb``: megabytes of rendered frames each run may hold, the oldest renders
     deleted past it (default `limits.DEFAULT_RENDER_CACHE_MB`, as `cac-explain serve`; None: no
-    limit). The 3D view's Viser server listens on 127.0.0.1 and is
-    reached through this app's own port (`routers.viser`).
+    limit). ``page``: the folder of the page's files (index.html and its modules) to serve
+    instead of the installed page (`web_dir`): a copy of it with cards of one's own. The 3D
+    view's Viser server listens on 127.0.0.1 and is reached through this app's own port
+    (`routers.viser`).
     """
 
     @asynccontextmanager
@@ -112,7 +115,7 @@ def create_app(
     app.add_middleware(GZipMiddleware, minimum_size=2048, compresslevel=6)
 
     plotly_js = plotly_js_path()
-    web = web_dir()
+    web = web_dir() if page is None else page
 
     @app.get("/", include_in_schema=False)
     def index() -> FileResponse:

@@ -27,6 +27,11 @@ def test_paths_that_are_no_folder_are_refused(tmp_path, capsys, kind):
     assert str(path) in capsys.readouterr().err
 
 
+def test_a_page_folder_without_its_index_is_refused(trained_run, tmp_path, capsys):
+    assert main(["serve", str(trained_run), "--page", str(tmp_path)]) == 2
+    assert f"{tmp_path} holds no index.html" in capsys.readouterr().err
+
+
 def test_an_empty_folder_is_watched_and_a_run_started_there_appears(tmp_path, start_server):
     """Open the dashboard first, train after: a normal start."""
     from cac_explain.training import Trainer
