@@ -1,19 +1,21 @@
-// The dashboard: one slider position (a causal interval) drives every panel.
+// The dashboard: the address, the run picker, the slider and the event stream. One slider
+// position (a causal interval) drives every card; the cards are the `panels` list below, each
+// driven only through the Panel protocol (panel.js).
 
 import { getJSON, runPath, runStages, sweeps } from "./api.js";
-import {
-  drawExploration, drawObservations, drawTimeline, drawWeights, explorationMissing, moveCursor,
-  onTimelineClick,
-} from "./charts.js";
 import { ComparePanel } from "./compare.js";
+import { ExplorationPanel } from "./exploration.js";
 import { ExportMenu } from "./exports.js";
 import { GroupPanel } from "./group.js";
 import { InterventionPanel } from "./intervention.js";
 import { formatNumber, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
-import { Scene } from "./scene.js";
+import { ObservationsPanel } from "./observations.js";
+import { ScenePanel } from "./scene.js";
+import { TimelinePanel } from "./timeline.js";
 import { debounce } from "./timers.js";
 import { showPlayState } from "./icons.js";
+import { WeightsPanel } from "./weights.js";
 
 const PLAY_INTERVAL_MS = 600;
 const LIVE_RECHECK_MS = 15000;
@@ -21,14 +23,9 @@ const LIVE_RECHECK_MS = 15000;
 const $ = (id) => document.getElementById(id);
 const elements = {
   picker: $("run-picker"), meta: $("run-meta"), live: $("live"),
-  timeline: $("timeline-plot"), showSignals: $("show-signals"),
-  exploration: $("exploration-plot"), explorationNote: $("exploration-note"),
-  explorationEmpty: $("exploration-empty"), timelineNote: $("timeline-note"),
-  observationsTitle: $("observations-title"),
   slider: $("slider"), play: $("play"), prevStage: $("prev-stage"), nextStage: $("next-stage"),
   position: $("position"), sentence: $("stage-sentence"), notice: $("notice"),
-  exportMenu: $("export-menu"), welcome: $("welcome"), pickerLabel: $("run-picker").closest("label"),
-  weights: $("weights-plot"), observations: $("observations-plot"), facts: $("interval-facts"),
+  welcome: $("welcome"), pickerLabel: $("run-picker").closest("label"), facts: $("interval-facts"),
 };
 
 const state = {
@@ -36,54 +33,41 @@ const state = {
   sweepOf: new Map(), // run id -> the name of the sweep it belongs to
   runId: null,
   version: -1,
-  detail: null,
-  timeline: { steps: [], action_names: [], weights: {} },
-  metrics: { steps: [], mean_return: [], success_rate: [], reward_components: {} },
+  timeline: { steps: [] },
   stages: [],
-  exploration: null,
-  weightRange: [0, 2],
   index: 0,
   playTimer: null,
   views: new Map(), // `${runId}/${version}/${step}` -> interval view
-  clickBound: false,
 };
 const positionRequests = new Latest(); // newer slider moves win over slower earlier responses
 const recheckRunsLater = debounce(() => guard(loadRuns(), "run list"), LIVE_RECHECK_MS);
 
-const scene = new Scene($("scene-card"));
-const exportMenu = new ExportMenu($("export-menu"));
-const comparePanel = new ComparePanel($("compare-card"));
-const interventionPanel = new InterventionPanel($("intervention-card"));
-const groupPanel = new GroupPanel(
-  $("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed"), runName,
-);
-// The cards that follow the shown run and the slider (panel.js). The export menu follows the run
-// too, called on its own: it asks for its list before the run's data loads.
-const panels = [scene, interventionPanel, groupPanel, comparePanel];
+// What the timeline asks of the page on a click: the interval at `step`.
+function moveSliderTo(step) {
+  const index = steps().indexOf(step);
+  if (index >= 0) showPosition(index);
+}
+
+// Every card of the page, each its element's Panel, in the order the page calls them: a new
+// card is its module, its element in index.html and one row here (docs/extending.md).
+const panels = [
+  new ExportMenu($("export-menu")),
+  new TimelinePanel($("timeline-card"), moveSliderTo),
+  new WeightsPanel($("weights-card")),
+  new ScenePanel($("scene-card")),
+  new ObservationsPanel($("observations-card")),
+  new ExplorationPanel($("exploration-card")),
+  new InterventionPanel($("intervention-card")),
+  new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed")),
+  new ComparePanel($("compare-card")),
+];
 
 function steps() {
   return state.timeline.steps;
 }
 
-function runName(runId) {
-  return state.runs.find((r) => r.id === runId)?.name ?? runId;
-}
-
 function atLastPosition() {
   return state.index >= steps().length - 1;
-}
-
-function weightRange(timeline) {
-  const values = Object.values(timeline.weights).flat().filter(Number.isFinite);
-  if (!values.length) return [0, 2];
-  const top = Math.max(1.2, ...values) * 1.12;
-  return [Math.min(0, ...values), top];
-}
-
-// Whether the timeline carries any bootstrap interval of a weight.
-function hasBands(timeline) {
-  return Boolean(timeline.weights_lo) &&
-    Object.values(timeline.weights_lo).some((values) => values.some((value) => value !== null));
 }
 
 function renderMeta() {
@@ -119,10 +103,10 @@ function renderEmpty() {
   const empty = !state.runs.length;
   document.body.classList.toggle("no-runs", empty);
   elements.welcome.hidden = !empty;
-  elements.exportMenu.hidden = empty;
   elements.pickerLabel.hidden = empty;
-  for (const control of [elements.slider, elements.play, elements.prevStage, elements.nextStage,
-    elements.showSignals]) control.disabled = empty;
+  for (const control of [elements.slider, elements.play, elements.prevStage, elements.nextStage]) {
+    control.disabled = empty;
+  }
   if (empty) elements.meta.textContent = "";
 }
 
@@ -159,46 +143,20 @@ async function loadRuns() {
   renderEmpty();
   renderPicker();
   renderMeta();
-  if (state.runs.length) await groupPanel.refresh();
+  if (state.runs.length) await Promise.all(panels.map((panel) => panel.runsListed(state.runs)));
 }
 
+// The shown run's intervals (the slider's steps) and stages, then every card's own data of it.
 async function loadRunData() {
-  const base = runPath(state.runId);
-  const [timeline, metrics, stages, exploration, posthoc] = await Promise.all([
-    getJSON(`${base}/timeline`), getJSON(`${base}/metrics`), runStages.get(state.runId),
-    getJSON(`${base}/exploration`), getJSON(`${base}/posthoc`),
+  const [timeline, stages] = await Promise.all([
+    getJSON(`${runPath(state.runId)}/timeline`), runStages.get(state.runId),
   ]);
   state.timeline = timeline;
-  // The checkpoints replayed after training (cac-explain evaluate) are drawn with the metrics.
-  state.metrics = { ...metrics, posthoc: posthoc.protocols };
-  state.exploration = exploration;
   state.stages = stages.stages;
-  state.weightRange = weightRange(timeline);
   elements.slider.max = String(Math.max(0, timeline.steps.length - 1));
   elements.prevStage.disabled = elements.nextStage.disabled = state.stages.length < 2;
-  const cursor = timeline.steps[state.index] ?? 0;
-  await drawTimeline(elements.timeline, timeline, state.metrics, state.stages, cursor, elements.showSignals.checked);
-  elements.explorationNote.textContent = exploration.weights_applied
-    ? "(CAC: the causal weights scale each dimension's entropy term)"
-    : "(the causal weights above are recorded, not applied: this agent's entropy term is unweighted)";
-  // A panel shows what the run recorded, and says so in words where it recorded nothing.
-  elements.timelineNote.textContent = hasBands(timeline)
-    ? ""
-    : "(no bootstrap intervals recorded: the weights are shown without their uncertainty)";
-  const missing = explorationMissing(exploration);
-  elements.explorationEmpty.textContent = missing ?? "";
-  elements.explorationEmpty.hidden = missing === null;
-  elements.exploration.hidden = missing !== null;
-  if (missing === null) await drawExploration(elements.exploration, exploration, state.stages, cursor);
-  else Plotly.purge(elements.exploration);
-  if (!state.clickBound) {
-    // plotly adds .on() to the element with its first plot.
-    onTimelineClick(elements.timeline, (step) => {
-      const index = steps().indexOf(step);
-      if (index >= 0) showPosition(index);
-    });
-    state.clickBound = true;
-  }
+  const run = { id: state.runId, timeline, stages: state.stages };
+  await Promise.all(panels.map((panel) => panel.runLoaded(run)));
 }
 
 async function openFromHash(wanted) {
@@ -207,7 +165,9 @@ async function openFromHash(wanted) {
   if (wanted.run && !known) {
     notify(`No run "${wanted.run}" on this server; showing ${state.runs[0].id}.`);
   }
-  const runId = known ? wanted.run : (state.runId ?? groupPanel.defaultRun(state.runs[0].id));
+  const runId = known
+    ? wanted.run
+    : (state.runId ?? panels.reduce((chosen, panel) => panel.defaultRun(chosen), state.runs[0].id));
   if (runId !== state.runId) {
     await selectRun(runId, wanted.step);
     return;
@@ -230,13 +190,13 @@ async function selectRun(runId, step = null) {
   state.runId = runId;
   const run = state.runs.find((r) => r.id === runId);
   state.version = run ? run.version : -1;
-  state.detail = await getJSON(runPath(runId));
-  exportMenu.selectRun(runId); // not awaited: the menu's list loads beside the run's data
+  // Not awaited: what a card reads of the run alone (the export menu's list) loads beside the
+  // run's data.
+  for (const panel of panels) panel.selectRun(runId);
   await loadRunData();
   const index = intervalFor(step) ?? -1;
   renderPicker();
   renderMeta();
-  for (const panel of panels) panel.selectRun(runId);
   await showPosition(index >= 0 ? index : steps().length - 1);
 }
 
@@ -287,17 +247,11 @@ async function showPosition(index) {
   const step = allSteps[state.index];
   const ticket = positionRequests.begin();
   history.replaceState(null, "", `#run=${encodeURIComponent(state.runId)}&step=${step}`);
-  moveCursor(elements.timeline, state.stages, step);
-  moveCursor(elements.exploration, state.stages, step);
+  for (const panel of panels) panel.moveTo(step);
   const view = await intervalView(step);
   if (!positionRequests.isCurrent(ticket)) return;
   renderPosition(view);
-  drawWeights(elements.weights, view, state.weightRange);
-  elements.observationsTitle.textContent = view.top_effects?.length
-    ? `Top observation → reward effects (standardized${view.ci_level ? `, ${Math.round(100 * view.ci_level)}% CI of ${view.n_resamples ?? "?"} resamples` : ""})`
-    : "Top observation → reward coefficients (raw, not standardized)";
-  drawObservations(elements.observations, view);
-  for (const panel of panels) panel.show(view.checkpoint_step);
+  for (const panel of panels) panel.show(view);
   // The next position is likely next: ask for it now so a step of the slider shows at once.
   const next = allSteps[state.index + 1];
   if (next !== undefined) intervalView(next).catch(() => {});
@@ -341,10 +295,6 @@ function notify(text) {
 
 function onKey(event) {
   const target = event.target;
-  if (event.key === "Escape" && elements.exportMenu.open) {
-    elements.exportMenu.open = false;
-    return;
-  }
   const toggle = target instanceof HTMLButtonElement ||
     (target instanceof HTMLInputElement && (target.type === "checkbox" || target.type === "radio"));
   const typing = target instanceof HTMLSelectElement ||
@@ -407,13 +357,17 @@ function listen() {
 async function onRunsChanged() {
   // Runs joined, or the stream (re)connected and may have missed growth: catch up.
   await loadRuns();
-  if (state.runs.length) comparePanel.scheduleRefresh();
   const current = state.runs.find((r) => r.id === state.runId);
   if (!state.runId && state.runs.length) {
-    await openFromHash(hashParams()); // the first run in a folder watched from empty
+    await openFirstRun(); // the first run in a folder watched from empty
     return;
   }
   if (current && current.version !== state.version) await onRunGrew(current);
+}
+
+async function openFirstRun() {
+  await openFromHash(hashParams());
+  for (const panel of panels) panel.refresh(); // not awaited: the page is ready without them
 }
 
 function hashParams() {
@@ -461,16 +415,10 @@ async function main() {
     const wanted = hashParams();
     guard(openFromHash(wanted), "address");
   });
-  elements.showSignals.addEventListener("change", () => guard(
-    drawTimeline(elements.timeline, state.timeline, state.metrics, state.stages,
-      steps()[state.index] ?? 0, elements.showSignals.checked), "timeline"));
   await loadRuns();
   listen();
   // A watched folder may be empty at first: the first run that starts there opens itself.
-  if (state.runs.length) {
-    await openFromHash(hashParams());
-    comparePanel.refresh();
-  }
+  if (state.runs.length) await openFirstRun();
   document.body.dataset.ready = "true";
 }
 

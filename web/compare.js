@@ -38,6 +38,11 @@ export class ComparePanel extends Panel {
     this.task.addEventListener("change", () => this.drawCurves());
   }
 
+  // The served runs may have changed: the comparison follows, at most once per REFRESH_DELAY_MS.
+  runsListed() {
+    this.scheduleRefresh();
+  }
+
   runGrew() {
     this.scheduleRefresh();
   }

@@ -51,11 +51,15 @@ export class ExportMenu extends Panel {
     this.list = menu.querySelector(".export-list");
     this.runId = null;
     this.options = []; // the ExportOptions the menu lists, in its order
-    // A click elsewhere (or on a link: the download has started) closes the menu.
+    // A click elsewhere (or on a link: the download has started) closes the menu, and so does
+    // Escape.
     document.addEventListener("click", (event) => {
       if (!menu.contains(event.target) || event.target instanceof HTMLAnchorElement) {
         menu.open = false;
       }
+    });
+    document.addEventListener("keydown", (event) => {
+      if (event.key === "Escape") menu.open = false;
     });
   }
 

@@ -24,9 +24,9 @@ const GROUP_FILES = [
 const SEED_SYMBOLS = ["circle", "square", "diamond", "triangle-up", "x", "star", "cross", "pentagon"];
 
 export class GroupPanel extends Panel {
-  // `onSeed(runId)` shows another seed's run (the page's own run picker does the same);
-  // `nameOf(runId)` is the run's name, as the picker lists it.
-  constructor(card, checksBox, onSeed, nameOf) {
+  // `checksBox`: the group's stage checks, in the interventional check's card; `showRun(runId)`:
+  // the page shows another seed's run (its own run picker does the same).
+  constructor(card, checksBox, showRun) {
     super();
     this.card = card;
     this.checksBox = checksBox;
@@ -40,17 +40,18 @@ export class GroupPanel extends Panel {
     this.stages = card.querySelector("#group-stages");
     this.files = card.querySelector("#group-files");
     this.groups = [];
+    this.names = new Map(); // run id -> its name, as the page's run picker lists it
     this.shown = null; // the group id on screen
     this.latest = new Latest(); // a newer selection wins over a slower earlier response
-    this.nameOf = nameOf;
     this.scheduleRedraw = coalesce(() => {
       this.shown = null;
       this.selectRun(this.seedPicker.value);
     }, REDRAW_MS);
-    this.seedPicker.addEventListener("change", () => onSeed(this.seedPicker.value));
+    this.seedPicker.addEventListener("change", () => showRun(this.seedPicker.value));
   }
 
-  async refresh() {
+  async runsListed(runs) {
+    this.names = new Map(runs.map((run) => [run.id, run.name]));
     try {
       this.groups = await getJSON("/api/groups");
     } catch (error) {
@@ -89,7 +90,7 @@ export class GroupPanel extends Panel {
       const option = document.createElement("option");
       option.value = id;
       const median = id === group.median_run_id ? " (median by final success)" : "";
-      option.textContent = `seed ${group.seeds[i] ?? "?"}: ${this.nameOf(id)}${median}`;
+      option.textContent = `seed ${group.seeds[i] ?? "?"}: ${this.names.get(id) ?? id}${median}`;
       return option;
     }));
     this.seedPicker.value = runId;

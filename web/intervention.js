@@ -20,7 +20,7 @@ export class InterventionPanel extends Panel {
     this.plot = card.querySelector("#intervention-plot");
     this.runId = null;
     this.step = null;
-    this.schedulePoll = debounce(() => this.refresh().catch((error) => {
+    this.schedulePoll = debounce(() => this.followCheck().catch((error) => {
       this.status.textContent = error.message;
     }), POLL_MS);
     // Until the user picks a number of episodes the server chooses: a check stored in the run
@@ -31,7 +31,7 @@ export class InterventionPanel extends Panel {
     this.button.addEventListener("click", () => this.start());
     this.episodes.addEventListener("change", () => {
       this.episodesChosen = true;
-      this.show(this.step, true);
+      this.showCheckpoint(this.step, true);
     });
   }
 
@@ -45,7 +45,11 @@ export class InterventionPanel extends Panel {
     this.step = null;
   }
 
-  async show(step, force = false) {
+  show(view) {
+    return this.showCheckpoint(view.checkpoint_step);
+  }
+
+  async showCheckpoint(step, force = false) {
     if (step === this.step && !force) return;
     this.schedulePoll.cancel();
     this.step = step;
@@ -59,7 +63,7 @@ export class InterventionPanel extends Panel {
     }
     this.title.textContent = `checkpoint ${formatStep(step)}`;
     this.button.disabled = false;
-    await this.refresh();
+    await this.followCheck();
   }
 
   async start() {
@@ -70,10 +74,11 @@ export class InterventionPanel extends Panel {
     } catch (error) {
       this.status.textContent = error.message;
     }
-    await this.refresh();
+    await this.followCheck();
   }
 
-  async refresh() {
+  // Asks where the check of the shown checkpoint stands, draws it once done, polls until then.
+  async followCheck() {
     const asked = this.url();
     this.schedulePoll.cancel(); // one poll at a time, whoever asked
     let job;

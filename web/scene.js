@@ -29,7 +29,7 @@ function softwareWebGL() {
   }
 }
 
-export class Scene extends Panel {
+export class ScenePanel extends Panel {
   constructor(card) {
     super();
     this.body = card.querySelector("#scene-body");
@@ -87,7 +87,8 @@ export class Scene extends Panel {
     this.plot.hidden = true;
   }
 
-  async show(step) {
+  async show(view) {
+    const step = view.checkpoint_step;
     if (step === this.step) return;
     this.stopFrames(); // a playing rollout stops when the slider moves to another checkpoint
     this.step = step;
