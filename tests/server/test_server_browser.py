@@ -971,3 +971,32 @@ def test_an_export_added_to_the_table_reaches_the_cli_the_server_and_the_menu(pa
             ".map(e => e.textContent)"
         )
         assert headings == ["Paper figure", "Timeline data", "Metrics", "Stages", "Rerun", "Toys"]
+
+
+def test_a_panel_added_to_the_list_is_drawn_and_follows_the_slider(page, trained_run, tmp_path):
+    """A toy card added to a copy of the page in one place (docs/extending.md, "A new panel":
+    its module, its element, its row in app.js's list), served with `serve --page`: Chromium
+    draws it and the page calls it with the run and each step the slider shows."""
+    from support.page import page_with_toy_panel
+    from support.server import Server
+
+    folder = page_with_toy_panel(tmp_path / "page")
+    with Server(trained_run, "--page", folder) as server:
+        problems = _problems(page)
+        page.goto(server.url + "/")
+        page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+        run_id = page.locator("#run-picker").input_value()
+        toy = page.locator("#toy-step")
+        page.wait_for_function(
+            "(text) => document.getElementById('toy-step').innerText === text",
+            arg=f"{run_id} at step 400",
+        )
+        assert toy.is_visible() and page.locator("#toy-card").bounding_box()["height"] > 0
+        page.locator("#slider").focus()
+        page.keyboard.press("Home")
+        _position_is(page, 100)
+        assert toy.inner_text() == f"{run_id} at step 100"
+        page.keyboard.press("ArrowRight")
+        _position_is(page, 200)
+        assert toy.inner_text() == f"{run_id} at step 200"
+        assert not problems, problems
