@@ -131,28 +131,27 @@ def _repeated_episodes_note(evaluations: list[dict], episodes: int | None) -> st
 def _posthoc_line(run: Run) -> list[str]:
     """The run's post hoc evaluations (`cac-explain evaluate`), per protocol: the checkpoints
     evaluated and the episodes that succeeded at the last of them."""
-    episodes = run.posthoc_evaluations
-    if episodes.empty:
+    counts = run.posthoc_checkpoints
+    if counts.empty:
         return []
     said = []
     labels = {"stochastic": "the stochastic policy on its own configuration",
               "held-out": "the deterministic policy on held-out configurations"}  # fmt: skip
     for protocol, label in labels.items():
-        mine = episodes[episodes["protocol"] == protocol]
+        mine = counts[counts["protocol"] == protocol]
         if mine.empty:
             continue
-        last = mine[mine["step"] == mine["step"].max()]
-        at = f"{int(last['step'].iloc[0]):,} steps"
-        if last["success"].isna().any():
-            outcome = f"mean return {last['return'].mean():.1f} at {at}"
+        last = mine.iloc[-1]  # sorted by step
+        at = f"{int(last['step']):,} steps"
+        if np.isnan(last["successes"]):
+            outcome = f"mean return {last['mean_return']:.1f} at {at}"
         else:
-            outcome = f"{int(last['success'].astype(bool).sum())} of {len(last)} succeeding at {at}"
-            per_step = mine.groupby("step")["success"].apply(lambda s: int(s.astype(bool).sum()))
-            if len(per_step) > 1 and per_step.max() > 0:
-                outcome += f" (most: {per_step.max()} at {int(per_step.idxmax()):,} steps)"
+            outcome = f"{int(last['successes'])} of {int(last['episodes'])} succeeding at {at}"
+            best = mine.loc[mine["successes"].idxmax()]
+            if len(mine) > 1 and best["successes"] > 0:
+                outcome += f" (most: {int(best['successes'])} at {int(best['step']):,} steps)"
         said.append(
-            f"{label}: {mine['step'].nunique()} checkpoints of {last['episode'].nunique()} "
-            f"episodes, {outcome}"
+            f"{label}: {len(mine)} checkpoints of {int(last['episodes'])} episodes, {outcome}"
         )
     heading = "- Post hoc evaluation (`cac-explain evaluate`, docs/evaluation.md): "
     return [heading + "; ".join(said) + "."]

@@ -63,13 +63,13 @@ def seed_row(run: Run) -> dict[str, str]:
 def posthoc_cell(run: Run, protocol: str, budget: int) -> str:
     """The post hoc episodes of ``protocol`` (`cac-explain evaluate`) at the checkpoints of the
     final window that succeeded, as k of n."""
-    episodes = run.posthoc_evaluations
-    window = episodes[
-        (episodes["protocol"] == protocol) & (episodes["step"] > budget * (1 - FINAL_WINDOW))
+    counts = run.posthoc_checkpoints
+    window = counts[
+        (counts["protocol"] == protocol) & (counts["step"] > budget * (1 - FINAL_WINDOW))
     ]
     if window.empty:
         return NOT_YET
-    k, n = int(window["success"].astype(bool).sum()), len(window)
+    k, n = int(window["successes"].sum()), int(window["episodes"].sum())
     return f"{k} of {n} ({k / n:.0%})"
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -76,14 +77,12 @@ def summary(runs: list) -> str:
     lines = [f"{'run':<28} {'protocol':<11} {'checkpoints':>11} {'last step':>10} "
              f"{'success at last':>16} {'mean return at last':>20}"]  # fmt: skip
     for run in runs:
-        frame = run.posthoc_evaluations
-        for protocol, rows in frame.groupby("protocol"):
-            last_step = int(rows["step"].max())
-            last = rows[rows["step"] == last_step]
-            success = last["success"].dropna()
-            shown = f"{int(success.sum())}/{len(success)}" if len(success) else "-"
+        for protocol, rows in run.posthoc_checkpoints.groupby("protocol"):
+            last = rows.iloc[-1]  # sorted by step
+            no_success = math.isnan(last["successes"])  # the task has no success signal
+            shown = "-" if no_success else f"{int(last['successes'])}/{int(last['episodes'])}"
             lines.append(
-                f"{run.path.name:<28} {protocol:<11} {rows['step'].nunique():>11} "
-                f"{last_step:>10} {shown:>16} {last['return'].mean():>20.1f}"
+                f"{run.path.name:<28} {protocol:<11} {len(rows):>11} "
+                f"{int(last['step']):>10} {shown:>16} {last['mean_return']:>20.1f}"
             )
     return "\n".join(lines)

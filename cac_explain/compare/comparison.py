@@ -302,15 +302,15 @@ def final_posthoc_success(run: Run, protocol: str, budget_step: int) -> float:
     """The success of the run's post hoc episodes under ``protocol`` (`cac-explain evaluate`) at
     its checkpoints in the last ``FINAL_WINDOW`` of the budget (at least its last evaluated
     checkpoint at or before the budget); NaN where none was run or the task has no success."""
-    episodes = run.posthoc_evaluations
-    episodes = episodes[(episodes["protocol"] == protocol) & (episodes["step"] <= budget_step)]
-    episodes = episodes.dropna(subset=["success"])
-    if episodes.empty:
+    counts = run.posthoc_checkpoints
+    counts = counts[(counts["protocol"] == protocol) & (counts["step"] <= budget_step)]
+    counts = counts.dropna(subset=["successes"])
+    if counts.empty:
         return math.nan
-    window = episodes[episodes["step"] > budget_step * (1 - FINAL_WINDOW)]
+    window = counts[counts["step"] > budget_step * (1 - FINAL_WINDOW)]
     if window.empty:
-        window = episodes[episodes["step"] == episodes["step"].max()]
-    return float(window["success"].astype(float).mean())
+        window = counts.tail(1)  # sorted by step
+    return float(window["successes"].sum() / window["episodes"].sum())
 
 
 def _score_metric(runs: Sequence[Run], metric: str) -> str:

@@ -189,11 +189,10 @@ def posthoc_rates(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per post hoc protocol of the run (`cac-explain evaluate`): its checkpoint steps and the
     share of each one's episodes that succeeded (protocols without a success signal left out)."""
     rates = {}
-    episodes = run.posthoc_evaluations.dropna(subset=["success"])
-    for protocol, rows in episodes.groupby("protocol"):
-        per_step = rows.assign(success=rows["success"].astype(float)).groupby("step")["success"]
-        mean = per_step.mean()
-        rates[str(protocol)] = (mean.index.to_numpy(dtype=np.int64), mean.to_numpy(dtype=float))
+    counts = run.posthoc_checkpoints.dropna(subset=["successes"])
+    for protocol, rows in counts.groupby("protocol"):
+        rate = rows["successes"] / rows["episodes"]
+        rates[str(protocol)] = (rows["step"].to_numpy(dtype=np.int64), rate.to_numpy(dtype=float))
     return rates
 
 

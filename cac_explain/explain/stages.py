@@ -270,13 +270,14 @@ def _evaluation_success(
 
 
 def _posthoc_success(
-    episodes: pd.DataFrame, start_step: int, end_step: int
+    counts: pd.DataFrame, start_step: int, end_step: int
 ) -> dict[str, tuple[int, int]]:
-    """Per post hoc protocol, (succeeded, played) over the checkpoints in (start, end]."""
-    inside = episodes[(episodes["step"] > start_step) & (episodes["step"] <= end_step)]
-    inside = inside.dropna(subset=["success"])
+    """Per post hoc protocol, (succeeded, played) over the checkpoints in (start, end]
+    (`Run.posthoc_checkpoints`)."""
+    inside = counts[(counts["step"] > start_step) & (counts["step"] <= end_step)]
+    inside = inside.dropna(subset=["successes"])
     return {
-        str(protocol): (int(rows["success"].astype(bool).sum()), len(rows))
+        str(protocol): (int(rows["successes"].sum()), int(rows["episodes"].sum()))
         for protocol, rows in inside.groupby("protocol")
     }
 
@@ -493,7 +494,7 @@ def detect_stages(
     previous_se = np.zeros(len(names))
     start_step = _first_window_start(run, steps)
     episodes = run.training_episodes()
-    posthoc_episodes = run.posthoc_evaluations
+    posthoc_counts = run.posthoc_checkpoints
     evaluation_before = None
     means_before, baseline_name = _first_values(metrics, signals), "at the first evaluation"
 
@@ -525,7 +526,7 @@ def detect_stages(
         signal_means = _stage_means(metrics, signals, start_step, end_step) if signals else {}
         evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
         training = _training_success(episodes, start_step, end_step)
-        posthoc = _posthoc_success(posthoc_episodes, start_step, end_step)
+        posthoc = _posthoc_success(posthoc_counts, start_step, end_step)
         stages.append(
             Stage(
                 index=len(stages),

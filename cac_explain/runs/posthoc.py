@@ -9,12 +9,16 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pandas as pd
+
 from cac_explain.runs.atomic import write_bytes
 from cac_explain.runs.layout import POSTHOC_DIR, posthoc_path
 
 # Bumped when what an episode computes changes: files of another version are run again.
 POSTHOC_VERSION = 1
 EPISODE_FIELDS = ("step", "protocol", "episode", "seed", "success", "return", "length")
+CHECKPOINT_FIELDS = ("protocol", "step", "episodes", "successes", "mean_return")
 
 
 def stored_evaluation(
@@ -69,3 +73,22 @@ def evaluation_rows(run_path: str | os.PathLike[str]) -> list[dict[str, Any]]:
         for row in record.get("episodes", []):
             rows.append({"step": record["step"], "protocol": record["protocol"], **row})
     return rows
+
+
+def checkpoint_counts(episodes: pd.DataFrame) -> pd.DataFrame:
+    """The episodes of `Run.posthoc_evaluations` counted per (protocol, checkpoint step): the
+    episodes played, those that succeeded (NaN where an episode has no success signal: the task
+    defines none) and their mean return, sorted by protocol and step. Every reader that says
+    "k of n episodes succeeded" sums these columns."""
+    if episodes.empty:
+        return pd.DataFrame({name: [] for name in CHECKPOINT_FIELDS})
+    grouped = episodes.groupby(["protocol", "step"], sort=True)
+    successes = grouped["success"].agg(
+        lambda s: np.nan if s.isna().any() else float(s.astype(bool).sum())
+    )
+    counts = pd.DataFrame({
+        "episodes": grouped.size(), "successes": successes.astype(float),
+        "mean_return": grouped["return"].mean().astype(float),
+    }).reset_index()  # fmt: skip
+    counts["step"] = counts["step"].astype("int64")
+    return counts[list(CHECKPOINT_FIELDS)]

@@ -238,6 +238,15 @@ class Run(RunInfoFields):
         frame = pd.DataFrame(rows, columns=list(EPISODE_FIELDS))
         return frame.sort_values(["protocol", "step", "episode"], ignore_index=True)
 
+    @property
+    def posthoc_checkpoints(self) -> pd.DataFrame:
+        """The post hoc episodes counted per (protocol, checkpoint step): episodes, successes
+        (NaN where the task has no success signal), mean_return (`runs.posthoc.
+        checkpoint_counts`)."""
+        from cac_explain.runs.posthoc import checkpoint_counts
+
+        return checkpoint_counts(self.posthoc_evaluations)
+
     def timeline_long(self) -> pd.DataFrame:
         """The timeline with one row per (step, dimension): step, dimension, kind, weight,
         coefficient, and where the run recorded them the bootstrap interval of each

@@ -72,18 +72,14 @@ def get_metrics(request: Request, entry: Entry) -> Response:
 def get_posthoc(entry: Entry) -> PosthocEvaluations:
     # Read at each request: `cac-explain evaluate` writes them beside a run that may no longer
     # change, so they are outside the run's versioned snapshot. A few small files.
-    episodes = entry.run.posthoc_evaluations
+    counts = entry.run.posthoc_checkpoints
     protocols = {}
-    for protocol, rows in episodes.groupby("protocol"):
-        per_step = rows.groupby("step")
-        successes = per_step["success"].apply(
-            lambda s: None if s.isna().any() else int(s.astype(bool).sum())
-        )
+    for protocol, rows in counts.groupby("protocol"):
         protocols[str(protocol)] = PosthocProtocol(
-            steps=[int(step) for step in per_step.groups],
-            episodes=per_step.size().astype(int).tolist(),
-            successes=successes.tolist(),
-            mean_return=per_step["return"].mean().astype(float).tolist(),
+            steps=rows["step"].astype(int).tolist(),
+            episodes=rows["episodes"].astype(int).tolist(),
+            successes=[None if math.isnan(k) else int(k) for k in rows["successes"]],
+            mean_return=rows["mean_return"].astype(float).tolist(),
         )
     return PosthocEvaluations(protocols=protocols)
 
