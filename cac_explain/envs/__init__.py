@@ -12,6 +12,7 @@ from cac_explain.envs.base import (
     SUCCESS_KEY,
     TASK_VARIATIONS,
     PhysicsState,
+    RewardTerms,
     Task,
     TaskSpec,
 )
@@ -27,6 +28,7 @@ __all__ = [
     "SUCCESS_KEY",
     "TASK_VARIATIONS",
     "PhysicsState",
+    "RewardTerms",
     "Task",
     "TaskSpec",
     "UnknownTaskError",

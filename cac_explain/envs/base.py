@@ -27,6 +27,32 @@ made with; `per-episode`, a new one at every seeded reset. Other suites draw the
 
 
 @dataclass(frozen=True)
+class RewardTerms:
+    """Which of a task's reward components are terms of its reward, and how they make it.
+
+    `components` maps each term's name to its key in `info[REWARD_COMPONENTS_KEY]` (a suite may
+    report a term under another name: Meta-World's hammer calls its orientation factor
+    `near_object`); `additive`: the reward is the terms' weighted sum plus a constant, so a
+    weight split by term decomposes the total's; otherwise the terms combine in another way (a
+    product) and the split is by term, not a sum. `combination` says the formula in words and
+    `source` the suite's file it was read from."""
+
+    components: Mapping[str, str]
+    combination: str
+    additive: bool
+    source: str
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.components)
+
+    def values(self, info: Mapping[str, Any]) -> list[float]:
+        """The terms of one step, in `names` order, from its `info` (NaN where one is missing)."""
+        reported = info.get(REWARD_COMPONENTS_KEY, {})
+        return [float(reported.get(key, np.nan)) for key in self.components.values()]
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     """The static description of a task: what `cac-explain tasks` lists without building the env."""
 
@@ -263,6 +289,12 @@ class Task(gym.Env[np.ndarray, np.ndarray], abc.ABC):
                 f"{self.task_id} was made with render=False; pass render=True to make()"
             )
         return self._render_suite()
+
+    @property
+    def reward_terms(self) -> RewardTerms | None:
+        """The terms of the reward where the task declares them (a suite's table, checked
+        against its reward in tests/envs); None where it declares none."""
+        return None
 
     # --- MuJoCo access and replay ---------------------------------------------------------------
 

@@ -10,6 +10,7 @@ import numpy as np
 from cac_explain.envs.base import (
     REWARD_COMPONENTS_KEY,
     PhysicsState,
+    RewardTerms,
     Task,
     actuator_names,
     body_names,
@@ -26,6 +27,23 @@ LISTED_IDS: tuple[str, ...] = (
     "HalfCheetah-v5", "Hopper-v5", "Walker2d-v5", "Ant-v5", "Humanoid-v5", "HumanoidStandup-v5",
     "Swimmer-v5", "Reacher-v5", "Pusher-v5", "InvertedPendulum-v5", "InvertedDoublePendulum-v5",
 )  # fmt: skip
+
+# The v5 MuJoCo envs whose info["reward_<term>"] entries sum to the reward (HumanoidStandup adds
+# a constant 1), as each env's `step` computes it in gymnasium 1.4 envs/mujoco/<file>: the terms
+# and the file. InvertedPendulum has one term, and InvertedDoublePendulum reports only its alive
+# bonus beside two penalties it does not report: no terms.
+V5_REWARD_TERMS: dict[str, tuple[tuple[str, ...], str]] = {
+    "HalfCheetah-v5": (("forward", "ctrl"), "half_cheetah_v5.py"),
+    "Hopper-v5": (("forward", "survive", "ctrl"), "hopper_v5.py"),
+    "Walker2d-v5": (("forward", "survive", "ctrl"), "walker2d_v5.py"),
+    "Ant-v5": (("forward", "survive", "ctrl", "contact"), "ant_v5.py"),
+    "Humanoid-v5": (("forward", "survive", "ctrl", "contact"), "humanoid_v5.py"),
+    "HumanoidStandup-v5": (("linup", "quadctrl", "impact"), "humanoidstandup_v5.py"),
+    "Swimmer-v5": (("forward", "ctrl"), "swimmer_v5.py"),
+    "Reacher-v5": (("dist", "ctrl"), "reacher_v5.py"),
+    "Pusher-v5": (("dist", "near", "ctrl"), "pusher_v5.py"),
+}
+V5_REWARD_CONSTANT = {"HumanoidStandup-v5": 1.0}
 
 SPATIAL_AXES = ("wx", "wy", "wz", "vx", "vy", "vz")  # MuJoCo's (rotation, translation) order
 WRENCH_AXES = ("torque x", "torque y", "torque z", "force x", "force y", "force z")
@@ -197,6 +215,20 @@ class GymTask(Task):
 
     def _render_suite(self) -> np.ndarray:
         return self._env.render()
+
+    @property
+    def reward_terms(self) -> RewardTerms | None:
+        env_id = self.task_id.removeprefix(f"{SUITE}/")
+        if env_id not in V5_REWARD_TERMS:
+            return None
+        terms, file = V5_REWARD_TERMS[env_id]
+        constant = V5_REWARD_CONSTANT.get(env_id)
+        return RewardTerms(
+            components={name: name for name in terms},
+            combination=" + ".join(terms) + (f" + {constant:g}" if constant else ""),
+            additive=True,
+            source=f"gymnasium 1.4 envs/mujoco/{file}, step",
+        )
 
     def get_physics_state(self) -> PhysicsState:
         self._require_mujoco()

@@ -11,6 +11,7 @@ from cac_explain.envs.base import (
     SUCCESS_KEY,
     TASK_VARIATIONS,
     PhysicsState,
+    RewardTerms,
     Task,
     use_headless_gl,
 )
@@ -51,6 +52,25 @@ REWARD_COMPONENT_NAMES: tuple[str, ...] = (
     "obj_to_target",
     "unscaled_reward",
 )
+
+
+# The tasks whose reward terms are declared, each read from its v2 reward function
+# (`compute_reward`, reward_function_version "v2", the suite's default) in metaworld 3.1.1. Hammer
+# returns (reward, reward_grab, reward_quat, reward_in_place, success) and `evaluate_state` files
+# reward_quat under "near_object".
+REWARD_TERMS: dict[str, RewardTerms] = {
+    "hammer-v3": RewardTerms(
+        components={
+            "grasp_reward": "grasp_reward",
+            "in_place_reward": "in_place_reward",
+            "reward_quat": "near_object",
+        },
+        combination="(2 grasp_reward + 6 in_place_reward) x reward_quat, replaced by 10 on "
+        "success when it exceeds 5",
+        additive=False,
+        source="metaworld 3.1.1 envs/sawyer_hammer_v3.py, compute_reward",
+    ),
+}
 
 
 def _frame_names(prefix: str) -> list[str]:
@@ -150,6 +170,12 @@ class MetaWorldTask(Task):
 
     def _render_suite(self) -> np.ndarray:
         return self._env.render()
+
+    @property
+    def reward_terms(self) -> RewardTerms | None:
+        """The declared terms of the dense reward (`REWARD_TERMS`); a sparse task's reward is its
+        success alone."""
+        return None if self._sparse else REWARD_TERMS.get(self.task_id.removeprefix(f"{SUITE}/"))
 
     def _state_extras(self) -> dict[str, np.ndarray | None]:
         if self._last_observation is None:
