@@ -3,17 +3,23 @@ standardized observation effects, as the timeline record a run stores.
 
 The trainer's causal step (Algorithm 1, every I steps) and the post-hoc weights of an imported
 agent's checkpoints (`importers.sb3`) both call `causal_step_record`, so an imported run's weights
-are computed exactly as a CAC run's are.
+are computed exactly as a CAC run's are. Given the reward's terms, the step fits each of them
+beside the total (`causal.terms`) and records them under "terms".
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from cac_explain.causal.uncertainty import bootstrap_causal_weights, grouped_effects
+from cac_explain.causal.terms import check_term_settings, term_weights
+from cac_explain.causal.uncertainty import (
+    BootstrapWeights,
+    bootstrap_causal_weights,
+    grouped_effects,
+)
 from cac_explain.causal.weights import CausalWeights, ColumnLayout, causal_weights
 
 
@@ -28,12 +34,20 @@ def causal_step_record(
     bootstrap: int,
     level: float,
     random_state: Any,
+    terms: Mapping[str, np.ndarray] | None = None,
 ) -> tuple[dict[str, Any], CausalWeights]:
     """The timeline fields of one causal step (without `step` and `applied`) and its result.
 
     `prior`: "sink" (the reward a sink: the adaptive lasso of r on every column), "raw" (ACE's
     own computation, method "ace") or anything else for the method's unconstrained order;
-    `bootstrap` resamples (0: none) at `level`, seeded by `random_state`."""
+    `bootstrap` resamples (0: none) at `level`, seeded by `random_state`.
+
+    `terms` (term name -> one value per transition): the reward's terms, each fitted on the same
+    columns, order and resamples as the total; the record gains "terms", one
+    `TermWeights.to_record()` per name, and its other fields are the same with terms or without.
+    Prior "raw" and method "dagma" offer no terms (ValueError, before any fit)."""
+    if terms is not None:
+        check_term_settings(method, prior)
     layout = ColumnLayout(observations.shape[1], actions.shape[1])
     data = layout.stack(observations, actions, rewards)
     method = "ace" if prior == "raw" else method
@@ -41,6 +55,7 @@ def causal_step_record(
     result = causal_weights(data, layout, method=method, reward_as_sink=sink)
     record: dict[str, Any] = result.to_record()
     resampled = None
+    resamples: BootstrapWeights | None = None
     if bootstrap and not result.is_fallback:
         resamples = bootstrap_causal_weights(
             data, layout, bootstrap, method=method, reward_as_sink=sink, level=level,
@@ -55,4 +70,9 @@ def causal_step_record(
             resampled, level,
         )
     ]  # fmt: skip
+    if terms is not None:
+        record["terms"] = {
+            term.name: term.to_record()
+            for term in term_weights(data, layout, terms, result, resamples)
+        }
     return record, result

@@ -145,6 +145,10 @@ class BootstrapWeights:
     weights: np.ndarray  # (n_ok, n_actions)
     action_coefficients: np.ndarray  # (n_ok, n_actions)
     observation_coefficients: np.ndarray  # (n_ok, n_observations)
+    # Every resample's row indices and the fit on them (fallbacks included), in the order drawn:
+    # the reward-term fits (`causal.terms`) refit the same rows on the same columns and order.
+    rows: tuple[np.ndarray, ...] = ()
+    fits: tuple[CausalWeights, ...] = ()
 
     def interval(self, samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         tail = 100 * (1 - self.level) / 2
@@ -194,8 +198,8 @@ def bootstrap_causal_weights(
     )
     data = np.asarray(data, dtype=np.float64)
     index = np.arange(len(data))
-    fits: list[CausalWeights] = []
-    failed = 0
+    drawn: list[np.ndarray] = []
+    every_fit: list[CausalWeights] = []
     for _ in range(n_resamples):
         rows = resample(index, random_state=generator)
         # A resample repeats rows, so LARS often stops early on exact fits: sklearn warns
@@ -203,10 +207,9 @@ def bootstrap_causal_weights(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConvergenceWarning)
             fit = causal_weights(data[rows], layout, method=method, reward_as_sink=reward_as_sink)
-        if fit.is_fallback:
-            failed += 1
-        else:
-            fits.append(fit)
+        drawn.append(rows)
+        every_fit.append(fit)
+    fits = [fit for fit in every_fit if not fit.is_fallback]
 
     def stacked(name: str, width: int) -> np.ndarray:
         if not fits:
@@ -216,8 +219,10 @@ def bootstrap_causal_weights(
     return BootstrapWeights(
         level=level,
         n_resamples=n_resamples,
-        n_failed=failed,
+        n_failed=n_resamples - len(fits),
         weights=stacked("weights", layout.n_actions),
         action_coefficients=stacked("action_coefficients", layout.n_actions),
         observation_coefficients=stacked("observation_coefficients", layout.n_observations),
+        rows=tuple(drawn),
+        fits=tuple(every_fit),
     )
