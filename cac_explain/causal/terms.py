@@ -479,8 +479,8 @@ def _lasso_paths(gram: np.ndarray, xy: np.ndarray, n: int) -> tuple[np.ndarray, 
             correlations[index] -= gamma[:, None] * change
             leaving = act_m & drops[:, None] & (to_zero == first_zero[:, None])
             if leaving.any():
-                # A leaving coefficient is 0, not the rounding residue of b + gamma u (which
-                # sklearn leaves in 1 case out of a few, and its BIC support then counts it).
+                # A leaving coefficient is 0, not the rounding residue of b + gamma u (sklearn
+                # leaves one about 1 time in 10, and its BIC support then counts it as kept).
                 b_leaving, j_leaving = np.nonzero(leaving)
                 rows = index[b_leaving]
                 beta[rows, j_leaving] = 0.0
