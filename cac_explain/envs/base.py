@@ -46,6 +46,16 @@ class RewardTerms:
     def names(self) -> tuple[str, ...]:
         return tuple(self.components)
 
+    def to_record(self) -> dict[str, Any]:
+        """What a run stores of the declaration (run.json's `reward_terms`)."""
+        return {
+            "names": list(self.names),
+            "components": dict(self.components),
+            "combination": self.combination,
+            "additive": self.additive,
+            "source": self.source,
+        }
+
     def values(self, info: Mapping[str, Any]) -> list[float]:
         """The terms of one step, in `names` order, from its `info` (NaN where one is missing)."""
         reported = info.get(REWARD_COMPONENTS_KEY, {})

@@ -25,10 +25,16 @@ _ACTION_FIELDS = tuple(f"{key}{b}" for key in ("weights", "action_coefficients")
 _OBSERVATION_FIELDS = tuple(f"observation_coefficients{b}" for b in _BOUNDS)
 
 
+# Record fields read by a frame of their own: the reward-term fits (`Run.term_weights`).
+_OWN_FRAMES = ("terms",)
+
+
 def _flatten(record: Mapping[str, Any], dimensions: Mapping[str, Sequence[str]]) -> dict[str, Any]:
     """One DataFrame row: per-dimension lists and dicts spread into ``field[key]`` columns."""
     row: dict[str, Any] = {}
     for key, value in record.items():
+        if key in _OWN_FRAMES:
+            continue
         names = dimensions.get(key)
         if names is not None and isinstance(value, list) and len(value) == len(names):
             row.update({f"{key}[{name}]": item for name, item in zip(names, value, strict=True)})
@@ -291,6 +297,29 @@ class Run(RunInfoFields):
         # A run that recorded no intervals reads as it always did.
         bounds = [name for name in columns if name.endswith(("_lo", "_hi"))]
         return frame.drop(columns=[name for name in bounds if frame[name].isna().all()])
+
+    @property
+    def term_weights(self) -> pd.DataFrame:
+        """The causal weights of each reward term (`Run.reward_terms`), one row per (step, term,
+        action dimension): weight, weight_lo, weight_hi, coefficient, coefficient_lo,
+        coefficient_hi, the term's variance_share of the reward in the interval, the
+        fallback_reason of a term that could not be fitted (its numbers then NaN) and the source
+        (``training``: fitted at the run's own causal steps). Empty where none were recorded."""
+        columns = ["step", "term", "dimension", "weight", "weight_lo", "weight_hi",
+                   "coefficient", "coefficient_lo", "coefficient_hi", "variance_share",
+                   "fallback_reason", "source"]  # fmt: skip
+        keys = ("weights", "weights_lo", "weights_hi", "action_coefficients",
+                "action_coefficients_lo", "action_coefficients_hi")  # fmt: skip
+        rows = []
+        for record in self._tails["timeline"].records:
+            for term, fit in (record.get("terms") or {}).items():
+                for i, name in enumerate(self.action_names):
+                    values = [(fit.get(key) or [None] * (i + 1))[i] for key in keys]
+                    rows.append((record["step"], term, name, *values, fit.get("variance_share"),
+                                 fit.get("fallback_reason"), "training"))  # fmt: skip
+        frame = pd.DataFrame(rows, columns=columns)
+        floats = {name: "float64" for name in columns[3:10]}
+        return frame.astype({"step": "int64", **floats})
 
     def nearest_checkpoint(self, step: int) -> tuple[int, Path] | None:
         """The policy checkpoint closest to ``step`` (the earlier one on a tie); None if none."""

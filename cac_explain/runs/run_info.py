@@ -70,10 +70,12 @@ def build_run_info(
     seed: int,
     action_names: Sequence[str],
     observation_names: Sequence[str],
+    reward_terms: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     actions = _dimension_names("action", action_names)
     if not actions:
         raise ValueError("a run needs at least one action name")
+    extra = {} if reward_terms is None else {"reward_terms": to_json_value(dict(reward_terms))}
     return {
         "format_version": FORMAT_VERSION,
         "task_id": task_id,
@@ -85,6 +87,7 @@ def build_run_info(
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "versions": package_versions(),
         "machine": machine_description(),
+        **extra,
     }
 
 
@@ -155,6 +158,14 @@ class RunInfoFields:
     def config(self) -> dict[str, Any]:
         """Every hyperparameter of the run (``run.json["config"]``)."""
         return self.run_info["config"]
+
+    @property
+    def reward_terms(self) -> dict[str, Any] | None:
+        """The reward terms the run's task declares (`envs.RewardTerms`: names, combination,
+        additive, source), which its causal steps fit beside the total; None where the task
+        declares none or the run was written before terms were recorded."""
+        terms = self.run_info.get("reward_terms")
+        return terms if isinstance(terms, dict) else None
 
     @property
     def task_id(self) -> str:

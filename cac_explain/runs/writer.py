@@ -131,10 +131,12 @@ class RunWriter(RunInfoFields):
         seed: int,
         action_names: Sequence[str],
         observation_names: Sequence[str],
+        reward_terms: Mapping[str, Any] | None = None,
         keep_resume_states: int = 1,
         sync_every_append: bool = False,
     ) -> RunWriter:
-        """Start a new run in ``path``, which must not exist or be an empty directory."""
+        """Start a new run in ``path``, which must not exist or be an empty directory.
+        `reward_terms`: the task's declared terms (`envs.RewardTerms.to_record()`), if any."""
         _check_keep_resume_states(keep_resume_states)
         run_dir = Path(path)
         if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
@@ -146,6 +148,7 @@ class RunWriter(RunInfoFields):
             seed=seed,
             action_names=action_names,
             observation_names=observation_names,
+            reward_terms=reward_terms,
         )
         run_dir.mkdir(parents=True, exist_ok=True)
         lock_fd = _lock(run_dir)

@@ -32,12 +32,14 @@ import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal.step import causal_step_record
+from cac_explain.causal.terms import TERM_METHODS, TERM_PRIORS
 from cac_explain.envs import SUCCESS_KEY, make
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
 from cac_explain.runs.config import TrainConfig
 from cac_explain.training.evaluation import evaluate
 from cac_explain.training.hooks import Progress, TrainingHook
+from cac_explain.training.reward_terms import RewardTermLog
 
 
 @dataclass
@@ -85,6 +87,17 @@ class Trainer:
         self.sample_generator = torch.Generator(device=self.device)
         self.sample_generator.manual_seed(config.seed + 1)
         self.rng = np.random.default_rng(config.seed)  # warm-up actions
+        # The reward's terms where the task declares them and the causal method fits them
+        # (`causal.terms`: not ACE's raw computation, not DAGMA), kept for D_c's per-term fits.
+        self.declared_terms = self.task.reward_terms
+        self.term_log = (
+            RewardTermLog(self.declared_terms.names, config.causal_samples)
+            if self.declared_terms is not None
+            and (config.weights_applied or config.record_causal_weights)
+            and config.causal_prior in TERM_PRIORS
+            and config.causal_method in TERM_METHODS
+            else None
+        )
         self.writer = _writer or RunWriter.create(
             run_dir,
             task_id=config.task_id,
@@ -93,6 +106,7 @@ class Trainer:
             seed=config.seed,
             action_names=self.task.action_names,
             observation_names=self.task.observation_names,
+            reward_terms=None if self.term_log is None else self.declared_terms.to_record(),
         )
         self.run_dir = self.writer.path
         self.step = 0
@@ -207,6 +221,8 @@ class Trainer:
             action = self.agent.act(self._observation)
         next_observation, reward, terminated, truncated, info = self.task.step(action)
         self.replay.add(self._observation, action, reward, next_observation, terminated)
+        if self.term_log is not None:
+            self.term_log.add(self.declared_terms.values(info))
         self.step += 1
         self._episode_return += reward
         self._episode_success = self._episode_success or bool(info.get(SUCCESS_KEY, False))
@@ -256,6 +272,7 @@ class Trainer:
             return
         started = time.perf_counter()
         observations, actions, rewards = self.replay.newest(config.causal_samples)
+        terms = None if self.term_log is None else self.term_log.by_name(len(rewards))
         fields, result = causal_step_record(
             observations,
             actions,
@@ -266,6 +283,7 @@ class Trainer:
             bootstrap=config.causal_bootstrap,
             level=config.causal_ci_level,
             random_state=[config.seed, self.step],  # reproducible across resumes
+            terms=terms,
         )
         record: dict[str, Any] = {"step": self.step, "applied": applies, **fields}
         self.causal_seconds += time.perf_counter() - started
@@ -333,6 +351,8 @@ class Trainer:
         agent_state = self.agent.state_dict()
         tensors = {f"agent.{k}": v for k, v in agent_state.tensors.items()}
         tensors.update({f"replay.{k}": v for k, v in self.replay.state_dict().items()})
+        if self.term_log is not None:
+            tensors.update({f"terms.{k}": v for k, v in self.term_log.state_dict().items()})
         tensors["sample_generator"] = self.sample_generator.get_state()
         extra = {
             "step": self.step,
@@ -356,6 +376,10 @@ class Trainer:
 
         self.agent.load_state_dict(AgentState(tensors=part("agent."), meta=extra["agent_meta"]))
         self.replay.load_state_dict(part("replay."))
+        # A state written before terms were kept has none: the log starts empty, and the term
+        # fits of the next N_c steps record that D_c's older terms are missing.
+        if self.term_log is not None and (terms := part("terms.")):
+            self.term_log.load_state_dict(terms)
         self.sample_generator.set_state(tensors["sample_generator"])
         self.rng.bit_generator.state = _rng_state_from_json(extra["numpy_rng"])
         self.step = int(extra["step"])
