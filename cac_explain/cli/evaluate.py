@@ -29,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(handler=run)
 
 
-def _steps(text: str | None) -> list[int] | None:
+def checkpoint_steps(text: str | None) -> list[int] | None:
+    """`--steps`' comma-separated steps (None: every checkpoint)."""
     if text is None:
         return None
     try:
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
             runs,
             protocols=protocols_of(args.protocol),
             episodes=args.episodes,
-            steps=_steps(args.steps),
+            steps=checkpoint_steps(args.steps),
             seed=args.seed,
         )
         if args.workers < 1:

@@ -30,7 +30,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from cac_explain.runs.posthoc import POSTHOC_VERSION, save_evaluation, stored_ev
 if TYPE_CHECKING:
     from cac_explain.runs import Run
 
+Job = TypeVar("Job")
 PROTOCOLS = ("stochastic", "held-out")
 PROTOCOL_CHOICES = (*PROTOCOLS, "all")
 DEFAULT_EPISODES = 20
@@ -172,18 +173,20 @@ def plan_jobs(
 
 
 def run_jobs(
-    jobs: Sequence[PosthocJob],
+    jobs: Sequence[Job],
     *,
     workers: int = 1,
-    progress: Callable[[PosthocJob], None] | None = None,
+    progress: Callable[[Job], None] | None = None,
+    work: Callable[[Job], Job] = _evaluate_and_save,
 ) -> None:
-    """Do ``jobs``, each stored as it finishes (a stop loses at most the ones in flight), on
-    ``workers`` processes (each one torch thread)."""
+    """Do ``jobs`` with ``work`` (a module-level function that stores a job's result and returns
+    the job: an evaluation by default, `term_fits.fit_and_save`), each stored as it finishes (a
+    stop loses at most the ones in flight), on ``workers`` processes (each one torch thread)."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
-            _evaluate_and_save(job)
+            work(job)
             if progress is not None:
                 progress(job)
         return
@@ -192,6 +195,6 @@ def run_jobs(
     # Spawned, not forked: a forked child would inherit the parent's torch and MuJoCo state.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        for job in pool.map(_evaluate_and_save, jobs):
+        for job in pool.map(work, jobs):
             if progress is not None:
                 progress(job)

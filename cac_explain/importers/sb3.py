@@ -287,45 +287,6 @@ def read_checkpoint(path: str | os.PathLike[str]) -> SB3Checkpoint:
     return SB3Checkpoint(path, algo, step, int(obs_shape[0]), low, high, config, ours)
 
 
-def _rollout(
-    policy: Any,
-    task: Any,
-    algo: str,
-    samples: int,
-    seed: int,
-    step: int,
-    noise_scale: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """`samples` transitions (observation, action, reward) of the policy as it explores,
-    episodes reset with the run's training episode seeds, the noise seeded by (seed, step)."""
-    import torch
-
-    from cac_explain.envs.seeding import episode_seed
-
-    generator = torch.Generator().manual_seed(
-        int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
-    )
-    rng = np.random.default_rng([seed, step])
-    observations = np.empty((samples, task.observation_space.shape[0]), dtype=np.float32)
-    actions = np.empty((samples, task.action_space.shape[0]), dtype=np.float32)
-    rewards = np.empty(samples, dtype=np.float64)
-    episode = 0
-    observation, _ = task.reset(seed=episode_seed(seed, episode))
-    for t in range(samples):
-        if algo == "td3":  # an actor without a spread: its exploration noise
-            action = policy.act(observation, deterministic=True)
-            action = np.clip(action + noise_scale * rng.standard_normal(action.shape), -1.0, 1.0)
-        else:
-            action = policy.act(observation, deterministic=False, generator=generator)
-        next_observation, reward, terminated, truncated, _ = task.step(action)
-        observations[t], actions[t], rewards[t] = observation, action, reward
-        observation = next_observation
-        if terminated or truncated:
-            episode += 1
-            observation, _ = task.reset(seed=episode_seed(seed, episode))
-    return observations, actions, rewards
-
-
 def import_sb3(
     sources: Sequence[str | os.PathLike[str]],
     run_dir: str | os.PathLike[str],
@@ -353,6 +314,7 @@ def import_sb3(
     from cac_explain.causal.step import causal_step_record
     from cac_explain.envs import make, task_spec
     from cac_explain.envs.seeding import episode_seed
+    from cac_explain.policy_replay import exploring_transitions
     from cac_explain.runs import RunWriter
     from cac_explain.runs.config import ImportedRunConfig, preset_config
     from cac_explain.training.evaluation import evaluate
@@ -436,11 +398,12 @@ def import_sb3(
                     tensors["obs_scale"] = torch.as_tensor(normalizer["scale"], dtype=torch.float32)
                     policy_config["obs_clip"] = normalizer["clip"]
                 policy = Policy.from_state_dict(tensors, policy_config)
-                observations, actions, rewards = _rollout(
-                    policy, task, algo, samples, seed, checkpoint.step, td3_noise
-                )
+                played = exploring_transitions(
+                    policy, task, samples, seed=seed, step=checkpoint.step,
+                    exploration_noise=td3_noise,
+                )  # fmt: skip
                 fields, _ = causal_step_record(
-                    observations, actions, rewards, task.observation_names,
+                    played.observations, played.actions, played.rewards, task.observation_names,
                     method=preset.causal_method, prior=preset.causal_prior,
                     bootstrap=preset.causal_bootstrap, level=preset.causal_ci_level,
                     random_state=[seed, checkpoint.step],

@@ -299,24 +299,42 @@ class Run(RunInfoFields):
         return frame.drop(columns=[name for name in bounds if frame[name].isna().all()])
 
     @property
+    def reward_terms(self) -> dict[str, Any] | None:
+        """The reward terms the run's task declares (`envs.RewardTerms.to_record()`): run.json's,
+        else those its post hoc fits used; None where it has neither."""
+        from cac_explain.runs.posthoc import term_fit_records
+
+        declared = super().reward_terms
+        if declared is None and (fits := term_fit_records(self.path)):
+            return fits[-1].get("reward_terms")
+        return declared
+
+    @property
     def term_weights(self) -> pd.DataFrame:
         """The causal weights of each reward term (`Run.reward_terms`), one row per (step, term,
         action dimension): weight, weight_lo, weight_hi, coefficient, coefficient_lo,
         coefficient_hi, the term's variance_share of the reward in the interval, the
-        fallback_reason of a term that could not be fitted (its numbers then NaN) and the source
-        (``training``: fitted at the run's own causal steps). Empty where none were recorded."""
+        fallback_reason of a term that could not be fitted (its numbers then NaN) and the source:
+        ``training`` (fitted on D_c at the run's own causal steps) or ``post hoc`` (on the
+        checkpoint's own exploring transitions, `explain.term_fits`). Empty where neither was
+        recorded."""
         columns = ["step", "term", "dimension", "weight", "weight_lo", "weight_hi",
                    "coefficient", "coefficient_lo", "coefficient_hi", "variance_share",
                    "fallback_reason", "source"]  # fmt: skip
         keys = ("weights", "weights_lo", "weights_hi", "action_coefficients",
                 "action_coefficients_lo", "action_coefficients_hi")  # fmt: skip
+        from cac_explain.runs.posthoc import term_fit_records
+
+        fits = [(record, "training") for record in self._tails["timeline"].records]
+        fits += [(stored["fit"] | {"step": stored["step"]}, "post hoc")
+                 for stored in term_fit_records(self.path)]  # fmt: skip
         rows = []
-        for record in self._tails["timeline"].records:
+        for record, source in fits:
             for term, fit in (record.get("terms") or {}).items():
                 for i, name in enumerate(self.action_names):
                     values = [(fit.get(key) or [None] * (i + 1))[i] for key in keys]
                     rows.append((record["step"], term, name, *values, fit.get("variance_share"),
-                                 fit.get("fallback_reason"), "training"))  # fmt: skip
+                                 fit.get("fallback_reason"), source))  # fmt: skip
         frame = pd.DataFrame(rows, columns=columns)
         floats = {name: "float64" for name in columns[3:10]}
         return frame.astype({"step": "int64", **floats})
