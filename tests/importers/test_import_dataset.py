@@ -67,10 +67,10 @@ def test_the_same_log_as_csv_and_parquet_read_in_chunks_gives_the_same_weights(t
     np.savez(tmp_path / "log.npz", **log)
     as_table(log).to_csv(tmp_path / "log.csv", index=False)
     as_table(log).to_parquet(tmp_path / "log.parquet", row_group_size=500)
+    paths = [tmp_path / f"log.{suffix}" for suffix in ("npz", "csv", "parquet")]
     runs = [
-        open_run(import_dataset(tmp_path / f"log.{suffix}", tmp_path / suffix, window=WINDOW,
-                                chunk_rows=700))  # fmt: skip
-        for suffix in ("npz", "csv", "parquet")
+        open_run(import_dataset(path, tmp_path / path.suffix[1:], window=WINDOW, chunk_rows=700))
+        for path in paths
     ]
     weights = [run.timeline.filter(like="weights[").to_numpy() for run in runs]
     np.testing.assert_allclose(weights[1], weights[0], atol=1e-9)
@@ -95,16 +95,32 @@ def test_windows_grouped_by_an_epoch_column_are_stored_at_its_values(tmp_path):
 @pytest.mark.parametrize(
     ("write", "message"),
     [
-        (lambda log, path: np.savez(path, **{**log, "rewards": np.where(
-            np.arange(len(log["rewards"])) == 4321, np.nan, log["rewards"])}),
-         "1 values are NaN, inf or empty, the first in row 4321 column 'rewards'"),
-        (lambda log, path: np.savez(path, **{**log, "actions": log["actions"][:-5]}),
-         "arrays of different lengths"),
-        (lambda log, path: np.savez(path, **{**log, "rewards": np.array(
-            [object()] * len(log["rewards"]), dtype=object)}),
-         "allow_pickle=False"),
-        (lambda log, path: np.savez(path, states=log["observations"], **log),
-         "observations could be 'observations' or 'states'"),
+        (
+            lambda log, path: np.savez(
+                path,
+                **{
+                    **log,
+                    "rewards": np.where(
+                        np.arange(len(log["rewards"])) == 4321, np.nan, log["rewards"]
+                    ),
+                },
+            ),
+            "1 values are NaN, inf or empty, the first in row 4321 column 'rewards'",
+        ),
+        (
+            lambda log, path: np.savez(path, **{**log, "actions": log["actions"][:-5]}),
+            "arrays of different lengths",
+        ),
+        (
+            lambda log, path: np.savez(
+                path, **{**log, "rewards": np.array([object()] * len(log["rewards"]), dtype=object)}
+            ),
+            "allow_pickle=False",
+        ),
+        (
+            lambda log, path: np.savez(path, states=log["observations"], **log),
+            "observations could be 'observations' or 'states'",
+        ),
     ],
     ids=["nan-reward", "lengths", "pickle", "ambiguous"],
 )
