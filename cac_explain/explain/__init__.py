@@ -7,6 +7,7 @@ docs/export.md for the method.
 from cac_explain.explain.changepoints import find_change_points, noise_scale
 from cac_explain.explain.stages import (
     Stage,
+    TermChange,
     describe_stages,
     detect_stages,
     format_step,
@@ -16,6 +17,7 @@ from cac_explain.explain.stages import (
 
 __all__ = [
     "Stage",
+    "TermChange",
     "describe_stages",
     "detect_stages",
     "find_change_points",

@@ -4,7 +4,9 @@
 ``changepoints``) and describes each stage by its mean weights, what changed against the stage
 before, the dimensions it favours, and what the task's progress signals (success rate, reward
 components, return) did meanwhile, read from the evaluation records, and how many of the stage's
-training episodes succeeded, read from the train records.
+training episodes succeeded, read from the train records. Where the run fits its reward's terms
+(at its causal steps, or post hoc at its checkpoints), a dimension whose weight moved is said
+together with the terms whose coefficients for it moved with it (``term_changes``).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ from __future__ import annotations
 import itertools
 import os
 from statistics import NormalDist
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -39,9 +41,43 @@ DOMINANCE_MARGIN = 0.01
 # moves by more than sampling noise of the causal steps (their bootstrap intervals) allows at
 # this level, Bonferroni-corrected over dimensions and boundaries (docs/export.md).
 BOUNDARY_ALPHA = 0.05
+# Where a run has both, the fits on D_c at its causal steps speak for its training over the post
+# hoc fits on a checkpoint's own rollouts (docs/causal.md, "Where the terms come from").
+TERM_SOURCES = ("training", "post hoc")
 SUCCESS_SIGNAL = "success_rate"
 RETURN_SIGNAL = "mean_return"
 REWARD_COMPONENT_PREFIX = "reward_components["
+
+
+TermVerdict = Literal["with", "against", "within noise", "untested"]
+
+
+class TermChange(ExplainResult):
+    """How one reward term's coefficient for one action dimension changed from the stage before
+    to this one, for a dimension the stage's sentence names (docs/export.md, "Reward terms in
+    the sentences")."""
+
+    dimension: str = Field(description="the action dimension whose weight the sentence names")
+    term: str = Field(description="the reward term (run.json's reward_terms names)")
+    source: Literal["training", "post hoc"] = Field(
+        description="the fits compared: on D_c at the causal steps, or on checkpoints' rollouts"
+    )
+    before: float = Field(
+        description="the term's mean coefficient for the dimension over the stage before's fits "
+        "(the first stage: 0, the row of the uniform weights it is compared with)"
+    )
+    after: float = Field(description="its mean coefficient over this stage's fits")
+    fits: tuple[int, int] = Field(description="(fits in the stage before, fits in this stage)")
+    half_width: float | None = Field(
+        description="half-width of the change's interval at the fits' bootstrap level, "
+        "Bonferroni-corrected over the stage's tested (dimension, term) pairs; None: the fits "
+        "recorded no intervals"
+    )
+    verdict: TermVerdict = Field(
+        description="'with': the change's interval excludes 0 and it has the sign of the "
+        "weight's change; 'against': excludes 0, the other sign; 'within noise': includes 0; "
+        "'untested': no interval"
+    )
 
 
 class Stage(ExplainResult):
@@ -60,7 +96,9 @@ class Stage(ExplainResult):
     rate of the stage's evaluations and their number, ``training_success`` the training episodes
     that succeeded and the training episodes that ended in the stage. The sentence reads the
     other signals the same way: the stage's mean against the stage before's (the first stage:
-    against the run's first evaluation), not ``progress``'s two ends.
+    against the run's first evaluation), not ``progress``'s two ends. ``term_changes`` holds, for
+    the dimensions the sentence names, how each reward term's coefficient for them changed
+    (`TermChange`), which the sentence says where the run fitted its terms.
     """
 
     index: int = Field(description="the stage's position in the run's stages, from 0")
@@ -95,6 +133,12 @@ class Stage(ExplainResult):
         description="per post hoc protocol (`cac-explain evaluate`: stochastic, held-out), "
         "(episodes that succeeded, episodes played) at the stage's checkpoints; empty where none "
         "was evaluated",
+    )
+    term_changes: list[TermChange] = Field(
+        default_factory=list,
+        description="per dimension the sentence names and per reward term fitted in this stage "
+        "and the one before, the change of the term's coefficient for it; empty where the run "
+        "has no term fits there",
     )
 
 
@@ -317,10 +361,10 @@ def _weights_not_applied(run: Run) -> bool:
     return not timeline["applied"].astype(bool).any()
 
 
-def _weight_clause(
-    changes: dict[str, tuple[float, float]], dominant: list[str], uncertainty: dict[str, float]
-) -> str:
-    moved = sorted(
+def _named_dimensions(changes: dict[str, tuple[float, float]]) -> list[str]:
+    """The dimensions a sentence names: those whose weight moved by at least
+    MIN_WEIGHT_CHANGE, the largest moves first, at most MAX_DIMENSIONS_IN_SENTENCE."""
+    return sorted(
         (
             name
             for name, (before, after) in changes.items()
@@ -328,18 +372,187 @@ def _weight_clause(
         ),
         key=lambda name: -abs(changes[name][1] - changes[name][0]),
     )[:MAX_DIMENSIONS_IN_SENTENCE]
+
+
+def term_fit_frame(run: Run) -> pd.DataFrame:
+    """`Run.term_weights` with each fit's `ci_level`, the level of its bootstrap intervals (NaN
+    where it recorded none), placed after `coefficient_hi`."""
+    from cac_explain.runs.posthoc import term_fit_records
+
+    frame = run.term_weights
+    levels: dict[tuple[str, int], Any] = {}
+    timeline = run.timeline
+    if "ci_level" in timeline:
+        levels.update(
+            (("training", int(step)), level)
+            for step, level in zip(timeline["step"], timeline["ci_level"], strict=True)
+        )
+    levels.update(
+        (("post hoc", int(stored["step"])), stored["fit"].get("ci_level"))
+        for stored in term_fit_records(run.path)
+    )
+    keys = zip(frame["source"], frame["step"], strict=True)
+    column = pd.to_numeric(
+        pd.Series([levels.get((source, int(step))) for source, step in keys], dtype=object),
+        errors="coerce",
+    ).astype("float64")
+    frame.insert(frame.columns.get_loc("coefficient_hi") + 1, "ci_level", column.to_numpy())
+    return frame
+
+
+def _fits_in(fits: pd.DataFrame, start_step: int, end_step: int) -> pd.DataFrame:
+    return fits[(fits["step"] > start_step) & (fits["step"] <= end_step)]
+
+
+class _Fits(NamedTuple):
+    """A term's fits for one dimension in one stage."""
+
+    mean: float
+    se: float  # NaN where some fit recorded no interval
+    count: int
+    level: float | None  # their one interval level; None where they have none or several
+
+
+def _coefficient_fits(rows: pd.DataFrame) -> _Fits:
+    """The mean coefficient of ``rows`` and its standard error from their intervals, as
+    `_mean_and_se` reads the weights': ``sd = (hi - lo) / (2 z)`` per fit, independent fits."""
+    values = rows["coefficient"].to_numpy(dtype=float)
+    levels = rows["ci_level"].unique()
+    if len(levels) != 1 or not 0 < levels[0] < 1:  # NaN fails the comparison too
+        return _Fits(float(values.mean()), float("nan"), len(values), None)
+    level = float(levels[0])
+    z = NormalDist().inv_cdf(0.5 + level / 2)
+    sd = (rows["coefficient_hi"] - rows["coefficient_lo"]).to_numpy(dtype=float) / (2 * z)
+    se = float(np.sqrt(np.sum(sd**2)) / len(sd))  # NaN where an interval is missing
+    return _Fits(float(values.mean()), se, len(values), level)
+
+
+def _term_changes(
+    fits: pd.DataFrame,
+    span: tuple[int, int],
+    previous_span: tuple[int, int] | None,
+    changes: dict[str, tuple[float, float]],
+) -> list[TermChange]:
+    """The change of each term's coefficient for each dimension the sentence names, between the
+    stage's fits in ``span`` and the stage before's in ``previous_span`` (None: the first stage,
+    compared with 0 as its weights are with the uniform ones), from the first source of
+    TERM_SOURCES with fits in both. The test: the change's interval at the fits' level,
+    Bonferroni-corrected over the (dimension, term) pairs tested here, excludes 0."""
+    named = _named_dimensions(changes)
+    for source in TERM_SOURCES if named else ():
+        of_source = fits[fits["source"] == source]
+        inside = _fits_in(of_source, *span)
+        before = None if previous_span is None else _fits_in(of_source, *previous_span)
+        if not inside.empty and (before is None or not before.empty):
+            break
+    else:
+        return []
+    measured: list[tuple[str, str, _Fits, _Fits]] = []
+    for dimension in named:
+        for term in dict.fromkeys(inside["term"]):
+            after = _coefficient_fits(
+                inside[(inside["term"] == term) & (inside["dimension"] == dimension)]
+            )
+            if before is None:
+                measured.append((dimension, term, _Fits(0.0, 0.0, 0, after.level), after))
+                continue
+            earlier = before[(before["term"] == term) & (before["dimension"] == dimension)]
+            if not earlier.empty:
+                measured.append((dimension, term, _coefficient_fits(earlier), after))
+
+    def testable(prior: _Fits, after: _Fits) -> bool:
+        both = np.isfinite(prior.se) and np.isfinite(after.se)
+        return both and after.level is not None and prior.level == after.level
+
+    tests = sum(testable(prior, after) for _, _, prior, after in measured)
+    result = []
+    for dimension, term, prior, after in measured:
+        half_width, verdict = None, "untested"
+        if testable(prior, after):
+            critical = NormalDist().inv_cdf(1 - (1 - after.level) / (2 * tests))
+            half_width = float(critical * np.hypot(prior.se, after.se))
+            change = after.mean - prior.mean
+            weight_change = changes[dimension][1] - changes[dimension][0]
+            if abs(change) <= half_width:
+                verdict = "within noise"
+            else:
+                verdict = "with" if change * weight_change > 0 else "against"
+        result.append(
+            TermChange(dimension=dimension, term=term, source=source, before=prior.mean,
+                       after=after.mean, fits=(prior.count, after.count),
+                       half_width=half_width, verdict=verdict)
+        )  # fmt: skip
+    return result
+
+
+def _coefficient_text(change: TermChange) -> str:
+    """``before -> after (±h)`` to two significant digits of the change (at least two
+    decimals, at most four)."""
+    moved = abs(change.after - change.before)
+    digits = 2 if moved == 0 else int(min(4, max(2, 1 - np.floor(np.log10(moved)))))
+    return (
+        f"{change.before:.{digits}f} -> {change.after:.{digits}f} (±{change.half_width:.{digits}f})"
+    )
+
+
+def _term_clause(term_changes: list[TermChange]) -> str | None:
+    """What the terms' coefficients for one dimension did, for its part of the sentence: those
+    that moved with its weight, the clearest first ("with grasp_reward's coefficient 0.00 ->
+    0.50 (±0.01)"), then those that moved the other way and those within noise; None where no
+    term was tested."""
+    tested = [c for c in term_changes if c.verdict != "untested"]
+    if not tested:
+        return None
+
+    def clearest(group: str) -> list[TermChange]:
+        chosen = [c for c in tested if c.verdict == group]
+        # A moved term's change exceeds its half-width, so only a zero width (every resample
+        # gave the same coefficient) leaves nothing to divide by: clearest of all.
+        return sorted(
+            chosen,
+            key=lambda c: -abs(c.after - c.before) / c.half_width if c.half_width else -np.inf,
+        )
+
+    coefficient = "post hoc coefficient" if tested[0].source == "post hoc" else "coefficient"
+    moved_with, moved_against = clearest("with"), clearest("against")
+    others = [f"{c.term}'s went the other way {_coefficient_text(c)}" for c in moved_against]
+    if moved_with:
+        first, *rest = moved_with
+        lead = " and ".join(
+            [f"with {first.term}'s {coefficient} {_coefficient_text(first)}"]
+            + [f"{c.term}'s {_coefficient_text(c)}" for c in rest]
+        )
+        held = [c.term + "'s" for c in tested if c.verdict == "within noise"]
+        if held:
+            others.append(f"{' and '.join(held)} within noise")
+        return ", ".join([lead, *others])
+    return ", ".join([f"no term's {coefficient} moved with it beyond noise", *others])
+
+
+def _weight_clause(
+    changes: dict[str, tuple[float, float]],
+    dominant: list[str],
+    uncertainty: dict[str, float],
+    term_changes: list[TermChange],
+) -> str:
+    moved = _named_dimensions(changes)
     if not moved:
         favoured = f" ({', '.join(dominant)} highest)" if dominant else ""
         return f"weights steady{favoured}"
-    parts = []
+    parts, said_terms = [], False
     for name in moved:
         before, after = changes[name]
         direction = "up" if after > before else "down"
         text = f"{name} {direction} {format_value(before)} -> {format_value(after)}"
         if name in uncertainty:
             text += f" (±{uncertainty[name]:.2f})"
+        terms = _term_clause([c for c in term_changes if c.dimension == name])
+        if terms is not None:
+            text += f", {terms}"
+            said_terms = True
         parts.append(text)
-    return ", ".join(parts)
+    # A dimension's terms are listed with commas: dimensions are then told apart by semicolons.
+    return ("; " if said_terms else ", ").join(parts)
 
 
 def _success_clause(
@@ -422,11 +635,12 @@ def _sentence(
     *,
     tested: bool,
     not_applied: bool,
+    term_changes: list[TermChange],
 ) -> str:
     span = f"{format_step(start_step)}-{format_step(end_step)} steps"
     if not_applied:
         span += " (weights recorded, not applied)"
-    weights = _weight_clause(changes, dominant, uncertainty)
+    weights = _weight_clause(changes, dominant, uncertainty, term_changes)
     if not tested and not weights.startswith("weights steady"):
         weights += " (untested against noise: the run recorded no intervals)"
     sentence = f"{span}: {weights}"
@@ -497,6 +711,9 @@ def detect_stages(
     posthoc_counts = run.posthoc_checkpoints
     evaluation_before = None
     means_before, baseline_name = _first_values(metrics, signals), "at the first evaluation"
+    term_fits = term_fit_frame(run)
+    term_fits = term_fits[np.isfinite(term_fits["coefficient"].to_numpy(dtype=float))]
+    previous_span: tuple[int, int] | None = None
 
     stages = []
     for first, stop in itertools.pairwise(bounds):
@@ -527,6 +744,7 @@ def detect_stages(
         evaluation = _evaluation_success(metrics, start_step, end_step) if signals else None
         training = _training_success(episodes, start_step, end_step)
         posthoc = _posthoc_success(posthoc_counts, start_step, end_step)
+        term_changes = _term_changes(term_fits, (start_step, end_step), previous_span, changes)
         stages.append(
             Stage(
                 index=len(stages),
@@ -548,11 +766,13 @@ def detect_stages(
                     _progress_clause(signal_means, means_before, baseline_name, ranges, rates),
                     tested=noise is not None,
                     not_applied=not_applied,
+                    term_changes=term_changes,
                 ),
                 change_uncertainty=uncertainty,
                 evaluation_success=evaluation,
                 training_success=training,
                 posthoc_success=posthoc,
+                term_changes=term_changes,
             )
         )
         previous_means = weight_means
@@ -561,6 +781,7 @@ def detect_stages(
             means_before, baseline_name = signal_means, "in the stage before"
         elif baseline_name == "in the stage before":  # a stage without evaluations
             baseline_name = "in an earlier stage"
+        previous_span = (start_step, end_step)
         start_step = end_step
     return stages
 

@@ -238,7 +238,7 @@ def test_a_stage_record_is_plain_json(tmp_path):
     assert set(decoded) == {
         "index", "start_step", "end_step", "mean_weights", "changes", "dominant", "progress",
         "sentence", "change_uncertainty", "evaluation_success", "training_success",
-        "posthoc_success",
+        "posthoc_success", "term_changes",
     }  # fmt: skip
     with pytest.raises(pydantic.ValidationError, match="frozen"):
         stage.start_step = 1
