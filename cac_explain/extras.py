@@ -16,6 +16,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "panda": ("panda_gym", "pybullet"),
     "dagma": ("dagma",),
     "tensorboard": ("tensorboard",),
+    "data": ("minari", "h5py"),
 }
 
 

@@ -3,13 +3,16 @@ in the data's order, as a training run's causal steps would have found them.
 
 The weights need only (state, action, reward) in order, which every offline dataset and lab log
 has; a log collected from a training run's replay buffer is itself a training timeline. The
-file is a `.npz` (arrays), `.csv` or `.parquet` (columns):
+file is a `.npz` (arrays), `.csv` or `.parquet` (columns), or a local Minari dataset:
 
 * `.npz`: ``observations`` (N, d), ``actions`` (N, k), ``rewards`` (N,); optional reward terms
   ``term_<name>`` (N,). Read with ``allow_pickle=False``, whole.
 * `.csv`, `.parquet`: one row per transition; observation columns ``obs_<name>``, action columns
   ``act_<name>``, a ``reward`` column; optional ``term_<name>`` columns. Read in chunks (a
   parquet file by row batches), so a file larger than memory is streamed.
+* A Minari dataset (Farama's standard for offline RL data: its id in the local store,
+  MINARI_DATASETS_PATH, or its folder; the ``[data]`` extra): episode by episode, each
+  episode's first N of its N + 1 observations beside its N actions. Never downloaded.
 
 Other names are given once (`Columns`, `--columns` on the command line); a file where two
 conventions both match is refused, naming them. Each window of `window` transitions (the last
@@ -178,6 +181,54 @@ def _npz_chunks(path: Path, columns: Columns, group_by: str | None):
     return layout, *names, iter([pd.DataFrame(table)])
 
 
+def _minari_chunks(folder: Path, columns: Columns, group_by: str | None):
+    """A Minari dataset's folder (`_minari_folder`), episode by episode in its order: each
+    episode's N + 1 observations aligned with its N actions (the observation each action was
+    taken in). Opened as `minari.MinariDataset(<folder>/data)`: nothing is downloaded."""
+    from cac_explain.extras import require
+
+    require("data", "a Minari dataset")
+    import minari
+
+    source = str(folder)
+    if group_by is not None or columns != Columns():
+        raise DatasetFormatError(f"{source}: a Minari dataset has no columns to name or group by")
+    try:
+        dataset = minari.MinariDataset(folder / "data")
+    except (FileNotFoundError, ValueError, OSError, KeyError) as error:
+        raise DatasetFormatError(f"{source}: not a readable Minari dataset ({error})") from None
+    first = next(iter(dataset.iterate_episodes([dataset.episode_indices[0]])))
+    obs_dim, act_dim = _flat_width(source, first.observations), _flat_width(source, first.actions)
+    layout = _Layout(
+        tuple(f"observations[{i}]" for i in range(obs_dim)),
+        tuple(f"actions[{i}]" for i in range(act_dim)),
+        "rewards", (), None,
+    )  # fmt: skip
+
+    def episodes() -> Iterator[pd.DataFrame]:
+        for episode in dataset.iterate_episodes():
+            observations = np.asarray(episode.observations)[:-1]
+            table = {
+                **{name: observations[:, i] for i, name in enumerate(layout.observation_keys)},
+                **{name: np.asarray(episode.actions)[:, i]
+                   for i, name in enumerate(layout.action_keys)},
+                "rewards": np.asarray(episode.rewards, dtype=np.float64),
+            }  # fmt: skip
+            yield pd.DataFrame(table)
+
+    names = [str(i) for i in range(obs_dim)], [str(i) for i in range(act_dim)]
+    return layout, *names, episodes()
+
+
+def _flat_width(source: str, values: Any) -> int:
+    array = np.asarray(values) if not isinstance(values, dict) else None
+    if array is None or array.ndim != 2:
+        raise DatasetFormatError(
+            f"{source}: only flat (Box) observations and actions are read, not {type(values)}"
+        )
+    return array.shape[1]
+
+
 def _chunks(
     path: Path, columns: Columns, group_by: str | None, chunk_rows: int
 ) -> tuple[_Layout, list[str], list[str], Iterator[pd.DataFrame | dict[str, np.ndarray]]]:
@@ -201,7 +252,12 @@ def _chunks(
         layout, obs_names, act_names = _table_layout(path, file.schema.names, columns, group_by)
         batches = (batch.to_pandas() for batch in file.iter_batches(batch_size=chunk_rows))
         return layout, obs_names, act_names, batches
-    raise DatasetFormatError(f"{path}: a log of transitions is one of {', '.join(SUFFIXES)}")
+    folder = _minari_folder(path)
+    if folder is not None:
+        return _minari_chunks(folder, columns, group_by)
+    raise DatasetFormatError(
+        f"{path}: a log of transitions is one of {', '.join(SUFFIXES)} or a Minari dataset"
+    )
 
 
 def _windows(
@@ -289,8 +345,8 @@ def import_dataset(
     from cac_explain.runs.config import preset_config
 
     path, target = Path(source), Path(run_dir)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file")
+    if not path.is_file() and _minari_folder(source) is None:
+        raise FileNotFoundError(f"{path}: no such file, nor a local Minari dataset")
     if target.exists():
         raise DatasetFormatError(f"{target} exists: import into a new run directory")
     if window < 2:
@@ -299,9 +355,10 @@ def import_dataset(
     obs_names, act_names = _dimension_names(task_id, obs_names, act_names)
     preset = preset_config("paper", task_id=task_id or "gym/Pendulum-v1", seed=seed)
     terms = layout.term_names
+    kind = "a Minari dataset" if _minari_folder(source) else f"a {path.suffix} log of transitions"
     config = ImportedRunConfig(
-        source=f"a log of transitions ({path.suffix.lstrip('.')})",
-        provenance=f"imported from the transitions in {path.name}: causal weights of windows of "
+        source=kind,
+        provenance=f"imported from {kind}, {path.name}: causal weights of windows of "
         f"{window} transitions in the data's order"
         + (f", one per {group_by}" if group_by else "")
         + "; the data has no policy to replay",
@@ -354,6 +411,18 @@ def import_dataset(
         discard_dir(staging)
         raise
     return target
+
+
+def _minari_folder(source: str | os.PathLike[str]) -> Path | None:
+    """The folder of the Minari dataset `source` names: a dataset folder itself (holding
+    ``data/``), or a dataset id in Minari's local store (MINARI_DATASETS_PATH, else
+    ~/.minari/datasets, as minari's `get_dataset_path` finds it); None otherwise."""
+    path = Path(source)
+    if (path / "data").is_dir():
+        return path
+    root = os.environ.get("MINARI_DATASETS_PATH") or Path.home() / ".minari" / "datasets"
+    stored = Path(root) / str(source)
+    return stored if not path.is_absolute() and (stored / "data").is_dir() else None
 
 
 def _dimension_names(

@@ -157,3 +157,64 @@ def test_an_imported_log_is_served_with_its_weights_and_stages(tmp_path):
         assert timeline["steps"] == [WINDOW * (i + 1) for i in range(WINDOWS)]
         stages = server.get(f"/api/runs/{summary['id']}/stages")
         assert stages.status == 200 and stages.json()["stages"]
+
+
+def _reacher_dataset(root, episodes: int = 40, seed: int = 0):
+    """A Minari dataset made here on gym Reacher-v5 (50-step episodes) by a policy whose first
+    joint's torque is uniform in [0, 1] and whose second is held at 0: the reward's control cost
+    (-|a|^2, slope about -1 over [0, 1]) moves with the first action only. Created from episode
+    buffers (minari's `create_dataset_from_buffers`; `DataCollector` needs minari's [create]
+    extra, jax)."""
+    import gymnasium as gym
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    env = gym.make("Reacher-v5")
+    rng = np.random.default_rng(seed)
+    buffers = []
+    for episode in range(episodes):
+        observation, _ = env.reset(seed=1000 + episode)
+        observations, actions, rewards, terminations, truncations = [observation], [], [], [], []
+        done = False
+        while not done:
+            action = np.array([rng.uniform(0, 1), 0.0], dtype=np.float32)
+            observation, reward, terminated, truncated, _ = env.step(action)
+            observations.append(observation)
+            actions.append(action)
+            rewards.append(reward)
+            terminations.append(terminated)
+            truncations.append(truncated)
+            done = terminated or truncated
+        buffers.append(EpisodeBuffer(
+            id=episode, seed=1000 + episode, observations=np.array(observations),
+            actions=np.array(actions), rewards=rewards, terminations=terminations,
+            truncations=truncations,
+        ))  # fmt: skip
+    minari.create_dataset_from_buffers(
+        dataset_id="cac/reacher/first-joint-v0", buffer=buffers, env=env, algorithm_name="planted"
+    )
+    env.close()
+    return root / "cac" / "reacher" / "first-joint-v0"
+
+
+def test_a_minari_dataset_by_id_or_folder_is_imported_with_the_task_s_names(tmp_path, monkeypatch):
+    pytest.importorskip("minari")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "store"))
+    folder = _reacher_dataset(tmp_path / "store")
+    by_id = open_run(import_dataset("cac/reacher/first-joint-v0", tmp_path / "by-id",
+                                    task_id="gym/Reacher-v5", window=500))  # fmt: skip
+    by_folder = open_run(import_dataset(folder, tmp_path / "by-folder", window=500))
+    assert by_id.timeline["step"].tolist() == [500, 1000, 1500, 2000]
+    np.testing.assert_array_equal(
+        by_id.timeline.filter(like="weights[").to_numpy(),
+        by_folder.timeline.filter(like="weights[").to_numpy(),
+    )
+    assert by_id.action_names[0] != "action 0" and "Minari" in by_id.provenance
+    # The control cost falls with the first torque; the second is constant (coefficient 0), so
+    # ACE's signed softmax weighs the first below 1.
+    first, second = (f"action_coefficients[{name}]" for name in by_id.action_names)
+    assert (by_id.timeline[first] < -0.5).all() and (by_id.timeline[second] == 0).all()
+    assert (by_id.timeline[f"action_coefficients_hi[{by_id.action_names[0]}]"] < 0).all()
+    assert top_dimension(by_id) == [1, 1, 1, 1]
+    with pytest.raises(DatasetFormatError, match="no columns to name or group by"):
+        import_dataset(folder, tmp_path / "grouped", group_by="epoch")
