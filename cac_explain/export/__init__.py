@@ -35,9 +35,11 @@ _EXPORTS = {
     "dimension_styles": "style",
     "export_metrics": "tables",
     "export_stages": "tables",
+    "export_terms": "tables",
     "export_timeline": "tables",
     "metrics_table": "tables",
     "stages_table": "tables",
+    "terms_table": "tables",
     "timeline_table": "tables",
 }
 __getattr__ = lazy_attributes(__name__, _EXPORTS)
@@ -56,9 +58,11 @@ if TYPE_CHECKING:
     from cac_explain.export.tables import (
         export_metrics,
         export_stages,
+        export_terms,
         export_timeline,
         metrics_table,
         stages_table,
+        terms_table,
         timeline_table,
     )
 
@@ -78,10 +82,12 @@ __all__ = [
     "export_metrics",
     "export_rrd",
     "export_stages",
+    "export_terms",
     "export_timeline",
     "figure_bytes",
     "metrics_table",
     "stages_table",
+    "terms_table",
     "timeline_figure",
     "timeline_table",
 ]

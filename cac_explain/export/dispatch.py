@@ -57,7 +57,7 @@ def export(
     layout: str = "long",
     step: int | None = None,
 ) -> bytes | Path:
-    """Export ``what`` (timeline, curves, stages, rollout, group) of ``run`` as ``fmt`` (see
+    """Export ``what`` (timeline, curves, stages, terms, rollout, group) of ``run`` as ``fmt`` (see
     ``FORMATS``): the bytes when ``out`` is None, else the path written. ``step`` picks the
     checkpoint of a rollout (the nearest; default the last). Stages as a figure or a video are
     the filmstrip (``export_filmstrip``), which renders one rollout per stage. ``tensorboard``

@@ -2,7 +2,8 @@
 
 ``timeline_figure`` redraws the paper's Fig. 1 for any run: the causal weight of every action
 dimension over training, the detected stages shaded and marked with the paper's symbols, and the
-success rate (or the return, where the suite has no success signal) beneath. ``curves_figure``
+success rate (or the return, where the suite has no success signal) beneath; with ``terms=True``
+a panel per reward term between them, the weights of its own fits. ``curves_figure``
 draws the evaluation curves. Both use ``matplotlib.figure.Figure`` directly, never pyplot, so no
 GUI backend or global figure state is involved (a server thread can draw safely).
 """
@@ -168,27 +169,102 @@ def new_figure(width: float, height: float, rows: int, ratios: Sequence[float]) 
     return figure
 
 
+def _term_fits(run: Run) -> pd.DataFrame:
+    """The run's term fits that have weights; ValueError where it has none."""
+    from cac_explain.explain.stages import term_fit_frame
+
+    fits = term_fit_frame(run)
+    fits = fits[fits["weight"].notna()]
+    if fits.empty:
+        raise ValueError(
+            f"{run.path} has no reward-term fits to draw (`cac-explain term-weights RUN` fits "
+            "a run's checkpoints post hoc)"
+        )
+    return fits
+
+
+def _draw_term(
+    axes: Axes, fits: pd.DataFrame, term: str, names: Sequence[str], stages: Sequence[Stage]
+) -> None:
+    """One reward term's weights per action dimension: the training fits as lines with their
+    bootstrap bands, the post hoc fits (a checkpoint each) as points with their intervals."""
+    styles = dimension_styles(names)
+    shade_stages(axes, stages, with_markers=False)
+    axes.axhline(1.0, color="#777777", linewidth=0.6, linestyle=(0, (1, 2)), zorder=1)
+    for name in names:
+        style = styles[name]
+        rows = fits[(fits["term"] == term) & (fits["dimension"] == name)]
+        training = rows[rows["source"] == "training"]
+        if len(training):
+            axes.fill_between(
+                training["step"],
+                training["weight_lo"],
+                training["weight_hi"],
+                color=style.color,
+                alpha=0.18,
+                linewidth=0,
+                zorder=2,
+            )
+            axes.plot(training["step"], training["weight"], color=style.color,
+                      linestyle=style.linestyle, linewidth=0.9, zorder=3)  # fmt: skip
+        posthoc = rows[rows["source"] == "post hoc"]
+        if len(posthoc):
+            # The interval as drawn from its ends: a percentile interval of the resamples need
+            # not hold the estimate, which error bars around it assume.
+            axes.vlines(
+                posthoc["step"],
+                posthoc["weight_lo"],
+                posthoc["weight_hi"],
+                color=style.color,
+                linewidth=0.6,
+                zorder=4,
+            )
+            axes.plot(posthoc["step"], posthoc["weight"], "D", markersize=2.4,
+                      color=style.color, zorder=5, clip_on=False)  # fmt: skip
+    # The term's name inside its panel: a term name as the y label of each of several short
+    # panels runs into its neighbours'.
+    axes.text(
+        0.01,
+        0.96,
+        term,
+        transform=axes.transAxes,
+        ha="left",
+        va="top",
+        zorder=6,
+        bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.0},
+    )
+    axes.set_ylabel("term weight")
+
+
 def timeline_figure(
     run: Run | str | os.PathLike[str],
     size: Size = "single",
     stages: Sequence[Stage] | None = None,
+    *,
+    terms: bool = False,
 ) -> Figure:
     """Fig. 1 for ``run``: weights per action dimension over steps, stages shaded and marked,
-    the task's progress beneath. ``stages`` defaults to ``detect_stages(run)``."""
+    the task's progress beneath. ``stages`` defaults to ``detect_stages(run)``. ``terms``: a
+    panel per reward term under the weights, the weights of that term's fits (training as
+    lines with their bands, post hoc as a point per checkpoint); ValueError where the run has
+    no term fits."""
     from cac_explain.explain import detect_stages
 
     run = as_run(run)
     width = FIGURE_WIDTHS[check_size(size)]
+    fits = _term_fits(run) if terms else None
+    term_names = [] if fits is None else list(dict.fromkeys(fits["term"]))
     stages = detect_stages(run) if stages is None else stages
     progress = _progress_series(run)
     timeline = run.timeline
     names = run.action_names
     styles = dimension_styles(names)
     with paper_style():
-        ratios = [2.4, 1.0] if progress is not None else [1.0]
+        ratios = [2.4, *[1.0] * len(term_names)] + ([1.0] if progress is not None else [])
         height = 3.0 if size == "single" else 2.8
         if progress is None:
             height *= 0.72
+        height += 0.9 * len(term_names)
         figure = new_figure(width, height, len(ratios), ratios)
         axes = figure.axes
         weights_axes = axes[0]
@@ -226,9 +302,11 @@ def timeline_figure(
         )
         weights_axes.set_ylim(0, top * HEADROOM)
         legend_above(weights_axes, min(len(names), 2 if size == "single" else 4))
+        for term_axes, term in zip(axes[1:], term_names, strict=False):
+            _draw_term(term_axes, fits, term, names, stages)
         if progress is not None:
             signal, series = progress
-            progress_axes = axes[1]
+            progress_axes = axes[-1]
             shade_stages(progress_axes, stages, with_markers=False)
             progress_axes.plot(
                 series["step"],
@@ -242,9 +320,7 @@ def timeline_figure(
             if signal == SUCCESS_SIGNAL:
                 progress_axes.set_ylim(-0.05, 1.08)
                 progress_axes.set_yticks([0, 0.5, 1])
-            step_axis(progress_axes)
-        else:
-            step_axis(weights_axes)
+        step_axis(axes[-1])
         limit_steps(figure, timeline["step"], stages)
         figure.align_ylabels(axes)
     return figure
@@ -323,20 +399,22 @@ def export_figure(
     out: str | os.PathLike[str] | None = None,
     size: Size = "single",
     *,
-    what: Literal["timeline", "curves"] = "timeline",
+    what: Literal["timeline", "curves", "terms"] = "timeline",
 ) -> bytes | Path:
-    """The paper figure (``what="timeline"``) or the evaluation curves as pdf, svg or png, at
-    single- or double-column width: bytes, or the path written."""
+    """The paper figure (``what="timeline"``; ``"terms"``: with its reward-term panels) or the
+    evaluation curves as pdf, svg or png, at single- or double-column width: bytes, or the
+    path written."""
     fmt = check_format(fmt, FIGURE_FORMATS, "a figure")
-    if what == "timeline":
-        figure = timeline_figure(run, size)
+    if what in ("timeline", "terms"):
+        figure = timeline_figure(run, size, terms=what == "terms")
     elif what == "curves":
         figure = curves_figure(run, size)
     else:
-        raise ValueError(f"a figure shows the timeline or the curves; not {what!r}")
+        raise ValueError(f"a figure shows the timeline, the terms or the curves; not {what!r}")
     return deliver(figure_bytes(figure, fmt), out)
 
 
 def write_figure(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
-    """`formats.EXPORTS`' writer of the timeline's or the curves' paper figure."""
+    """`formats.EXPORTS`' writer of the timeline's (with or without the reward terms) or the
+    curves' paper figure."""
     return export_figure(run, fmt, out, options.size, what=what)

@@ -107,6 +107,8 @@ EXPORTS: list[Export] = [
     Export("stages", "txt", "tables:write_stages", menu="Stages", label="TXT (sentences)"),
     *_rows("stages", ("csv", "parquet"), "tables:write_stages"),
     *_rows("stages", FILMSTRIP_FORMATS, "filmstrip:write_filmstrip", needs_rendering=True),
+    *_rows("terms", TABLE_FORMATS, "tables:write_terms"),
+    *_figures("terms", None),
     *_rows("rollout", VIDEO_FORMATS, "video:write_rollout", needs_rendering=True),
     Export("rollout", "rrd", "rerun_export:write_rollout_rrd", needs_rendering=True),
     *_rows("group", GROUP_FORMATS, "group:write_group"),

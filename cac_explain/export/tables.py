@@ -1,8 +1,9 @@
-"""The timeline, the metrics and the stages as CSV, JSON or Parquet.
+"""The timeline, the metrics, the stages and the reward terms' weights as CSV, JSON or Parquet.
 
-Long format (the default) has one row per (step, dimension) or (step, metric): the shape that
-plotting libraries and spreadsheets pivot from. Wide format has one row per step with a column
-per dimension, named as ``Run.timeline`` names them (``weights[gripper effort]``).
+Long format (the default) has one row per (step, dimension), (step, metric) or (step, term,
+dimension): the shape that plotting libraries and spreadsheets pivot from. Wide format has one
+row per step (per step and term) with a column per dimension, named as ``Run.timeline`` names
+them (``weights[gripper effort]``).
 """
 
 from __future__ import annotations
@@ -88,6 +89,42 @@ def stages_table(run: Run) -> pd.DataFrame:
         row["training_successes"], row["training_episodes"] = training
         rows.append(row)
     return pd.DataFrame(rows, columns=None if rows else ["stage", "start_step", "end_step"])
+
+
+# A term fit's per-dimension columns of the long table and the record fields the wide one names
+# them by, as `Run.timeline` names the total's.
+_TERM_FIELDS = {
+    "weight": "weights",
+    "weight_lo": "weights_lo",
+    "weight_hi": "weights_hi",
+    "coefficient": "action_coefficients",
+    "coefficient_lo": "action_coefficients_lo",
+    "coefficient_hi": "action_coefficients_hi",
+}
+
+
+def terms_table(run: Run, layout: Layout = "long") -> pd.DataFrame:
+    """The reward terms' fits (`Run.term_weights` with each fit's `ci_level`). Long: one row per
+    (step, term, action dimension, source): weight, coefficient, their intervals, the interval
+    level, the term's variance share, its fallback reason. Wide: one row per fit (step, term,
+    source), columns ``weights[<action>]``, ``action_coefficients_lo[<action>]``, ... An empty
+    table with its header where the run has no term fits."""
+    from cac_explain.explain.stages import term_fit_frame
+
+    frame = term_fit_frame(run)
+    if layout == "long":
+        return frame
+    keys = ["step", "term", "source"]
+    wide = frame.drop_duplicates(keys)[keys].reset_index(drop=True)
+    # The reader writes every fit as one row per action dimension, in the run's order: the rows
+    # of one dimension line up with the fits.
+    for column, field in _TERM_FIELDS.items():
+        for name in run.action_names:
+            wide[f"{field}[{name}]"] = frame.loc[frame["dimension"] == name, column].to_numpy()
+    per_fit = frame.drop_duplicates(keys).reset_index(drop=True)
+    for column in ("ci_level", "variance_share", "fallback_reason"):
+        wide[column] = per_fit[column]
+    return wide
 
 
 def _numeric(frame: pd.DataFrame) -> pd.DataFrame:
@@ -200,6 +237,22 @@ def export_stages(
     return deliver(data, out)
 
 
+def export_terms(
+    run: Run | str | os.PathLike[str],
+    fmt: str = "csv",
+    out: str | os.PathLike[str] | None = None,
+    *,
+    layout: Layout = "long",
+) -> bytes | Path:
+    """The reward terms' fits (`terms_table`) as csv, json (with the task's declaration,
+    ``reward_terms``) or parquet: bytes, or the path written."""
+    run = as_run(run)
+    fmt = check_format(fmt, TABLE_FORMATS, "the reward terms (as data)")
+    table = terms_table(run, layout)
+    data = encode_table(table, fmt, run, layout=layout, reward_terms=run.reward_terms)
+    return deliver(data, out)
+
+
 def write_timeline(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
     """`formats.EXPORTS`' writer of the timeline as a table."""
     return export_timeline(run, fmt, out, layout=options.layout)
@@ -213,3 +266,8 @@ def write_metrics(run: Run, what: str, fmt: str, out: Any, options: ExportOption
 def write_stages(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
     """`formats.EXPORTS`' writer of the stages as a table or in words."""
     return export_stages(run, fmt, out)
+
+
+def write_terms(run: Run, what: str, fmt: str, out: Any, options: ExportOptions) -> Any:
+    """`formats.EXPORTS`' writer of the reward terms' fits as a table."""
+    return export_terms(run, fmt, out, layout=options.layout)

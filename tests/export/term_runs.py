@@ -1,0 +1,47 @@
+"""Real runs with reward-term fits: a tiny Reacher-v5 run trained here (its terms `dist` and
+`ctrl`, fitted at every causal step), and a copy of a shipped hammer run fitted post hoc."""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+
+from support.runs import shipped_run
+
+from cac_explain.cli import main
+from cac_explain.training import Trainer, TrainingHook, preset_config
+
+REACHER = "gym/Reacher-v5"
+REACHER_STEPS = (100, 200, 300)  # its causal steps and checkpoints
+# The hammer study's CAC seed 2: the checkpoints of its last two stages (430k-470k, 470k-500k).
+HAMMER_STEPS = (450_000, 475_000, 500_000)
+
+
+def train_reacher(path: Path, hooks: Sequence[TrainingHook] = ()) -> Path:
+    """300 steps of CAC on gym/Reacher-v5 (an additive reward of `dist` and `ctrl`): a causal
+    step with 5 bootstrap resamples, a checkpoint every 100 steps, one evaluation at the end."""
+    config = preset_config(
+        "fast", task_id=REACHER, algo="cac", total_steps=300, learning_starts=100,
+        random_steps=100, causal_interval=100, causal_samples=100, causal_bootstrap=5,
+        eval_every=300, eval_episodes=1, checkpoint_every=100, train_log_every=100,
+        agent={"hidden_sizes": [16, 16], "batch_size": 16},
+    )  # fmt: skip
+    Trainer(config, path, hooks=list(hooks)).run()
+    return path
+
+
+def fit_post_hoc(path: Path, steps: tuple[int, ...], samples: int) -> Path:
+    """`cac-explain term-weights` on the checkpoints `steps` of the run at `path`."""
+    argv = ["term-weights", str(path), "--steps", ",".join(map(str, steps)),
+            "--samples", str(samples), "--workers", "1", "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    return path
+
+
+def hammer_with_post_hoc_fits(folder: Path) -> Path:
+    """A copy of the shipped hammer-v3-cac-s2 (never the shipped run itself) with its
+    `HAMMER_STEPS` checkpoints fitted post hoc on 1000 transitions each."""
+    copy = folder / "hammer-v3-cac-s2"
+    shutil.copytree(shipped_run("cac", 2), copy)
+    return fit_post_hoc(copy, HAMMER_STEPS, samples=1000)
