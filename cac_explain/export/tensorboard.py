@@ -1,5 +1,6 @@
 """A run as a TensorBoard log: every train, timeline and eval record as scalars, under the tags of
-`runs.tensorboard` (those the trainer's `--tensorboard` hook writes while it trains)."""
+`runs.tensorboard` (those the trainer's `--tensorboard` hook writes while it trains), and the
+checkpoints' post hoc reward-term fits under `posthoc/`."""
 
 from __future__ import annotations
 
@@ -11,7 +12,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cac_explain.export.output import as_run
-from cac_explain.runs.tensorboard import STREAMS, EventWriter, record_scalars
+from cac_explain.runs.posthoc import term_fit_records
+from cac_explain.runs.tensorboard import STREAMS, EventWriter, posthoc_scalars, record_scalars
 
 if TYPE_CHECKING:
     from cac_explain.export.formats import ExportOptions
@@ -42,23 +44,29 @@ def _wall_clock(run: Run):
 def export_tensorboard(
     run: Run | str | os.PathLike[str], out: str | os.PathLike[str] | None
 ) -> Path:
-    """Write `run`'s records as one event file into the folder `out` (made if missing; files
-    already there are kept, so several runs can share a parent folder as TensorBoard expects,
-    one subfolder each). Events go in step order; returns `out`."""
+    """Write `run`'s records and its post hoc term fits as one event file into the folder `out`
+    (made if missing; files already there are kept, so several runs can share a parent folder as
+    TensorBoard expects, one subfolder each). Events go in step order; returns `out`."""
     if out is None:
         raise ValueError("a TensorBoard export is a folder of event files: name it with --out")
     run = as_run(run)
     wall = _wall_clock(run)
-    events = sorted(
-        ((record["step"], order, stream, record)
-         for order, stream in enumerate(STREAMS)
-         for record in run.records(stream)),
-        key=lambda event: event[:2],
-    )  # fmt: skip
+    names = run.action_names
+    events = [
+        (record["step"], order, record_scalars(stream, record, names))
+        for order, stream in enumerate(STREAMS)
+        for record in run.records(stream)
+    ]
+    events += [
+        (stored["step"], len(STREAMS), posthoc_scalars(stored["fit"], names))
+        for stored in term_fit_records(run.path)
+    ]
     with EventWriter(out) as writer:
         writer.start(0, wall(0))
-        for step, _, stream, record in events:
-            writer.scalars(step, record_scalars(stream, record, run.action_names), wall(step))
+        # A post hoc fit is written at its checkpoint's step and that step's training time: the
+        # step axis it belongs on, though it was computed later.
+        for step, _, scalars in sorted(events, key=lambda event: event[:2]):
+            writer.scalars(step, scalars, wall(step))
     return Path(out)
 
 

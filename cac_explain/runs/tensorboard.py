@@ -11,7 +11,13 @@ Tags, with `<a>` an action dimension's name and `<c>` a reward component's:
 * `causal_weight/<a>` with `causal_weight_lo/<a>` and `causal_weight_hi/<a>` (the bootstrap
   interval, where recorded), `causal_coefficient/<a>` (the reward row) and its interval, and
   `causal/<field>` for the causal step's numbers (`applied` as 1 or 0, `n_samples`, `seconds`);
-* `eval/<field>` (`mean_return`, `success_rate`, ...) and `eval/reward_components/<c>`.
+* `eval/<field>` (`mean_return`, `success_rate`, ...) and `eval/reward_components/<c>`;
+* `terms/<t>/weight/<a>`, `terms/<t>/coefficient/<a>` (each with `_lo` and `_hi`) and
+  `terms/<t>/<field>` (`variance_share` and its interval, `n_failed_resamples`) for each reward
+  term `<t>` a causal step fitted (its record's `terms`);
+* `posthoc/<tag>`: a checkpoint's post hoc term fit (`cac-explain term-weights`), at the
+  checkpoint's step, under the tags of a timeline record (`posthoc/causal_weight/<a>`,
+  `posthoc/terms/<t>/weight/<a>`, ...); the export writes them, training has none.
 
 Values are written as TensorBoard's float32 `simple_value`; a missing or non-finite number is
 left out, never written as 0.
@@ -37,6 +43,16 @@ _TIMELINE_VECTORS = {
     "action_coefficients_hi": "causal_coefficient_hi",
 }
 _STREAM_PREFIX = {"train": "train", "timeline": "causal", "eval": "eval"}
+# Per-dimension lists of a reward term's fit and the tag part each is written under.
+_TERM_VECTORS = {
+    "weights": "weight",
+    "weights_lo": "weight_lo",
+    "weights_hi": "weight_hi",
+    "action_coefficients": "coefficient",
+    "action_coefficients_lo": "coefficient_lo",
+    "action_coefficients_hi": "coefficient_hi",
+}
+POSTHOC_PREFIX = "posthoc"
 
 
 def _number(value: Any) -> float | None:
@@ -69,9 +85,37 @@ def record_scalars(
             for name, item in value.items():
                 if (number := _number(item)) is not None:
                     scalars.append((f"eval/{key}/{name}", number))
+        elif isinstance(value, dict) and stream == "timeline" and key == "terms":
+            scalars.extend(_term_scalars(value, action_names))
         elif (number := _number(value)) is not None:
             scalars.append((f"{prefix}/{key}", number))
     return scalars
+
+
+def _term_scalars(terms: dict[str, Any], action_names: Sequence[str]) -> list[tuple[str, float]]:
+    scalars: list[tuple[str, float]] = []
+    for term, fit in terms.items():
+        for key, value in fit.items():
+            if isinstance(value, list):
+                part = _TERM_VECTORS.get(key)
+                if part is None or len(value) != len(action_names):
+                    continue
+                for name, item in zip(action_names, value, strict=True):
+                    if (number := _number(item)) is not None:
+                        scalars.append((f"terms/{term}/{part}/{name}", number))
+            elif (number := _number(value)) is not None:
+                scalars.append((f"terms/{term}/{key}", number))
+    return scalars
+
+
+def posthoc_scalars(fit: dict[str, Any], action_names: Sequence[str]) -> list[tuple[str, float]]:
+    """(tag, value) of a checkpoint's post hoc term fit (the `fit` of its stored record, a
+    timeline record's fields): the timeline's tags under `posthoc/`, so TensorBoard shows them
+    beside, never in, the training's."""
+    return [
+        (f"{POSTHOC_PREFIX}/{tag}", value)
+        for tag, value in record_scalars("timeline", fit, action_names)
+    ]
 
 
 class EventWriter:

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 from support.runs import tiny_pendulum_config
+from term_runs import fit_post_hoc, train_reacher
 
 pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import (
@@ -15,7 +16,8 @@ from tensorboard.backend.event_processing.event_accumulator import (
 
 from cac_explain.export import export
 from cac_explain.runs import open_run
-from cac_explain.runs.tensorboard import STREAMS, record_scalars
+from cac_explain.runs.posthoc import term_fit_records
+from cac_explain.runs.tensorboard import STREAMS, posthoc_scalars, record_scalars
 from cac_explain.training import Trainer
 from cac_explain.training.hooks import TensorBoardHook, TrainingHook
 
@@ -101,6 +103,49 @@ def test_record_scalars_skips_what_is_not_a_finite_number():
     assert record_scalars("eval", evaluation, names) == [("eval/reward_components/grasp", 0.5)]
     with pytest.raises(ValueError, match="stream must be one of"):
         record_scalars("nope", {}, names)
+
+
+def test_record_scalars_names_each_terms_weights_coefficients_and_share():
+    record = {"step": 5, "weights": [1.1, 0.9], "terms": {
+        "dist": {"weights": [1.2, 0.8], "action_coefficients_lo": [0.1, None],
+                 "variance_share": 0.7, "n_failed_resamples": 0, "fallback_reason": None},
+        "ctrl": {"weights": None, "fallback_reason": "constant term"},
+    }}  # fmt: skip
+    assert record_scalars("timeline", record, ["a", "b"]) == [
+        ("causal_weight/a", 1.1), ("causal_weight/b", 0.9),
+        ("terms/dist/weight/a", 1.2), ("terms/dist/weight/b", 0.8),
+        ("terms/dist/coefficient_lo/a", 0.1), ("terms/dist/variance_share", 0.7),
+        ("terms/dist/n_failed_resamples", 0.0),
+    ]  # fmt: skip
+    assert posthoc_scalars(record, ["a", "b"])[2] == ("posthoc/terms/dist/weight/a", 1.2)
+
+
+def test_the_term_weights_as_training_writes_them_and_as_the_export_adds_post_hoc(tmp_path):
+    """A real Reacher-v5 run writes its terms' fits while it trains; its export writes the same
+    events and, under posthoc/, the post hoc fit of its last checkpoint."""
+    logdir = tmp_path / "events"
+    run = open_run(train_reacher(tmp_path / "run", hooks=[TensorBoardHook(logdir)]))
+    written = read_scalars(logdir)
+    assert written == expected_scalars(run)
+    name = run.action_names[0]
+    frame = run.term_weights
+    for term in ("dist", "ctrl"):
+        rows = frame[(frame["term"] == term) & (frame["dimension"] == name)]
+        assert written[f"terms/{term}/weight/{name}"] == dict(
+            zip(rows["step"], np.float32(rows["weight"]).tolist(), strict=True)
+        )
+        assert set(written[f"terms/{term}/coefficient_hi/{name}"]) == {100, 200, 300}
+        assert set(written[f"terms/{term}/variance_share"]) == {100, 200, 300}
+    fit_post_hoc(run.path, (300,), samples=200)
+    exported = read_scalars(export(run, "timeline", "tensorboard", tmp_path / "exported"))
+    posthoc = {tag: values for tag, values in exported.items() if tag.startswith("posthoc/")}
+    assert {tag: values for tag, values in exported.items() if tag not in posthoc} == written
+    (stored,) = term_fit_records(run.path)
+    fit = stored["fit"]["terms"]["dist"]
+    assert posthoc[f"posthoc/terms/dist/weight/{name}"] == {
+        300: float(np.float32(fit["weights"][0]))
+    }
+    assert set(posthoc[f"posthoc/causal_weight/{name}"]) == {300}
 
 
 def test_the_cli_writes_a_folder_and_refuses_stdout(trained, tmp_path):
