@@ -439,13 +439,15 @@ def _term_changes(
     TERM_SOURCES with fits in both. The test: the change's interval at the fits' level,
     Bonferroni-corrected over the (dimension, term) pairs tested here, excludes 0."""
     named = _named_dimensions(changes)
-    for source in TERM_SOURCES if named else ():
+    if not named:
+        return []
+    for source in TERM_SOURCES:
         of_source = fits[fits["source"] == source]
         inside = _fits_in(of_source, *span)
         before = None if previous_span is None else _fits_in(of_source, *previous_span)
         if not inside.empty and (before is None or not before.empty):
             break
-    else:
+    else:  # no source has fits in both stages
         return []
     measured: list[tuple[str, str, _Fits, _Fits]] = []
     for dimension in named:
