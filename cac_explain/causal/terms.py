@@ -51,6 +51,12 @@ _EPS = float(np.finfo(float).eps)
 _MAX_ITER = 500
 
 
+def offers_term_fits(method: str, prior: str) -> bool:
+    """Whether a causal step with this method and prior fits reward terms (the trainer and the
+    importers fit a task's declared terms only then; `check_term_settings` says why not)."""
+    return prior in TERM_PRIORS and method in TERM_METHODS
+
+
 def check_term_settings(method: str, prior: str) -> None:
     """Raise ValueError where reward-term weights are not offered (a configuration can call it
     before training starts; `causal_step_record` calls it before a step's work)."""

@@ -376,7 +376,7 @@ def import_cleanrl(
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.causal.step import causal_step_record
-    from cac_explain.causal.terms import TERM_METHODS, TERM_PRIORS
+    from cac_explain.causal.terms import offers_term_fits
     from cac_explain.envs import make
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.policy_replay import exploring_transitions
@@ -437,9 +437,11 @@ def import_cleanrl(
             policies.append(policy_parts(model, low, high, task_id, normalizer))
         # The trainer's rule: a task's declared terms are fitted where the causal step offers
         # them (not under ACE's raw computation, not DAGMA).
-        declared = task.reward_terms
-        if preset.causal_method not in TERM_METHODS or preset.causal_prior not in TERM_PRIORS:
-            declared = None
+        declared = (
+            task.reward_terms
+            if offers_term_fits(preset.causal_method, preset.causal_prior)
+            else None
+        )
         # The files in the timeline's order, each model's statistics beside it.
         order = sorted(range(len(read)), key=lambda i: steps[i])
         stats_labels = [file_label(obs_stats[i]) for i in order if obs_stats]

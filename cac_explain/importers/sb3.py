@@ -312,6 +312,7 @@ def import_sb3(
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
     from cac_explain.causal.step import causal_step_record
+    from cac_explain.causal.terms import offers_term_fits
     from cac_explain.envs import make, task_spec
     from cac_explain.envs.seeding import episode_seed
     from cac_explain.policy_replay import exploring_transitions
@@ -360,6 +361,13 @@ def import_sb3(
             if obs_stats is None
             else read_obs_stats(obs_stats, task.observation_space.shape[0])
         )
+        # The trainer's rule: a task's declared terms are fitted where the causal step offers
+        # them (not under ACE's raw computation, not DAGMA).
+        declared = (
+            task.reward_terms
+            if offers_term_fits(preset.causal_method, preset.causal_prior)
+            else None
+        )
         config = ImportedRunConfig(
             source="Stable-Baselines3",
             provenance="imported from Stable-Baselines3, weights computed post hoc from each "
@@ -385,6 +393,7 @@ def import_sb3(
                 seed=seed,
                 action_names=list(spec.action_names),
                 observation_names=list(task.observation_names),
+                reward_terms=None if declared is None else declared.to_record(),
             ) as writer,
             torch_threads(1),
         ):
@@ -400,13 +409,13 @@ def import_sb3(
                 policy = Policy.from_state_dict(tensors, policy_config)
                 played = exploring_transitions(
                     policy, task, samples, seed=seed, step=checkpoint.step,
-                    exploration_noise=td3_noise,
+                    exploration_noise=td3_noise, terms=declared,
                 )  # fmt: skip
                 fields, _ = causal_step_record(
                     played.observations, played.actions, played.rewards, task.observation_names,
                     method=preset.causal_method, prior=preset.causal_prior,
                     bootstrap=preset.causal_bootstrap, level=preset.causal_ci_level,
-                    random_state=[seed, checkpoint.step],
+                    random_state=[seed, checkpoint.step], terms=played.terms,
                 )  # fmt: skip
                 writer.append_timeline({"step": checkpoint.step, "applied": False, **fields})
                 evaluation = evaluate(

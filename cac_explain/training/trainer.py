@@ -32,7 +32,7 @@ import torch
 
 from cac_explain.agents import AgentState, ReplayBuffer, make_agent, resolve_device
 from cac_explain.causal.step import causal_step_record
-from cac_explain.causal.terms import TERM_METHODS, TERM_PRIORS
+from cac_explain.causal.terms import offers_term_fits
 from cac_explain.envs import SUCCESS_KEY, make
 from cac_explain.envs.seeding import episode_seed
 from cac_explain.runs import RunWriter
@@ -94,8 +94,7 @@ class Trainer:
             RewardTermLog(self.declared_terms.names, config.causal_samples)
             if self.declared_terms is not None
             and (config.weights_applied or config.record_causal_weights)
-            and config.causal_prior in TERM_PRIORS
-            and config.causal_method in TERM_METHODS
+            and offers_term_fits(config.causal_method, config.causal_prior)
             else None
         )
         self.writer = _writer or RunWriter.create(
