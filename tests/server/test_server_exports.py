@@ -31,8 +31,9 @@ FILES = [
     for f in formats
     if f not in FOLDER_FORMATS
 ]
-PLAIN = list(FILES)
-PLAIN = [pair for pair in PLAIN if pair not in RENDERED]
+# The served run's task declares no reward terms: what its terms exports give is checked below.
+TERMS = {("terms", fmt) for fmt in FORMATS["terms"]}
+PLAIN = [pair for pair in FILES if pair not in RENDERED and pair not in TERMS]
 CONTENT_TYPES = {
     "csv": "text/csv",
     "ace-csv": "text/csv",
@@ -108,6 +109,16 @@ def test_each_export_downloads_as_a_file_its_reader_opens(server, what, fmt):
     name = "reach-cac-causal_weight.csv" if fmt == "ace-csv" else f"reach-cac-{what}.{fmt}"
     assert reply.headers["content-disposition"].startswith(f'attachment; filename="{name}"')
     opens_in_its_reader(fmt, reply.body)
+
+
+def test_a_run_without_reward_terms_exports_their_header_and_refuses_their_figure(server):
+    table = server.get(f"{EXPORTS}/terms.csv")
+    assert table.status == 200
+    frame = pd.read_csv(io.BytesIO(table.body))
+    assert frame.empty and {"step", "term", "dimension", "weight"} <= set(frame.columns)
+    figure = server.get(f"{EXPORTS}/terms.pdf")
+    assert figure.status == 422
+    assert "no reward-term fits to draw" in json.dumps(figure.json()["detail"])
 
 
 def test_double_column_figures_are_twice_as_wide_and_named_so(server):
