@@ -120,6 +120,84 @@ class Exploration(BaseModel):
     )
 
 
+class RewardTermsDeclared(BaseModel):
+    """What the run's task declares of its reward's terms (`envs.RewardTerms`)."""
+
+    names: list[str]
+    components: dict[str, str] = Field(
+        description="term -> the key the task reports its value under"
+    )
+    combination: str = Field(description="how the terms make the reward, in words")
+    additive: bool = Field(
+        description="true: the reward is the terms' weighted sum, so the split decomposes the "
+        "total; false: they combine otherwise (hammer's product), and the split is by term, not "
+        "a sum"
+    )
+    source: str = Field(description="the suite's file the declaration was read from")
+
+
+class FitColumns(BaseModel):
+    """One reward's causal fit (the total or a term) at each step of a source, column-oriented:
+    each list aligned with the source's ``steps``, each dict action name -> one value per step
+    (null: not fitted there, or no interval recorded)."""
+
+    weights: dict[str, list[float | None]]
+    weights_lo: dict[str, list[float | None]] = Field(
+        description="lower end of the weight's bootstrap interval over the resamples of the "
+        "step's transitions (not over seeds)"
+    )
+    weights_hi: dict[str, list[float | None]]
+    coefficients: dict[str, list[float | None]] = Field(
+        description="the raw action -> reward coefficients, in the reward's units per unit of "
+        "action: what terms compare by (a term's weights follow its range)"
+    )
+    coefficients_lo: dict[str, list[float | None]]
+    coefficients_hi: dict[str, list[float | None]]
+    n_failed_resamples: list[int | None]
+    fallback_reasons: list[str | None] = Field(
+        description="why a fit has no numbers: a NaN or constant term, a total that fell back, "
+        "a term not fitted at that step"
+    )
+
+
+class TermColumns(FitColumns):
+    variance_share: list[float | None] = Field(
+        description="corr(term, reward)^2 over the transitions: the share of the reward's "
+        "variance a linear function of the term accounts for (shares need not sum to 1)"
+    )
+    variance_share_lo: list[float | None]
+    variance_share_hi: list[float | None]
+
+
+class TermFitSeries(BaseModel):
+    """The reward-term fits of one source, one entry per step: ``training`` (the run's causal
+    steps, on D_c) or ``post hoc`` (a checkpoint's own exploring rollouts, `cac-explain
+    term-weights`)."""
+
+    steps: list[int] = Field(description="training: the causal steps; post hoc: the checkpoints")
+    n_samples: list[int | None] = Field(description="N_c: the transitions each fit rests on")
+    n_resamples: list[int | None] = Field(
+        description="the bootstrap's resamples of those transitions (null: no intervals)"
+    )
+    ci_level: list[float | None] = Field(description="the intervals' level, e.g. 0.9")
+    method: list[str | None]
+    total: FitColumns = Field(description="the total reward's fit on the same transitions")
+    terms: dict[str, TermColumns] = Field(description="term name -> its fit, declared order")
+
+
+class RewardTermsView(BaseModel):
+    """The reward's declared terms and, per source and step, each term's causal weights."""
+
+    action_names: list[str]
+    declared: RewardTermsDeclared | None = Field(
+        description="the task's declaration: run.json's, else the one its post hoc fits used "
+        "(null: neither records one)"
+    )
+    reason: str | None = Field(description="why the run has no term fits (null: it has some)")
+    training: TermFitSeries
+    post_hoc: TermFitSeries
+
+
 class Checkpoint(BaseModel):
     step: int
 

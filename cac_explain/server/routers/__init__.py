@@ -14,6 +14,7 @@ from cac_explain.server.routers import (
     runs,
     scene,
     stage_checks,
+    terms,
     timeline,
     viser,
 )
@@ -22,6 +23,7 @@ ROUTERS = (
     runs.router,
     timeline.router,
     metrics.router,
+    terms.router,
     checkpoints.router,
     scene.router,
     exports.router,
