@@ -12,6 +12,7 @@ import { formatNumber, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
 import { ObservationsPanel } from "./observations.js";
 import { ScenePanel } from "./scene.js";
+import { TermsPanel } from "./terms.js";
 import { TimelinePanel } from "./timeline.js";
 import { debounce } from "./timers.js";
 import { showPlayState } from "./icons.js";
@@ -57,6 +58,7 @@ const panels = [
   new ScenePanel($("scene-card")),
   new ObservationsPanel($("observations-card")),
   new ExplorationPanel($("exploration-card")),
+  new TermsPanel($("terms-card")),
   new InterventionPanel($("intervention-card")),
   new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed")),
   new ComparePanel($("compare-card")),

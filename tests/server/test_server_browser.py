@@ -1000,3 +1000,108 @@ def test_a_panel_added_to_the_list_is_drawn_and_follows_the_slider(page, trained
         _position_is(page, 200)
         assert toy.inner_text() == f"{run_id} at step 200"
         assert not problems, problems
+
+
+# The distinct heights at which the lines of an element's text start.
+LINE_TOPS = """(selector) => {
+  const range = document.createRange();
+  range.selectNodeContents(document.querySelector(selector));
+  return [...new Set([...range.getClientRects()].map((r) => Math.round(r.top)))];
+}"""
+
+
+def _terms_source_is(page, text: str) -> None:
+    page.wait_for_function(
+        "(text) => document.getElementById('terms-source').innerText === text", arg=text
+    )
+
+
+def test_the_reward_terms_card_splits_hammers_weights_by_term_and_follows_the_slider(
+    page, start_server, tmp_path
+):
+    """On a served copy of a shipped hammer run with post hoc term fits at 475k and 500k: the
+    three terms beside the total, said to be split by term and not summed (they multiply), the
+    checkpoint each slider step shows with what its figure rests on, a term over training."""
+    import shutil
+
+    from support.runs import shipped_run
+
+    from cac_explain.cli import main
+
+    copy = tmp_path / "served" / "hammer-v3-cac-s2"
+    shutil.copytree(shipped_run("cac", 2), copy)
+    fits = ["term-weights", str(copy), "--steps", "475000,500000", "--samples", "1000"]
+    assert main([*fits, "--workers", "1"]) == 0
+    server = start_server(copy.parent)
+    terms = server.get("/api/runs/hammer-v3-cac-s2/terms").json()
+    blocked = _only_this_machine(page)
+    problems = _problems(page)
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=60_000)
+    source = page.locator("#terms-source")
+    _terms_source_is(page, "(post hoc: checkpoint 500,000)")
+    bars = "() => document.getElementById('terms-split-plot').data.map(t => [t.name, t.y])"
+    drawn = page.evaluate(bars)
+    assert [name.split(" (")[0] for name, _ in drawn] == [
+        "total reward", "grasp_reward", "in_place_reward", "reward_quat",
+    ]  # fmt: skip
+    names = terms["action_names"]
+    grasp = terms["post_hoc"]["terms"]["grasp_reward"]["weights"]
+    assert drawn[1][1] == [grasp[name][1] for name in names]
+    combination = page.locator("#terms-combination").inner_text()
+    assert combination.startswith("Split by term, not a sum: the terms do not add up")
+    assert "(2 grasp_reward + 6 in_place_reward) x reward_quat" in combination
+    basis = page.locator("#terms-split-basis").inner_text()
+    assert "checkpoint 500,000, on its own exploring rollouts: N_c = 1,000 transitions" in basis
+    assert "the 90% bootstrap interval over 40 resamples of those transitions, not over seeds" in (
+        basis
+    )
+    # A step between the two fits shows the one before it, and says so.
+    page.locator("#slider").focus()
+    page.keyboard.press("ArrowLeft")
+    _position_is(page, 495000)
+    _terms_source_is(page, "(post hoc: checkpoint 475,000)")
+    assert "the latest at or before step 495,000" in page.locator("#terms-split-basis").inner_text()
+    assert page.evaluate(bars)[1][1] == [grasp[name][0] for name in names]
+    page.keyboard.press("Home")
+    _position_is(page, 5000)
+    _terms_source_is(page, "(no fit at or before step 5,000)")
+    assert not page.locator("#terms-split-plot").is_visible()
+    assert "the first is at step 475,000" in page.locator("#terms-split-basis").inner_text()
+    # One term over training: its weights per dimension at the fitted checkpoints.
+    page.locator("#terms-term").select_option("in_place_reward")
+    in_place = terms["post_hoc"]["terms"]["in_place_reward"]["weights"]
+    page.wait_for_function(
+        "(y) => document.getElementById('terms-timeline-plot').data[0].y.join() === y.join()",
+        arg=in_place[names[0]],
+    )
+    assert page.evaluate(
+        "() => document.getElementById('terms-timeline-plot').data.map(t => t.x)"
+    ) == [[475000, 500000]] * len(names)
+    timeline_basis = page.locator("#terms-timeline-basis").inner_text()
+    assert timeline_basis.startswith("in_place_reward: 2 fits on each checkpoint's own")
+    assert "N_c = 1,000 transitions each" in timeline_basis and "not over seeds" in timeline_basis
+    page.keyboard.press("End")
+    _position_is(page, 500000)
+    page.locator("#terms-card").scroll_into_view_if_needed()
+    page.wait_for_timeout(500)
+    assert [found for found in page.evaluate(TEXT_COLLISIONS) if found.startswith("terms")] == []
+    assert source.inner_text() == "(post hoc: checkpoint 500,000)"
+    assert not blocked, blocked
+    assert not problems, problems
+
+
+def test_the_reward_terms_card_of_a_run_without_terms_says_why_in_one_line(page, server):
+    problems = _problems(page)
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    empty = page.locator("#terms-empty")
+    empty.wait_for(state="visible")
+    assert empty.inner_text().startswith("No reward terms: the run's task declares none, or")
+    assert empty.locator("code").inner_text() == "cac-explain term-weights RUN"
+    # One line on the screen too: every piece of the sentence starts at the same height.
+    tops = page.evaluate(LINE_TOPS, "#terms-empty")
+    assert len(tops) == 1, tops
+    assert not page.locator("#terms-body").is_visible()
+    assert not page.locator("#terms-term").is_visible()
+    assert not problems, problems
