@@ -1,17 +1,14 @@
 """Rollout videos, the stage filmstrip and the env_step recording, from a real tiny run; and
 no export of it (of any kind) holds a path of the machine that wrote it."""
 
-import contextlib
 import io
-import re
-import zlib
 from pathlib import Path
 
 import imageio_ffmpeg
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 import rerun as rr
+from exported_text import exported_text
 from PIL import Image
 from rerun.chunk import RrdReader
 
@@ -105,33 +102,15 @@ def test_panel_shows_weights_and_actions():
     assert (pixels[:, 64:] != 255).any()  # something was drawn on the panel
 
 
-def _exported_text(path: Path) -> str:
-    """Every string an export holds, compressed or not, as one text to search."""
-    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-    texts = []
-    for file in files:
-        data = file.read_bytes()
-        texts.append(data.decode("latin-1"))
-        if file.suffix == ".pdf":
-            for stream in re.findall(rb"stream\r?\n(.*?)\r?\nendstream", data, re.S):
-                with contextlib.suppress(zlib.error):
-                    texts.append(zlib.decompress(stream).decode("latin-1"))
-        elif file.suffix == ".parquet":
-            table = pq.read_table(file)
-            texts.append(str(table.schema.metadata) + table.to_pandas().to_csv())
-        elif file.suffix == ".rrd":
-            chunks = RrdReader(file).store().stream()
-            texts.extend(str(chunk.to_record_batch().to_pydict()) for chunk in chunks)
-    return "\n".join(texts)
-
-
-EVERY_EXPORT = [(what, fmt) for what, formats in FORMATS.items() for fmt in formats]
+# The terms exports need a task with reward terms (reach declares none): their check is in
+# test_export_terms.py, on a run with fits.
+EVERY_EXPORT = [(w, f) for w, formats in FORMATS.items() if w != "terms" for f in formats]
 
 
 @pytest.mark.parametrize(("what", "fmt"), EVERY_EXPORT, ids=[f"{w}.{f}" for w, f in EVERY_EXPORT])
 def test_no_export_holds_a_path_of_the_machine_that_made_it(run, tmp_path, what, fmt):
     written = export(run, what, fmt, tmp_path / f"{what}.{fmt}")
-    text = _exported_text(Path(written))
+    text = exported_text(Path(written))
     for local in {str(run.path.parent), str(run.path.parent.resolve())}:
         assert local not in text
 
@@ -143,5 +122,5 @@ def test_no_comparison_export_holds_a_path_of_the_machine_that_made_it(run, tmp_
     )  # fmt: skip
     assert len(written) >= len(COMPARISON_TABLES) * len(TABLE_FORMATS)
     for path in written:
-        text = _exported_text(path)
+        text = exported_text(path)
         assert str(run.path.parent) not in text and str(run.path.parent.resolve()) not in text

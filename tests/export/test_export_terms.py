@@ -4,12 +4,14 @@ checkpoint, and a copy of a shipped hammer run fitted post hoc; read back with t
 
 import io
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 from export_sample_runs import write_sample_run
+from exported_text import exported_text
 from term_runs import (
     HAMMER_STEPS,
     REACHER_STEPS,
@@ -151,3 +153,10 @@ def test_a_shipped_runs_post_hoc_fits_export_and_speak_in_its_last_stage(hammer)
     assert last.sentence.startswith("470k-500k steps: gripper effort up 1.19 -> 1.87")
     stages = json.loads(export(hammer, "stages", "json"))["stages"]
     assert stages[-1]["term_changes"] == [c.to_record() for c in last.term_changes]
+
+
+@pytest.mark.parametrize("fmt", FORMATS["terms"])
+def test_no_terms_export_holds_a_path_of_the_machine_that_made_it(reacher, tmp_path, fmt):
+    text = exported_text(Path(export(reacher, "terms", fmt, tmp_path / f"terms.{fmt}")))
+    for local in {str(reacher.path.parent), str(reacher.path.parent.resolve())}:
+        assert local not in text
