@@ -132,7 +132,7 @@ const TIMELINE_MARGIN = { l: 56, r: 64 };
 // Room between the plot and the return axis for the success axis's ticks and title.
 const SUCCESS_AXIS_PX = 58;
 
-function timelineLayout(stages, cursorStep, hasSuccess, widthPx) {
+function timelineLayout(stages, cursorStep, hasSuccess, widthPx, stepUnit) {
   const plotPx = Math.max(widthPx - TIMELINE_MARGIN.l - TIMELINE_MARGIN.r, 100);
   const end = 1 - SUCCESS_AXIS_PX / plotPx; // the step axis's share of the plot's width
   const first = stages.length ? stages[0].start_step : 0;
@@ -143,7 +143,7 @@ function timelineLayout(stages, cursorStep, hasSuccess, widthPx) {
     margin: { ...base.margin, ...TIMELINE_MARGIN },
     showlegend: true,
     legend: { orientation: "h", x: 0, y: -0.2, font: { size: 11 }, traceorder: "normal" },
-    xaxis: { title: { text: "environment steps", standoff: 4 }, domain: [0, end], gridcolor: "#eef0f3", zeroline: false },
+    xaxis: { title: { text: stepUnit, standoff: 4 }, domain: [0, end], gridcolor: "#eef0f3", zeroline: false },
     yaxis: { title: { text: "causal weight" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
     yaxis2: {
       title: { text: hasSuccess ? "success rate" : "progress" }, automargin: true, overlaying: "y", side: "right",
@@ -227,7 +227,7 @@ export class TimelinePanel extends Panel {
     return Plotly.react(
       this.plot,
       timelineTraces(timeline, this.metrics, this.showSignals.checked),
-      timelineLayout(stages, this.step, hasSuccess, this.plot.clientWidth),
+      timelineLayout(stages, this.step, hasSuccess, this.plot.clientWidth, this.run.timeline.step_unit),
       PLOT_CONFIG,
     );
   }

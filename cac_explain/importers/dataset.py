@@ -364,6 +364,9 @@ def import_dataset(
         + "; the data has no policy to replay",
         source_files=(path.name,),
         causal_interval=None if group_by else window,
+        step_unit=f"{group_by} (the data's groups)"
+        if group_by
+        else "transitions (the data's order)",
         causal_samples=window,
         causal_method=preset.causal_method,
         causal_prior=preset.causal_prior,

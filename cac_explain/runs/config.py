@@ -159,6 +159,11 @@ class TrainConfig:
         return None
 
     @property
+    def step_unit(self) -> str:
+        """What the run's steps count."""
+        return "environment steps"
+
+    @property
     def episode_steps(self) -> int | None:
         """The episode limit the run trains with: `metaworld_episode_steps` on Meta-World, the
         suite's own elsewhere (None)."""
@@ -255,6 +260,8 @@ class ImportedRunConfig:
     causal_ci_level: float | None = None
     eval_episodes: int | None = None
     obs_stats: str | None = None  # the file of observation statistics its policies read
+    # What its steps count: environment steps of the source's training, or a dataset's order.
+    step_unit: str = "environment steps"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "source_files", tuple(self.source_files))
@@ -332,6 +339,7 @@ class RunContract(Protocol):
 
     preset: str | None
     provenance: str | None
+    step_unit: str
     total_steps: int | None
     causal_interval: int | None
     eval_episodes: int | None

@@ -149,6 +149,12 @@ class Run(RunInfoFields):
         return self.contract.provenance
 
     @property
+    def step_unit(self) -> str:
+        """What the run's steps count: environment steps, or for an imported dataset the
+        transitions read (or the values of the column its windows were grouped by)."""
+        return self.contract.step_unit
+
+    @property
     def causal_interval(self) -> int | None:
         """Env steps between causal steps: the training config's, or the one an import recorded
         (ACE imports: the median spacing of its rows); None where neither says."""

@@ -53,6 +53,11 @@ class Timeline(BaseModel):
     """Column-oriented: one list per dimension, aligned with ``steps`` (ready for plot traces)."""
 
     steps: list[int]
+    step_unit: str = Field(
+        "environment steps",
+        description="what the steps count: environment steps, or for an imported dataset its "
+        "transitions or the values of the column its windows were grouped by",
+    )
     action_names: list[str]
     weights: dict[str, list[float]] = Field(description="action name -> weight per interval")
     weights_lo: dict[str, list[float | None]] | None = Field(

@@ -85,6 +85,7 @@ def test_windows_grouped_by_an_epoch_column_are_stored_at_its_values(tmp_path):
     run = open_run(import_dataset(tmp_path / "log.csv", tmp_path / "run", group_by="epoch",
                                   chunk_rows=1500))  # fmt: skip
     assert run.timeline["step"].tolist() == [0, 10, 20, 30, 40, 50]
+    assert run.step_unit == "epoch (the data's groups)"
     assert top_dimension(run) == [0, 0, 0, 1, 1, 1]
     table["epoch"] = table["epoch"].to_numpy()[::-1]
     table.to_csv(tmp_path / "backwards.csv", index=False)
@@ -154,6 +155,7 @@ def test_an_imported_log_is_served_with_its_weights_and_stages(tmp_path):
         (summary,) = server.get("/api/runs").json()
         assert "no policy" in summary["provenance"]
         timeline = server.get(f"/api/runs/{summary['id']}/timeline").json()
+        assert timeline["step_unit"] == "transitions (the data's order)"
         assert timeline["steps"] == [WINDOW * (i + 1) for i in range(WINDOWS)]
         stages = server.get(f"/api/runs/{summary['id']}/stages")
         assert stages.status == 200 and stages.json()["stages"]

@@ -37,6 +37,7 @@ def test_timeline_has_one_series_per_action_matching_the_reader(server, trained_
     timeline = server.get(f"/api/runs/{RUN_ID}/timeline").json()
     frame = open_run(trained_run).timeline
     assert timeline["steps"] == [100, 200, 300, 400]
+    assert timeline["step_unit"] == "environment steps"
     assert list(timeline["weights"]) == timeline["action_names"]
     for name, values in timeline["weights"].items():
         assert values == pytest.approx(frame[f"weights[{name}]"].tolist())

@@ -37,6 +37,7 @@ def timeline(entry: ServedRun, snapshot: Snapshot) -> Timeline:
     levels = {record.get("ci_level") for record in snapshot.timeline_records} - {None}
     return Timeline(
         steps=snapshot.steps.tolist(),
+        step_unit=entry.run.step_unit,
         action_names=names,
         weights={name: snapshot.weights[:, i].tolist() for i, name in enumerate(names)},
         weights_lo=_columns(snapshot.weights_lo, names),
