@@ -311,14 +311,11 @@ def import_sb3(
 
     from cac_explain.agents import Policy
     from cac_explain.causal.direct_lingam import torch_threads
-    from cac_explain.causal.step import causal_step_record
     from cac_explain.causal.terms import offers_term_fits
     from cac_explain.envs import make, task_spec
-    from cac_explain.envs.seeding import episode_seed
-    from cac_explain.policy_replay import exploring_transitions
+    from cac_explain.importers.policies import record_policy
     from cac_explain.runs import RunWriter
     from cac_explain.runs.config import ImportedRunConfig, preset_config
-    from cac_explain.training.evaluation import evaluate
 
     files = checkpoint_files(sources, obs_stats_given=obs_stats is not None)
     checkpoints = sorted((read_checkpoint(p) for p in files), key=lambda c: c.step)
@@ -407,24 +404,11 @@ def import_sb3(
                     tensors["obs_scale"] = torch.as_tensor(normalizer["scale"], dtype=torch.float32)
                     policy_config["obs_clip"] = normalizer["clip"]
                 policy = Policy.from_state_dict(tensors, policy_config)
-                played = exploring_transitions(
-                    policy, task, samples, seed=seed, step=checkpoint.step,
+                record_policy(
+                    writer, policy, checkpoint.step, task=task, eval_task=eval_task,
+                    settings=preset, samples=samples, episodes=episodes, seed=seed,
                     exploration_noise=td3_noise, terms=declared,
                 )  # fmt: skip
-                fields, _ = causal_step_record(
-                    played.observations, played.actions, played.rewards, task.observation_names,
-                    method=preset.causal_method, prior=preset.causal_prior,
-                    bootstrap=preset.causal_bootstrap, level=preset.causal_ci_level,
-                    random_state=[seed, checkpoint.step], terms=played.terms,
-                )  # fmt: skip
-                writer.append_timeline({"step": checkpoint.step, "applied": False, **fields})
-                evaluation = evaluate(
-                    policy, eval_task, episodes, episode_seed(seed, 0, evaluation=True)
-                )
-                writer.append_eval({"step": checkpoint.step, **evaluation})
-                writer.save_policy(
-                    checkpoint.step, policy.state_dict(), {"policy": policy.config()}
-                )
     finally:
         task.close()
         eval_task.close()
