@@ -325,18 +325,7 @@ function onKey(event) {
   }
 }
 
-// Growth events are handled one after another: two loads of a growing run in flight at once
-// could finish out of order and leave the page on the older one, with the newer version marked
-// as shown.
-let growth = Promise.resolve();
-
-function onRunGrew(summary) {
-  const next = growth.then(() => followGrowth(summary));
-  growth = next.catch(() => {}); // its caller reports a failed update; the next one still runs
-  return next;
-}
-
-async function followGrowth(summary) {
+async function onRunGrew(summary) {
   const known = state.runs.findIndex((r) => r.id === summary.id);
   if (known >= 0) state.runs[known] = summary;
   for (const panel of panels) panel.runGrew(summary);
