@@ -33,31 +33,21 @@ export class ComparePanel extends Panel {
     this.time = card.querySelector("#compare-time");
     this.sweeps = card.querySelector("#sweeps");
     this.view = null;
-    // Run id -> its evaluations so far: a comparison needs one run with an evaluation, and is
-    // not asked for before (an imported log has none; a new run has none until its first).
-    this.evaluations = new Map();
     // Runs that grow or join: one reload per REFRESH_DELAY_MS, however many events came.
     this.scheduleRefresh = coalesce(() => this.refresh(), REFRESH_DELAY_MS);
     this.task.addEventListener("change", () => this.drawCurves());
   }
 
   // The served runs may have changed: the comparison follows, at most once per REFRESH_DELAY_MS.
-  runsListed(runs) {
-    this.evaluations = new Map(runs.map((run) => [run.id, run.evaluations]));
+  runsListed() {
     this.scheduleRefresh();
   }
 
-  runGrew(summary) {
-    this.evaluations.set(summary.id, summary.evaluations);
+  runGrew() {
     this.scheduleRefresh();
   }
 
   async refresh() {
-    if (![...this.evaluations.values()].some((count) => count > 0)) {
-      this.status.textContent = "No served run has an evaluation yet: nothing to compare.";
-      this.card.dataset.ready = "true";
-      return;
-    }
     try {
       const [view, sweepList] = await Promise.all([getJSON("/api/comparison"), sweeps.get()]);
       this.view = view;

@@ -19,9 +19,7 @@ export class InterventionPanel extends Panel {
     this.episodes = card.querySelector("#intervention-episodes");
     this.plot = card.querySelector("#intervention-plot");
     this.runId = null;
-    // The checkpoint shown: undefined before a view, null for an interval before any checkpoint.
-    this.step = undefined;
-    this.summaries = new Map(); // run id -> its GET /api/runs entry
+    this.step = null;
     this.schedulePoll = debounce(() => this.followCheck().catch((error) => {
       this.status.textContent = error.message;
     }), POLL_MS);
@@ -42,23 +40,9 @@ export class InterventionPanel extends Panel {
     return `${runPath(this.runId)}/interventions?step=${this.step}${episodes}`;
   }
 
-  runsListed(runs) {
-    this.summaries = new Map(runs.map((run) => [run.id, run]));
-  }
-
-  // Why the shown run has no checkpoint to check: not yet (a run in training), or never (an
-  // import of data or of weights only, which has no policy).
-  missingCheckpoint() {
-    const run = this.summaries.get(this.runId);
-    if (run && run.provenance && !run.training && run.checkpoints === 0) {
-      return "no policy to perturb: the run was imported without one";
-    }
-    return "no checkpoint yet";
-  }
-
   selectRun(runId) {
     this.runId = runId;
-    this.step = undefined;
+    this.step = null;
   }
 
   show(view) {
@@ -71,9 +55,9 @@ export class InterventionPanel extends Panel {
     this.step = step;
     Plotly.purge(this.plot);
     this.plot.hidden = true; // no empty axes until there is a result to draw
-    if (step === null || step === undefined) {
+    if (step === null) {
       this.title.textContent = "";
-      this.status.textContent = this.missingCheckpoint();
+      this.status.textContent = "no checkpoint yet";
       this.button.disabled = true;
       return;
     }
@@ -83,7 +67,7 @@ export class InterventionPanel extends Panel {
   }
 
   async start() {
-    if (this.runId === null || this.step === null || this.step === undefined) return;
+    if (this.runId === null || this.step === null) return;
     this.button.disabled = true;
     try {
       await getJSON(this.url(), { method: "POST" });

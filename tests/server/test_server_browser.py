@@ -1105,29 +1105,3 @@ def test_the_reward_terms_card_of_a_run_without_terms_says_why_in_one_line(page,
     assert not page.locator("#terms-body").is_visible()
     assert not page.locator("#terms-term").is_visible()
     assert not problems, problems
-
-
-def test_an_imported_log_shows_its_order_and_says_it_has_no_policy(page, start_server, tmp_path):
-    """A log of transitions imported as a run: the timeline's axis counts its transitions, and
-    the interventional check says the run has no policy rather than "not yet"."""
-    import numpy as np
-
-    from cac_explain.importers.dataset import import_dataset
-
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(3000, 2))
-    log = {"observations": rng.normal(size=(3000, 2)), "actions": actions,
-           "rewards": 1.5 * actions[:, 0] + rng.laplace(scale=0.1, size=3000)}  # fmt: skip
-    np.savez(tmp_path / "log.npz", **log)
-    import_dataset(tmp_path / "log.npz", tmp_path / "runs" / "log", window=1000)
-    server = start_server(tmp_path / "runs")
-    problems = _problems(page)
-    page.goto(server.url + "/")
-    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
-    page.locator("#intervention-status", has_text="no policy").wait_for(
-        state="attached", timeout=30_000
-    )
-    axis = page.evaluate("() => document.getElementById('timeline-plot').layout.xaxis.title.text")
-    assert axis == "transitions (the data's order)"
-    assert page.locator("#intervention-run").is_disabled()
-    assert not problems, problems
