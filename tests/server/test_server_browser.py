@@ -539,9 +539,11 @@ def test_an_empty_folder_welcomes_and_asks_nothing_about_runs(page, start_server
     assert not problems and not blocked, (problems, blocked)
 
     Trainer(short_config(), tmp_path / "empty" / "reach-cac").run()
+    # The page follows the run's growth event by event; beside the other half of the suite on
+    # 2 cores that can take longer than the run took to train.
     page.wait_for_function(
         "() => document.getElementById('position').innerText.startsWith('step 400 ')",
-        timeout=30_000,
+        timeout=90_000,
     )
     assert page.locator("#welcome").is_hidden() and page.locator("#slider").is_enabled()
     assert not problems, problems
