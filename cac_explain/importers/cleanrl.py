@@ -13,8 +13,9 @@ What CleanRL saves, read in its scripts (vwxyzjn/cleanrl):
   `RecordEpisodeStatistics(gym.make(env_id))`.
 * `cleanrl/ddpg_continuous_action.py`: the same `Actor` and `QNetwork`, saved as
   `(actor.state_dict(), qf1.state_dict())`.
-* `cleanrl_utils/evals/td3_eval.py`: how CleanRL reads its file back
-  (`actor_params, qf1_params, qf2_params = torch.load(model_path)`, loaded into those classes).
+* `cleanrl_utils/evals/td3_eval.py`: how CleanRL reads its file back: an unrestricted torch
+  load of the path into `actor_params, qf1_params, qf2_params`, loaded into those classes (which
+  this importer never does: it reads with `weights_only=True`).
 * `cleanrl/ppo_continuous_action.py`: `torch.save(agent.state_dict(), ...)`. Its `Agent` holds
   `critic` and `actor_mean` (each `nn.Sequential` of three Linear layers with Tanh between) and
   `actor_logstd` (a parameter of shape (1, act)); it acts with `Normal(actor_mean(x),
