@@ -7,12 +7,11 @@ import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
-from support.runs import shipped_run
+from support.runs import shipped_run, tiny_reacher_config
 
 from cac_explain.cli import main
-from cac_explain.training import Trainer, TrainingHook, preset_config
+from cac_explain.training import Trainer, TrainingHook
 
-REACHER = "gym/Reacher-v5"
 REACHER_STEPS = (100, 200, 300)  # its causal steps and checkpoints
 # The hammer study's CAC seed 2: the checkpoints of its last two stages (430k-470k, 470k-500k).
 HAMMER_STEPS = (450_000, 475_000, 500_000)
@@ -21,12 +20,7 @@ HAMMER_STEPS = (450_000, 475_000, 500_000)
 def train_reacher(path: Path, hooks: Sequence[TrainingHook] = ()) -> Path:
     """300 steps of CAC on gym/Reacher-v5 (an additive reward of `dist` and `ctrl`): a causal
     step with 5 bootstrap resamples, a checkpoint every 100 steps, one evaluation at the end."""
-    config = preset_config(
-        "fast", task_id=REACHER, algo="cac", total_steps=300, learning_starts=100,
-        random_steps=100, causal_interval=100, causal_samples=100, causal_bootstrap=5,
-        eval_every=300, eval_episodes=1, checkpoint_every=100, train_log_every=100,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
+    config = tiny_reacher_config()
     Trainer(config, path, hooks=list(hooks)).run()
     return path
 

@@ -9,25 +9,12 @@ import shutil
 from pathlib import Path
 
 import pytest
-from support.runs import shipped_run
+from support.runs import shipped_run, tiny_reacher_config
 
 from cac_explain import open_run
 from cac_explain.cli import main
 from cac_explain.server.routers.terms import NO_DECLARATION
-from cac_explain.training import Trainer, preset_config
-
-REACHER = "gym/Reacher-v5"
-
-
-def _reacher_config(total_steps: int = 300, **overrides):
-    values = dict(
-        task_id=REACHER, algo="cac", total_steps=total_steps, learning_starts=100,
-        random_steps=100, causal_interval=100, causal_samples=100, causal_bootstrap=5,
-        eval_every=total_steps, eval_episodes=1, checkpoint_every=100, train_log_every=100,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
-    values.update(overrides)
-    return preset_config("fast", **values)
+from cac_explain.training import Trainer
 
 
 def _term_weights(*args: str | Path) -> None:
@@ -47,7 +34,7 @@ def _reader_columns(frame, source: str, term: str, column: str) -> dict[str, lis
 @pytest.fixture(scope="module")
 def reacher_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("terms") / "reacher"
-    Trainer(_reacher_config(), path).run()
+    Trainer(tiny_reacher_config(), path).run()
     return path
 
 
@@ -153,7 +140,7 @@ def test_a_run_without_terms_says_why_in_one_line(server):
 
 
 def test_a_run_before_its_first_causal_step_names_its_declared_terms(tmp_path, start_server):
-    Trainer(_reacher_config(total_steps=100, causal_interval=200), tmp_path / "young").run()
+    Trainer(tiny_reacher_config(total_steps=100, causal_interval=200), tmp_path / "young").run()
     terms = start_server(tmp_path / "young").get("/api/runs/young/terms").json()
     assert terms["declared"]["names"] == ["dist", "ctrl"]
     assert terms["reason"].startswith("No reward-term fits yet: gym/Reacher-v5 declares dist, ctrl")

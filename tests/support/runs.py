@@ -235,3 +235,19 @@ def tiny_pendulum_config(algo: str = "sac", total_steps: int = 300, **overrides:
     }  # fmt: skip
     settings.update(overrides)
     return preset_config("fast", task_id="gym/Pendulum-v1", algo=algo, **settings)
+
+
+def tiny_reacher_config(total_steps: int = 300, **overrides: Any):
+    """A real training config on a task with reward terms: gym/Reacher-v5 (`dist` + `ctrl`,
+    50-step episodes), the fast preset at 16 x 16, a causal step with 5 bootstrap resamples and
+    a checkpoint every 100 steps, one evaluation at the end."""
+    from cac_explain.training import preset_config
+
+    settings: dict[str, Any] = {
+        "total_steps": total_steps, "learning_starts": 100, "random_steps": 100,
+        "causal_interval": 100, "causal_samples": 100, "causal_bootstrap": 5,
+        "eval_every": total_steps, "eval_episodes": 1, "checkpoint_every": 100,
+        "train_log_every": 100, "agent": {"hidden_sizes": [16, 16], "batch_size": 16},
+    }  # fmt: skip
+    settings.update(overrides)
+    return preset_config("fast", task_id="gym/Reacher-v5", algo="cac", **settings)

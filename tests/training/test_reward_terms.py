@@ -8,27 +8,17 @@ import json
 
 import numpy as np
 from safetensors.torch import load_file, save_file
+from support.runs import tiny_reacher_config
 
 from cac_explain import open_run
 from cac_explain.runs.layout import resume_paths
-from cac_explain.training import Trainer, preset_config
+from cac_explain.training import Trainer
 
 TASK = "gym/Reacher-v5"
 
 
-def _config(total_steps: int = 300, **overrides):
-    values = dict(
-        task_id=TASK, algo="cac", total_steps=total_steps, learning_starts=100,
-        random_steps=100, causal_interval=100, causal_samples=100, causal_bootstrap=5,
-        eval_every=total_steps, eval_episodes=1, checkpoint_every=100, train_log_every=100,
-        agent={"hidden_sizes": [16, 16], "batch_size": 16},
-    )  # fmt: skip
-    values.update(overrides)
-    return preset_config("fast", **values)
-
-
 def test_every_causal_step_fits_the_declared_terms_and_the_run_reads_them(tmp_path):
-    Trainer(_config(), tmp_path / "run").run()
+    Trainer(tiny_reacher_config(), tmp_path / "run").run()
     run = open_run(tmp_path / "run")
     assert run.reward_terms["names"] == ["dist", "ctrl"] and run.reward_terms["additive"]
     frame = run.term_weights
@@ -45,8 +35,8 @@ def test_every_causal_step_fits_the_declared_terms_and_the_run_reads_them(tmp_pa
 
 
 def test_a_resumed_run_fits_the_same_terms_as_one_trained_in_one_go(tmp_path):
-    Trainer(_config(), tmp_path / "one-go").run()
-    Trainer(_config(total_steps=200), tmp_path / "resumed").run()
+    Trainer(tiny_reacher_config(), tmp_path / "one-go").run()
+    Trainer(tiny_reacher_config(total_steps=200), tmp_path / "resumed").run()
     Trainer.resume(tmp_path / "resumed", total_steps=300).run()
     one_go, resumed = (open_run(tmp_path / name).term_weights for name in ("one-go", "resumed"))
     assert one_go.equals(resumed)
@@ -55,7 +45,7 @@ def test_a_resumed_run_fits_the_same_terms_as_one_trained_in_one_go(tmp_path):
 def test_a_resume_state_without_terms_still_loads_and_says_what_is_missing(tmp_path):
     run_dir = tmp_path / "run"
     # D_c at step 300 is the 200 newest transitions: 100 from before the resume.
-    Trainer(_config(total_steps=200, causal_samples=200), run_dir).run()
+    Trainer(tiny_reacher_config(total_steps=200, causal_samples=200), run_dir).run()
     # As a state written before the terms were kept: none of its tensors are terms.
     tensors_path, marker_path = resume_paths(run_dir, 200)
     tensors = {k: v for k, v in load_file(tensors_path).items() if not k.startswith("terms.")}
@@ -71,7 +61,7 @@ def test_a_resume_state_without_terms_still_loads_and_says_what_is_missing(tmp_p
 
 def test_a_causal_computation_without_term_fits_records_no_terms(tmp_path):
     # ACE's raw computation fits the whole graph of raw columns: no design a term could share.
-    Trainer(_config(total_steps=100, causal_prior="raw"), tmp_path / "raw").run()
+    Trainer(tiny_reacher_config(total_steps=100, causal_prior="raw"), tmp_path / "raw").run()
     run = open_run(tmp_path / "raw")
     assert run.reward_terms is None and run.term_weights.empty
     assert len(run.timeline) == 1 and "terms" not in run.records("timeline")[0]
