@@ -39,9 +39,28 @@ const state = {
   index: 0,
   playTimer: null,
   views: new Map(), // `${runId}/${version}/${step}` -> interval view
+  newest: new Map(), // run id -> the newest summary heard of it, from events or a list of runs
 };
 const positionRequests = new Latest(); // newer slider moves win over slower earlier responses
-const recheckRunsLater = debounce(() => guard(loadRuns(), "run list"), LIVE_RECHECK_MS);
+const recheckRunsLater = debounce(() => guard(inTurn(onRunsChanged), "run list"), LIVE_RECHECK_MS);
+
+// What changes the shown run (opening one, following one that grows) happens one change at a
+// time, in the order the changes came: two overlapping loads of a growing run can finish out of
+// order and leave the page on the older one, and growth heard while a run opens would be lost.
+let changes = Promise.resolve();
+function inTurn(change) {
+  const turn = changes.then(change);
+  changes = turn.catch(() => {});
+  return turn;
+}
+
+// A run's summary as the page keeps it: events and lists of runs arrive in any order, so the
+// one with the newer version wins.
+function remember(summary) {
+  const known = state.newest.get(summary.id);
+  if (!known || summary.version >= known.version) state.newest.set(summary.id, summary);
+  return state.newest.get(summary.id);
+}
 
 // What the timeline asks of the page on a click: the interval at `step`.
 function moveSliderTo(step) {
@@ -60,7 +79,7 @@ const panels = [
   new ExplorationPanel($("exploration-card")),
   new TermsPanel($("terms-card")),
   new InterventionPanel($("intervention-card")),
-  new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(selectRun(runId), "seed")),
+  new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(inTurn(() => selectRun(runId)), "seed")),
   new ComparePanel($("compare-card")),
 ];
 
@@ -136,7 +155,7 @@ function renderPicker() {
 
 async function loadRuns() {
   const [runs, sweepList] = await Promise.all([getJSON("/api/runs"), sweeps.get().catch(() => [])]);
-  state.runs = runs;
+  state.runs = runs.map(remember);
   state.sweepOf = new Map(sweepList.flatMap((sweep) =>
     sweep.trials.filter((t) => t.run_id).map((t) => [t.run_id, sweep.name])));
   // Grouped runs are listed together, each group in the order the server found its runs.
@@ -190,8 +209,7 @@ function guard(promise, what) {
 async function selectRun(runId, step = null) {
   stopPlaying();
   state.runId = runId;
-  const run = state.runs.find((r) => r.id === runId);
-  state.version = run ? run.version : -1;
+  state.version = state.newest.get(runId)?.version ?? -1;
   // Not awaited: what a card reads of the run alone (the export menu's list) loads beside the
   // run's data.
   for (const panel of panels) panel.selectRun(runId);
@@ -325,16 +343,26 @@ function onKey(event) {
   }
 }
 
-async function onRunGrew(summary) {
+function onRunGrew(message) {
+  const summary = remember(JSON.parse(message.data).run);
+  // The sweeps list each trial's status and step: any run that grows or joins changes them.
+  sweeps.forget();
+  runStages.forget(summary.id);
   const known = state.runs.findIndex((r) => r.id === summary.id);
   if (known >= 0) state.runs[known] = summary;
   for (const panel of panels) panel.runGrew(summary);
-  if (summary.id !== state.runId) return;
-  renderMeta();
-  if (summary.version === state.version) return;
+  if (summary.id === state.runId) renderMeta();
+  guard(inTurn(followShownRun), "live run");
+}
+
+// The shown run read again if it grew since it was read: the slider stays at the last interval
+// if it was there, else at its step.
+async function followShownRun() {
+  const newest = state.newest.get(state.runId);
+  if (!newest || newest.version === state.version) return;
   const follow = atLastPosition();
   const step = steps()[state.index];
-  state.version = summary.version;
+  state.version = newest.version;
   await loadRunData();
   const index = follow ? steps().length - 1 : Math.max(steps().indexOf(step), 0);
   await showPosition(index);
@@ -342,29 +370,19 @@ async function onRunGrew(summary) {
 
 function listen() {
   const events = new EventSource("/api/events");
-  // The sweeps list each trial's status and step: any run that grows or joins changes them.
-  events.addEventListener("run", (message) => {
-    const summary = JSON.parse(message.data).run;
-    sweeps.forget();
-    runStages.forget(summary.id);
-    guard(onRunGrew(summary), "live run");
-  });
+  events.addEventListener("run", onRunGrew);
   events.addEventListener("runs", () => {
     sweeps.forget();
     runStages.forgetAll();
-    guard(onRunsChanged(), "run list");
+    guard(inTurn(onRunsChanged), "run list");
   });
 }
 
 async function onRunsChanged() {
   // Runs joined, or the stream (re)connected and may have missed growth: catch up.
   await loadRuns();
-  const current = state.runs.find((r) => r.id === state.runId);
-  if (!state.runId && state.runs.length) {
-    await openFirstRun(); // the first run in a folder watched from empty
-    return;
-  }
-  if (current && current.version !== state.version) await onRunGrew(current);
+  if (!state.runId && state.runs.length) await openFirstRun(); // a folder watched from empty
+  await followShownRun();
 }
 
 async function openFirstRun() {
@@ -411,16 +429,19 @@ async function main() {
   elements.play.addEventListener("click", () => { notify(""); togglePlay(); });
   elements.prevStage.addEventListener("click", () => { notify(""); jumpStage(-1); });
   elements.nextStage.addEventListener("click", () => { notify(""); jumpStage(1); });
-  elements.picker.addEventListener("change", () => guard(selectRun(elements.picker.value), "run"));
+  elements.picker.addEventListener("change", () => {
+    const runId = elements.picker.value;
+    guard(inTurn(() => selectRun(runId)), "run");
+  });
   window.addEventListener("hashchange", () => {
     // Links such as a sweep's trials point at #run=ID; a user may edit only the step.
     const wanted = hashParams();
-    guard(openFromHash(wanted), "address");
+    guard(inTurn(() => openFromHash(wanted)), "address");
   });
   await loadRuns();
   listen();
   // A watched folder may be empty at first: the first run that starts there opens itself.
-  if (state.runs.length) await openFirstRun();
+  if (state.runs.length) await inTurn(openFirstRun);
   document.body.dataset.ready = "true";
 }
 
