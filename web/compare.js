@@ -33,22 +33,34 @@ export class ComparePanel extends Panel {
     this.time = card.querySelector("#compare-time");
     this.sweeps = card.querySelector("#sweeps");
     this.view = null;
+    this.evaluated = new Set(); // the served runs with an evaluation: nothing compares before one
     // Runs that grow or join: one reload per REFRESH_DELAY_MS, however many events came.
     this.scheduleRefresh = coalesce(() => this.refresh(), REFRESH_DELAY_MS);
     this.task.addEventListener("change", () => this.drawCurves());
   }
 
   // The served runs may have changed: the comparison follows, at most once per REFRESH_DELAY_MS.
-  runsListed() {
+  runsListed(runs) {
+    this.evaluated = new Set(runs.filter((run) => run.evaluations > 0).map((run) => run.id));
     this.scheduleRefresh();
   }
 
-  runGrew() {
+  runGrew(summary) {
+    if (summary.evaluations > 0) this.evaluated.add(summary.id);
     this.scheduleRefresh();
   }
 
   async refresh() {
     try {
+      if (!this.evaluated.size) {
+        // /api/comparison answers 409 until some run has an evaluation: the card says so
+        // itself rather than asking (a refused request is an error in the console).
+        this.view = null;
+        this.status.textContent = "nothing to compare until a run has an evaluation";
+        this.renderSweeps(await sweeps.get());
+        this.card.dataset.ready = "true";
+        return;
+      }
       const [view, sweepList] = await Promise.all([getJSON("/api/comparison"), sweeps.get()]);
       this.view = view;
       this.renderStatus();
