@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from cac_explain.cli._help import DefaultsHelpFormatter
 from cac_explain.export.formats import FILE_FORMATS, WHATS, formats_in_words
+
+if TYPE_CHECKING:
+    from cac_explain.runs import Run
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         choices=tuple(FILE_FORMATS),
         help="the file format (default: per --what)",
     )
-    parser.add_argument("--step", type=int, help="rollout: the checkpoint nearest this step")
+    parser.add_argument("--step", type=int,
+                        help="rollout: the checkpoint to roll out (default: the last)")  # fmt: skip
     parser.add_argument(
         "--out",
         help="file to write (a folder for tensorboard); '-' writes to stdout (default: "
@@ -52,10 +57,13 @@ def run_export(args: argparse.Namespace) -> int:
     from cac_explain.export import default_out, export
     from cac_explain.export.formats import DEFAULT_FORMATS, FOLDER_FORMATS
     from cac_explain.extras import MissingExtraError
+    from cac_explain.runs import RunStoreError
 
     to_stdout = args.out == "-"
     try:
         run = open_run(args.run)
+        if args.step is not None:
+            _check_step(run, args.what, args.step)
         fmt = args.fmt or DEFAULT_FORMATS[args.what]
         if to_stdout and fmt in FOLDER_FORMATS:
             raise ValueError(f"{fmt} writes a folder of files, not a stream: name it with --out")
@@ -63,7 +71,7 @@ def run_export(args: argparse.Namespace) -> int:
         result = export(
             run, args.what, fmt, out, size=args.size, layout=args.layout, step=args.step
         )
-    except (ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
+    except (RunStoreError, ValueError, LookupError, FileNotFoundError, MissingExtraError) as error:
         print(f"cac-explain export: {error}", file=sys.stderr)
         return 2
     if to_stdout:
@@ -71,3 +79,24 @@ def run_export(args: argparse.Namespace) -> int:
     else:
         print(result)
     return 0
+
+
+def _check_step(run: Run, what: str, step: int) -> None:
+    """--step names a rollout's checkpoint: refused elsewhere (it would be ignored) and where no
+    checkpoint was saved at it, naming the nearest ones (a silent snap would export a policy
+    the user did not ask for)."""
+    if what != "rollout":
+        raise ValueError(f"--step picks a rollout's checkpoint; --what {what} takes no step")
+    steps = [saved for saved, _ in run.checkpoints]
+    if step in steps:
+        return
+    if not steps:
+        raise ValueError(f"{run.path} has no policy checkpoint to roll out")
+    before = [saved for saved in steps if saved < step]
+    after = [saved for saved in steps if saved > step]
+    nearest = [*before[-1:], *after[:1]]
+    raise ValueError(
+        f"{run.path} has no checkpoint at step {step:,}; the nearest "
+        f"{'is' if len(nearest) == 1 else 'are'} {' and '.join(f'{s:,}' for s in nearest)} "
+        f"({len(steps)} checkpoints, {steps[0]:,} to {steps[-1]:,})"
+    )

@@ -54,6 +54,8 @@ TRAINING_SUCCESS = "training_success"
 BAND_LEVEL = 0.9
 BAND_RESAMPLES = 2000
 BAND_SEED = 0  # the bootstrap's own seed: the same group gives the same band
+# A group shown or exported has two seeds or more: one seed's mean is that seed, its band nothing.
+MIN_GROUP_RUNS = 2
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from cac_explain.explain.groups import (
+    MIN_GROUP_RUNS,
     TRAINING_SUCCESS,
     GroupStage,
     GroupTimeline,
@@ -278,6 +279,14 @@ def export_group(
     written."""
     fmt = check_format(fmt, GROUP_FORMATS, "a group")
     group = run if isinstance(run, SeedGroup) else seed_group(run)
+    if len(group.runs) < MIN_GROUP_RUNS:
+        # As the server lists no group of one seed: its "mean" and band would be that seed's.
+        names = ", ".join(Path(one.path).name for one in group.runs) or "none"
+        raise ValueError(
+            f"a group needs {MIN_GROUP_RUNS} seeds or more with a causal interval, as the "
+            f"dashboard's seeds card does; {group.task_id} {group.variant} has {names} here "
+            "(export the run itself with --what timeline)"
+        )
     if fmt in FIGURE_FORMATS:
         data = figure_bytes(group_figure(group, size), fmt)
     elif fmt == "txt":

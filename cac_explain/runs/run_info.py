@@ -127,6 +127,11 @@ def read_run_info(run_dir: Path) -> dict[str, Any]:
     try:
         run_info = json.loads(path.read_bytes())
     except FileNotFoundError:
+        runs = sorted(child.name for child in run_dir.iterdir() if (child / RUN_FILE).is_file())
+        if runs:
+            raise IncompleteRunError(
+                f"{run_dir} is a folder of runs, not a run: name one of {', '.join(runs)}"
+            ) from None
         raise IncompleteRunError(f"{path} is missing: not a run, or one being created") from None
     except ValueError as error:
         raise IncompleteRunError(f"{path} is not valid JSON: {error}") from error

@@ -233,12 +233,12 @@ class RunRegistry:
         """The groups of two or more runs with causal intervals (`explain.groups.group_members`),
         each with its runs ordered by seed. Membership changes only when a run joins or records
         its first interval, so it is computed once per such change."""
-        from cac_explain.explain.groups import group_members
+        from cac_explain.explain.groups import MIN_GROUP_RUNS, group_members
 
         entries = [e for e in list(self.entries.values()) if len(e.snapshot.steps)]
         key = tuple(entry.id for entry in entries)
         if self._groups_cache is None or self._groups_cache[0] != key:
-            found = group_members([e.run for e in entries], list(key), min_runs=2)
+            found = group_members([e.run for e in entries], list(key), min_runs=MIN_GROUP_RUNS)
             self._groups_cache = (key, found)
         by_id = {entry.id: entry for entry in entries}
         return [

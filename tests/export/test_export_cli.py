@@ -55,3 +55,14 @@ def test_errors_exit_2_with_a_message(run_dir, tmp_path, capsys):
     errors = capsys.readouterr().err
     assert "no such run directory" in errors and "curves exports as csv" in errors
     assert "no policy checkpoint to roll out" in errors
+
+
+def test_a_folder_of_runs_and_an_ignored_step_are_refused_in_one_line(run_dir, capsys):
+    assert main(["export", str(run_dir.parent), "--format", "pdf"]) == 2
+    assert capsys.readouterr().err == (
+        f"cac-explain export: {run_dir.parent} is a folder of runs, not a run: name one of run\n"
+    )
+    assert main(["export", str(run_dir), "--what", "timeline", "--step", "5000"]) == 2
+    assert capsys.readouterr().err == (
+        "cac-explain export: --step picks a rollout's checkpoint; --what timeline takes no step\n"
+    )

@@ -11,11 +11,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pandas as pd
 import pytest
+from exported_text import exported_text
 from PIL import Image
 from pypdf import PdfReader
 from support.runs import SHIPPED_STUDY, shipped_run
 
 from cac_explain import open_run
+from cac_explain.export.formats import GROUP_FORMATS
 from cac_explain.export.group import export_group, seed_group
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -59,6 +61,13 @@ def test_json_names_the_group_and_its_stages_and_no_path_of_this_machine(cac):
     assert str(SHIPPED_STUDY.parent) not in data.decode()
 
 
+@pytest.mark.parametrize("fmt", GROUP_FORMATS)
+def test_no_group_export_holds_a_path_of_the_machine_that_made_it(cac, tmp_path, fmt):
+    text = exported_text(export_group(cac, fmt, tmp_path / f"group.{fmt}"))
+    for local in {str(SHIPPED_STUDY.parent), str(SHIPPED_STUDY.parent.resolve())}:
+        assert local not in text
+
+
 def test_the_text_counts_each_change_in_k_of_3_seeds(cac):
     lines = export_group(cac.runs[0], "txt").decode().splitlines()
     assert lines[0] == "metaworld/hammer-v3 cac: 3 seeds (0, 1, 2)"
@@ -80,13 +89,20 @@ def test_the_figure_marks_each_stage_with_its_seed_count_in_every_format(cac):
     assert any("not applied" in "".join(n.itertext()) for n in recorded.iter(f"{SVG}text"))
 
 
-def test_a_run_alone_is_a_group_of_one_and_bad_formats_are_refused(tmp_path):
+def test_a_run_alone_is_a_group_of_one_that_exports_refuse_as_the_server_does(tmp_path):
     alone = tmp_path / "alone" / "hammer-v3-cac-s0"
     shutil.copytree(shipped_run("cac"), alone, ignore=shutil.ignore_patterns("rollouts"))
     assert seed_group(alone).seeds == [0]
     command = [sys.executable, "-m", "cac_explain", "export", str(alone), "--what", "group"]
     wrong = subprocess.run([*command, "--format", "mp4"], capture_output=True, text=True)
     assert wrong.returncode == 2 and "group exports as pdf" in wrong.stderr
-    text = subprocess.run([*command, "--format", "txt", "--out", "-"], capture_output=True,
-                          text=True, check=True)  # fmt: skip
-    assert text.stdout.startswith("metaworld/hammer-v3 cac: 1 seed (0)\n")
+    # No "mean of 1 seeds": the dashboard lists no group of one seed, and the export says why.
+    for fmt in ("txt", "pdf"):
+        alone_group = subprocess.run([*command, "--format", fmt, "--out", "-"],
+                                     capture_output=True, text=True)  # fmt: skip
+        assert alone_group.returncode == 2 and not alone_group.stdout
+        assert alone_group.stderr == (
+            "cac-explain export: a group needs 2 seeds or more with a causal interval, as the "
+            "dashboard's seeds card does; metaworld/hammer-v3 cac has hammer-v3-cac-s0 here "
+            "(export the run itself with --what timeline)\n"
+        )

@@ -85,11 +85,19 @@ def test_filmstrip_as_figure_and_as_gif(run):
     assert gif_frames(export_filmstrip(run, "gif")) == FRAMES * len(stages)
 
 
-def test_rollout_command(run, tmp_path):
+def test_rollout_command(run, tmp_path, capsys):
     out = tmp_path / "r.gif"
-    argv = ["export", str(run.path), "--what", "rollout", "--format", "gif", "--step", "90"]
-    assert main([*argv, "--out", str(out)]) == 0
+    argv = ["export", str(run.path), "--what", "rollout", "--format", "gif", "--step"]
+    assert main([*argv, "100", "--out", str(out)]) == 0
     assert gif_frames(out.read_bytes()) == FRAMES // 2
+    # A step between checkpoints is refused, the nearest named, rather than snapped silently.
+    capsys.readouterr()
+    assert main([*argv, "150", "--out", str(tmp_path / "between.gif")]) == 2
+    assert capsys.readouterr().err == (
+        f"cac-explain export: {run.path} has no checkpoint at step 150; the nearest are 100 and "
+        "200 (2 checkpoints, 100 to 200)\n"
+    )
+    assert not (tmp_path / "between.gif").exists()
 
 
 def test_panel_shows_weights_and_actions():
@@ -103,8 +111,10 @@ def test_panel_shows_weights_and_actions():
 
 
 # The terms exports need a task with reward terms (reach declares none): their check is in
-# test_export_terms.py, on a run with fits.
-EVERY_EXPORT = [(w, f) for w, formats in FORMATS.items() if w != "terms" for f in formats]
+# test_export_terms.py, on a run with fits; the group's need two seeds: test_export_group.py.
+EVERY_EXPORT = [
+    (w, f) for w, formats in FORMATS.items() if w not in ("terms", "group") for f in formats
+]
 
 
 @pytest.mark.parametrize(("what", "fmt"), EVERY_EXPORT, ids=[f"{w}.{f}" for w, f in EVERY_EXPORT])
