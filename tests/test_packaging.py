@@ -154,5 +154,5 @@ def test_a_missing_extra_is_one_line_and_exit_2(installed):
                             text=True, cwd=installed)  # fmt: skip
     assert result.returncode == 2
     assert result.stderr == (
-        "error: cac-explain sweep needs the [sweep] extra: pip install 'cac-explain[sweep]'\n"
+        "cac-explain sweep: a sweep needs the [sweep] extra: pip install 'cac-explain[sweep]'\n"
     )

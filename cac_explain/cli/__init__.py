@@ -46,7 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args) or 0)
     except MissingExtraError as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"cac-explain {args.command}: {error}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # The reader went away (`cac-explain tasks | head`): stop quietly, as Python's docs

@@ -86,7 +86,7 @@ def _non_negative(text: str) -> int:
 
 
 def _error(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
+    print(f"cac-explain serve: {message}", file=sys.stderr)
     return 2
 
 

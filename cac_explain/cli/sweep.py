@@ -76,7 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from cac_explain.extras import require
 
-    require("sweep", "cac-explain sweep")  # before Ray is imported: one line, exit 2
+    require("sweep", "a sweep")  # before Ray is imported: one line, exit 2
     from cac_explain.envs import UnknownTaskError
     from cac_explain.runs import RunStoreError
     from cac_explain.sweep import expand_grid, parse_set, study_variants
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             args.tasks, args.algos, seeds, preset=args.preset, overrides=overrides, study=args.study
         )
     except (UnknownTaskError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"cac-explain sweep: {error}", file=sys.stderr)
         return 2
     grid = {
         "tasks": args.tasks,
@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
             progress_every=args.progress_every,
         )
     except (SweepMismatchError, RunStoreError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"cac-explain sweep: {error}", file=sys.stderr)
         return 2
     states = [outcome.state for outcome in result.outcomes.values()]
     print(

@@ -16,15 +16,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "registered Gymnasium id beyond those listed.",
     )
     parser.add_argument("--json", action="store_true", help="print a JSON list of objects")
-    parser.add_argument("--suite", help="only this suite (metaworld, dmc, gym, robotics)")
+    parser.add_argument("--suite", help="only this suite (the SUITE of SUITE/NAME)")
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import json
+    import sys
 
     from cac_explain.envs import list_tasks
+    from cac_explain.envs.registry import SUITES
 
+    if args.suite is not None and args.suite not in SUITES:
+        print(f"cac-explain tasks: no suite {args.suite!r}; the suites are {', '.join(SUITES)}",
+              file=sys.stderr)  # fmt: skip
+        return 2
     specs = [spec for spec in list_tasks() if args.suite in (None, spec.suite)]
     if args.json:
         print(json.dumps([spec.to_dict() for spec in specs], indent=2))

@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"resuming {args.run} at step {trainer.step}", file=sys.stderr)
         else:
             if args.task is None:
-                print("error: a task id is needed to start a run", file=sys.stderr)
+                print("cac-explain train: a task id is needed to start a run", file=sys.stderr)
                 return 2
             trainer = Trainer(_config_from_args(args, preset_config), args.run, hooks=hooks)
         print(json.dumps(trainer.config.to_dict(), indent=1), file=sys.stderr)
@@ -202,7 +202,7 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signum, lambda *_: trainer.request_stop())
         result = trainer.run()
     except (UnknownTaskError, RunStoreError, ValueError, MissingExtraError) as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"cac-explain train: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(

@@ -46,3 +46,30 @@ def test_help_never_shows_a_none_default(capsys):
         except SystemExit:
             pass
         assert "(default: None)" not in capsys.readouterr().out, command
+
+
+def test_every_command_refuses_bad_input_in_one_line_under_its_own_name(tmp_path, capsys):
+    nowhere = str(tmp_path / "nowhere")
+    refusals = {
+        "train": ["train", "nope/task-v0", "--run", str(tmp_path / "run"), "--steps", "10"],
+        "serve": ["serve", nowhere],
+        "sweep": [
+            "sweep",
+            "--tasks",
+            "nope/task-v0",
+            "--seeds",
+            "1",
+            "--out",
+            str(tmp_path / "sweep"),
+        ],
+        "export": ["export", nowhere],
+        "render": ["render", nowhere],
+        "evaluate": ["evaluate", nowhere],
+        "term-weights": ["term-weights", nowhere],
+        "tasks": ["tasks", "--suite", "nope"],
+    }
+    for command, argv in refusals.items():
+        assert main(argv) == 2, command
+        captured = capsys.readouterr()
+        lines = captured.err.splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"cac-explain {command}: "), captured.err

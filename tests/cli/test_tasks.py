@@ -47,3 +47,15 @@ def test_json_has_the_documented_fields(capsys: pytest.CaptureFixture[str]) -> N
 def test_suite_filter(capsys: pytest.CaptureFixture[str]) -> None:
     rows = json.loads(_run(["tasks", "--json", "--suite", "dmc"], capsys))
     assert rows and {row["suite"] for row in rows} == {"dmc"}
+
+
+def test_an_unknown_suite_is_refused_naming_the_suites(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser(prog="cac-explain")
+    tasks.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["tasks", "--suite", "nope"])
+    assert args.handler(args) == 2
+    captured = capsys.readouterr()
+    assert not captured.out
+    assert captured.err == (
+        "cac-explain tasks: no suite 'nope'; the suites are metaworld, dmc, gym, robotics, panda\n"
+    )
