@@ -1,7 +1,14 @@
 // What the page's plots share: plotly's settings and font, the stage bands and the cursor of the
 // plots over training steps, and the helpers of category axes and interval bars.
 
-export const PLOT_CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+// plotly.js 4 offers "Share chart..." (an upload of the plot's data to Plotly's cloud) by
+// default: the page keeps a run's data on this machine, so no cloud action is shown.
+export const PLOT_CONFIG = {
+  displaylogo: false,
+  responsive: true,
+  showSendToCloud: false,
+  modeBarButtonsToRemove: ["lasso2d", "select2d"],
+};
 // A small plot (the scene's per-frame one) goes without the mode bar over it.
 export const PLOT_CONFIG_BARE = { ...PLOT_CONFIG, displayModeBar: false };
 export const FONT = { family: "system-ui, DejaVu Sans, sans-serif", size: 12, color: "#1d2330" };

@@ -165,6 +165,14 @@ def _position_is(page, step: int) -> None:
     )
 
 
+# The drawn plots whose mode bar could upload the run's data to Plotly's cloud (plotly.js 4
+# shows "Share chart..." unless told not to), by their element ids.
+NO_CLOUD_ACTIONS = """() => [...document.querySelectorAll('.js-plotly-plot')].filter((plot) =>
+    plot._context.showSendToCloud !== false || plot.querySelector(
+      '.modebar-btn[data-title*="Share"], .modebar-btn[data-title*="Chart Studio"]')
+  ).map((plot) => plot.id)"""
+
+
 def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, trained_run):
     """The walk, on a machine without a network (every request off 127.0.0.1 blocked), at
     1400x900: the scene beside the weights and the slider on the first screen, the 3D view
@@ -192,6 +200,7 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
         ".filter(t => t.legendgroup === 'weights').map(t => t.name)"
     )
     assert names == open_run(trained_run).action_names
+    assert page.evaluate(NO_CLOUD_ACTIONS) == [], "a plot offers plotly's cloud upload"
     # Success twice over: the evaluations', and the training episodes' since each evaluation.
     successes = page.evaluate(
         "() => document.getElementById('timeline-plot').data"
@@ -572,6 +581,7 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     page.wait_for_function("() => document.getElementById('group-plot').data?.length > 0")
+    assert page.evaluate(NO_CLOUD_ACTIONS) == [], "a plot offers plotly's cloud upload"
 
     assert page.locator("#run-picker").input_value() == group["median_run_id"]
     assert page.locator("#group-seed").input_value() == group["median_run_id"]
