@@ -240,7 +240,9 @@ function stageOf(step) {
 
 function renderPosition(view) {
   const total = steps().length;
-  const checkpoint = view.checkpoint_step === null ? "none yet" : formatStep(view.checkpoint_step);
+  const first = view.first_checkpoint_step;
+  const checkpoint = view.checkpoint_step !== null ? formatStep(view.checkpoint_step)
+    : first === null ? "none yet" : `none yet (first at ${formatStep(first)})`;
   elements.position.textContent =
     `step ${formatStep(view.step)} · interval ${view.index + 1} / ${total} · checkpoint ${checkpoint}`;
   const found = stageOf(view.step);

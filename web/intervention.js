@@ -15,6 +15,7 @@ export class InterventionPanel extends Panel {
     super();
     this.title = card.querySelector("#intervention-title");
     this.status = card.querySelector("#intervention-status");
+    this.firstCheckpoint = null; // the run's first checkpoint: what a step before it waits for
     this.button = card.querySelector("#intervention-run");
     this.episodes = card.querySelector("#intervention-episodes");
     this.plot = card.querySelector("#intervention-plot");
@@ -46,6 +47,7 @@ export class InterventionPanel extends Panel {
   }
 
   show(view) {
+    this.firstCheckpoint = view.first_checkpoint_step;
     return this.showCheckpoint(view.checkpoint_step);
   }
 
@@ -57,7 +59,9 @@ export class InterventionPanel extends Panel {
     this.plot.hidden = true; // no empty axes until there is a result to draw
     if (step === null) {
       this.title.textContent = "";
-      this.status.textContent = "no checkpoint yet";
+      this.status.textContent = this.firstCheckpoint === null
+        ? "no checkpoint yet"
+        : `no checkpoint at or before this step (the first is at ${formatStep(this.firstCheckpoint)})`;
       this.button.disabled = true;
       return;
     }

@@ -97,7 +97,11 @@ export class ScenePanel extends Panel {
     if (step === null) {
       this.title.textContent = "";
       this.status.textContent = "";
-      this.message("No policy checkpoint yet: the scene appears with the first one.");
+      // A later checkpoint would show a policy training had not reached at this step.
+      const first = view.first_checkpoint_step;
+      this.message(first === null
+        ? "No policy checkpoint yet: the scene appears with the first one."
+        : `No policy checkpoint at or before step ${formatStep(view.step)}: the first is at ${formatStep(first)}.`);
       return;
     }
     this.title.textContent = `· checkpoint ${formatStep(step)}`;

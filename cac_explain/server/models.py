@@ -267,8 +267,11 @@ class IntervalView(BaseModel):
     fallback_reason: str | None
     evaluation: EvalPoint | None = Field(description="the latest evaluation at or before step")
     checkpoint_step: int | None = Field(
-        description="the policy shown for this step: the latest checkpoint at or before it "
-        "(the first checkpoint when none is that early)"
+        description="the policy shown for this step: the latest checkpoint at or before it; "
+        "null when none is that early"
+    )
+    first_checkpoint_step: int | None = Field(
+        description="the run's first checkpoint (null without one): what a step before it waits for"
     )
     stage: Stage | None = Field(description="the detected stage holding step, if any")
 

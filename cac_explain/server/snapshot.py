@@ -156,12 +156,11 @@ class Snapshot:
         return self.eval_records[index] if index >= 0 else None
 
     def checkpoint_for(self, step: int) -> int | None:
-        """`Run.checkpoint_for` on this snapshot's checkpoints: the latest at or before `step`
-        (a policy that existed then, never one from later in training), else the first one."""
-        if not self.checkpoint_steps:
-            return None
+        """The policy the dashboard shows for `step`: the latest checkpoint at or before it, a
+        policy that existed then; None before the first (a later policy would show what
+        training had not yet reached)."""
         earlier = [s for s in self.checkpoint_steps if s <= step]
-        return max(earlier) if earlier else min(self.checkpoint_steps)
+        return max(earlier) if earlier else None
 
     def stage_at(self, step: int) -> Stage | None:
         return next((s for s in self.stages if s.start_step <= step <= s.end_step), None)

@@ -147,7 +147,8 @@ def test_interval_view_is_everything_a_slider_position_shows(server, trained_run
     assert view["evaluation"]["step"] == 200  # the latest at or before 300
     assert view["checkpoint_step"] == 200  # the latest at or before 300, never a later policy
     early = server.get(f"/api/runs/{RUN_ID}/intervals/100").json()
-    assert early["checkpoint_step"] == 200  # no checkpoint that early: the first one
+    # No checkpoint that early: none is shown (the first would be a policy from later on).
+    assert early["checkpoint_step"] is None and early["first_checkpoint_step"] == 200
     assert server.get(f"/api/runs/{RUN_ID}/intervals/400").json()["checkpoint_step"] == 400
 
 

@@ -84,7 +84,10 @@ def _rollout_checkpoints(entry: ServedRun, what: str, step: int | None) -> list[
         raise HTTPException(404, f"run {entry.id!r} has no stages to show: {snapshot.stage_reason}")
     # The exporter detects the stages again; only a run that grew since this snapshot can give it
     # a stage whose checkpoint is not checked here (it would then render that one itself).
-    return sorted({snapshot.checkpoint_for(stage.end_step) for stage in snapshot.stages})
+    # As the filmstrip takes them (`Run.checkpoint_for`): a stage that ends before the first
+    # checkpoint is shown with the first.
+    first = snapshot.checkpoint_steps[0]
+    return sorted({snapshot.checkpoint_for(stage.end_step) or first for stage in snapshot.stages})
 
 
 def _require_rendered(

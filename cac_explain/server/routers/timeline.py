@@ -115,6 +115,7 @@ def interval_view(entry: ServedRun, snapshot: Snapshot, index: int, top: int) ->
             success_rate=evaluation.get("success_rate"),
         ),
         checkpoint_step=snapshot.checkpoint_for(step),
+        first_checkpoint_step=snapshot.checkpoint_steps[0] if snapshot.checkpoint_steps else None,
         stage=snapshot.stage_at(step),
     )
 
