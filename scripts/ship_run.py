@@ -90,6 +90,7 @@ def describe(
         + _repeated_episodes_note(evaluations, config.get("eval_episodes")),
         *_training_episodes_line(run, last_step),
         *_posthoc_line(run),
+        *_term_weights_line(run),
         f"- Shipped: `run.json`, the timeline ({len(run.records('timeline'))} intervals), "
         f"evaluations and training scalars up to {last_step:,} steps, {n_checkpoints} "
         f"policy-only checkpoints ({dtype} safetensors)"
@@ -155,6 +156,25 @@ def _posthoc_line(run: Run) -> list[str]:
         )
     heading = "- Post hoc evaluation (`cac-explain evaluate`, docs/evaluation.md): "
     return [heading + "; ".join(said) + "."]
+
+
+def _term_weights_line(run: Run) -> list[str]:
+    """The run's reward-term fits (training's or `cac-explain term-weights`'), and at the last
+    fitted step each term's raw coefficient of every action dimension."""
+    fits = run.term_weights
+    if fits.empty:
+        return []
+    sources = " and ".join(dict.fromkeys(fits["source"]))
+    steps = sorted(set(fits["step"]))
+    last = fits[fits["step"] == steps[-1]]
+    by_term = "; ".join(
+        f"{term}: " + ", ".join(f"{r.dimension} {r.coefficient:+.3f}" for r in rows.itertuples())
+        for term, rows in last.groupby("term", sort=False)
+    )
+    return [
+        f"- Reward-term weights ({sources}, docs/causal.md): {len(steps)} fitted steps; the raw "
+        f"coefficients at {steps[-1]:,} steps by term: {by_term}."
+    ]
 
 
 def _training_episodes_line(run: Run, last_step: int) -> list[str]:
