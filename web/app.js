@@ -79,7 +79,7 @@ const panels = [
   new ExplorationPanel($("exploration-card")),
   new TermsPanel($("terms-card")),
   new InterventionPanel($("intervention-card")),
-  new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(inTurn(() => selectRun(runId)), "seed")),
+  new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(inTurn(() => switchRun(runId)), "seed")),
   new ComparePanel($("compare-card")),
 ];
 
@@ -218,6 +218,14 @@ async function selectRun(runId, step = null) {
   renderPicker();
   renderMeta();
   await showPosition(index >= 0 ? index : steps().length - 1);
+}
+
+// Another run or seed picked: the same step there (its nearest interval), and the keyboard back
+// on the slider, so that scrubbing goes on where it was.
+async function switchRun(runId) {
+  const step = state.runId === null ? undefined : steps()[state.index];
+  await selectRun(runId, step === undefined ? null : String(step));
+  elements.slider.focus();
 }
 
 async function intervalView(step) {
@@ -433,7 +441,7 @@ async function main() {
   elements.nextStage.addEventListener("click", () => { notify(""); jumpStage(1); });
   elements.picker.addEventListener("change", () => {
     const runId = elements.picker.value;
-    guard(inTurn(() => selectRun(runId)), "run");
+    guard(inTurn(() => switchRun(runId)), "run");
   });
   window.addEventListener("hashchange", () => {
     // Links such as a sweep's trials point at #run=ID; a user may edit only the step.

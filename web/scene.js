@@ -71,6 +71,11 @@ export class ScenePanel extends Panel {
     this.runId = runId;
     this.step = undefined;
     this.latest.cancel(); // polls and fetches of the previous run's scene stop (no scenes/undefined)
+    // The previous run's frames go at once: they would pass for this run's until its scene came.
+    this.title.textContent = "";
+    this.status.textContent = "";
+    this.exports.replaceChildren();
+    this.message("Loading this run's scene…");
   }
 
   message(text) {
@@ -97,11 +102,17 @@ export class ScenePanel extends Panel {
     if (step === null) {
       this.title.textContent = "";
       this.status.textContent = "";
-      // A later checkpoint would show a policy training had not reached at this step.
       const first = view.first_checkpoint_step;
-      this.message(first === null
-        ? "No policy checkpoint yet: the scene appears with the first one."
-        : `No policy checkpoint at or before step ${formatStep(view.step)}: the first is at ${formatStep(first)}.`);
+      if (first === null) {
+        this.message("No policy checkpoint yet: the scene appears with the first one.");
+        return;
+      }
+      // Whether the run has a scene at all, asked of its first checkpoint (nothing renders).
+      const status = await getJSON(`${runPath(this.runId)}/scenes/${first}`).catch(() => null);
+      if (!this.latest.isCurrent(ticket)) return;
+      // A later checkpoint would show a policy training had not reached at this step.
+      this.message(status && !status.available ? status.reason
+        : `No policy checkpoint this early in training: the first is at step ${formatStep(first)}.`);
       return;
     }
     this.title.textContent = `· checkpoint ${formatStep(step)}`;

@@ -165,6 +165,13 @@ def _position_is(page, step: int) -> None:
     )
 
 
+# Where the slider card and its track are on screen, and their sizes, in whole pixels.
+SLIDER_BOXES = """() => ['slider-card', 'slider'].map((id) => {
+    const box = document.getElementById(id).getBoundingClientRect();
+    return [box.x, box.y, box.width, box.height].map(Math.round).join(' ');
+  }).join(' | ')"""
+
+
 # The drawn plots whose mode bar could upload the run's data to Plotly's cloud (plotly.js 4
 # shows "Share chart..." unless told not to), by their element ids.
 NO_CLOUD_ACTIONS = """() => [...document.querySelectorAll('.js-plotly-plot')].filter((plot) =>
@@ -502,22 +509,21 @@ def test_the_page_fits_the_screen_without_overlapping_labels(page, server, width
     # No axis title, tick label, stage label or legend entry runs into another or off its plot.
     assert page.evaluate(TEXT_COLLISIONS) == []
     assert _inside_window(page, "#slider")  # the slider is on screen at any width
-    # The sticky slider card covers a strip, not the page: on a narrow screen the stage's
-    # sentence shows two lines and the rest on a click.
+    # The sticky slider card covers a strip, not the page, of one height whatever the stage:
+    # the stage's sentence takes two lines on a narrow screen, three on a wide one, and shows
+    # the rest on a click.
     sentence = page.locator("#stage-sentence")
     lines = page.evaluate(
         "() => { const s = document.getElementById('stage-sentence');"
         " return [s.clientHeight, s.scrollHeight, parseFloat(getComputedStyle(s).lineHeight)]; }"
     )
     height, full, line = lines
-    if width <= 800:
-        assert height <= 2 * line + 1, lines
-        assert width > 480 or full > height, lines  # at 480 px this run's sentence is clamped
+    assert abs(height - (2 if width <= 800 else 3) * line) <= 1, lines
+    assert width > 480 or full > height, lines  # at 480 px this run's sentence is clamped
+    if full > height:
         sentence.click()
         assert page.evaluate("() => document.getElementById('stage-sentence').clientHeight") >= full
         sentence.click()
-    else:
-        assert height >= full, lines
     assert page.locator(".slider-card").bounding_box()["height"] <= 900 / 6
 
 
@@ -719,9 +725,13 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     intervals = int(page.locator("#slider").get_attribute("max"))
     walk = list(range(intervals, intervals // 3, -max(1, intervals // 20)))
+    # The slider card holds still under the pointer: the same place and size, and the same
+    # track, at every step of the drag (rendered checkpoint or not, one-line stage or long).
+    boxes = set()
     for index in walk:  # a drag from the end back towards the first third, about 2 s
         page.locator("#slider").fill(str(index))
         page.wait_for_timeout(100)
+        boxes.add(page.evaluate(SLIDER_BOXES))
     stopped = time.monotonic()
     # The address names the slider's step at once; the position line follows once the page has
     # its interval (read before, on a busy machine it can still name a step the drag passed).
@@ -737,6 +747,7 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     passed = [c for c in checkpoints if c > shown]
     finished = [c for c in passed if server.get(f"/api/runs/{cac}/scenes/{c}").json()["rendered"]]
     assert len(finished) <= 1, (shown, finished, stop_to_frame, one_render)
+    assert len(boxes) == 1, boxes
     # The slider and the scene it stopped on share the first screen; the scene plays.
     assert _inside_window(page, "#slider") and _inside_window(page, "#scene-frame")
     play = page.locator("#scene-body .frame-controls button")
@@ -794,11 +805,21 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
         assert stages and all(
             re.search(rf"in [0-{seeds}] of {seeds} seeds$", stage) for stage in stages[1:]
         ), stages
-        # Another seed, picked on the card, opens with its own scene, which plays.
+        # Another seed, picked on the card, opens at the same step (the seeds share their
+        # schedule) with its own scene, which plays; the keyboard is back on the slider.
+        before = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
         other = runs["hammer-v3-cac-s1"]
         page.select_option("#group-seed", other)
         page.wait_for_function(f"() => location.hash.includes('run={other}')")
         step = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
+        assert step == before
+        assert page.evaluate("() => document.activeElement.id") == "slider"
+        # Picking on the card scrolled the page (the sticky card moved): its size held.
+        (dragged,) = boxes
+        switched = page.evaluate(SLIDER_BOXES)
+        assert [box.split()[2:] for box in switched.split(" | ")] == [
+            box.split()[2:] for box in dragged.split(" | ")
+        ], (dragged, switched)
         checkpoint = max(c for c in checkpoints if c <= step)  # the seeds share the schedule
         _wait_for_frame(page, checkpoint, run=other)
         play.click()
@@ -1031,23 +1052,23 @@ def _terms_source_is(page, text: str) -> None:
 def test_the_reward_terms_card_splits_hammers_weights_by_term_and_follows_the_slider(
     page, start_server, tmp_path
 ):
-    """On a served copy of a shipped hammer run with post hoc term fits at 475k and 500k: the
-    three terms beside the total, said to be split by term and not summed (they multiply), the
-    checkpoint each slider step shows with what its figure rests on, a term over training."""
+    """On a served copy of a shipped hammer run, with the post hoc term fits it ships at every
+    checkpoint: the three terms beside the total, said to be split by term and not summed (they
+    multiply), the checkpoint each slider step shows with what its figure rests on, a term over
+    training, and the stage's sentence naming the term whose coefficient moved with a weight."""
     import shutil
 
     from support.runs import shipped_run
 
-    from cac_explain.cli import main
-
     copy = tmp_path / "served" / "hammer-v3-cac-s2"
-    shutil.copytree(shipped_run("cac", 2), copy)
-    fits = ["term-weights", str(copy), "--steps", "475000,500000", "--samples", "1000"]
-    assert main([*fits, "--workers", "1"]) == 0
+    shutil.copytree(shipped_run("cac", 2), copy, ignore=shutil.ignore_patterns("rollouts"))
     server = start_server(copy.parent)
     terms = server.get("/api/runs/hammer-v3-cac-s2/terms").json()
+    fitted = terms["post_hoc"]["steps"]
+    assert fitted == list(range(25_000, 500_001, 25_000))  # the study ships every checkpoint's
     blocked = _only_this_machine(page)
     problems = _problems(page)
+    page.set_viewport_size({"width": 1400, "height": 900})
     page.goto(server.url + "/")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=60_000)
     source = page.locator("#terms-source")
@@ -1059,27 +1080,41 @@ def test_the_reward_terms_card_splits_hammers_weights_by_term_and_follows_the_sl
     ]  # fmt: skip
     names = terms["action_names"]
     grasp = terms["post_hoc"]["terms"]["grasp_reward"]["weights"]
-    assert drawn[1][1] == [grasp[name][1] for name in names]
+    assert drawn[1][1] == [grasp[name][-1] for name in names]
     combination = page.locator("#terms-combination").inner_text()
     assert combination.startswith("Split by term, not a sum: the terms do not add up")
     assert "(2 grasp_reward + 6 in_place_reward) x reward_quat" in combination
     basis = page.locator("#terms-split-basis").inner_text()
-    assert "checkpoint 500,000, on its own exploring rollouts: N_c = 1,000 transitions" in basis
+    assert "checkpoint 500,000, on its own exploring rollouts: N_c = 5,000 transitions" in basis
     assert "the 90% bootstrap interval over 40 resamples of those transitions, not over seeds" in (
         basis
     )
-    # A step between the two fits shows the one before it, and says so.
+    # The last stage's sentence names the term that moved with the gripper's weight, as the
+    # stages API says it.
+    stages = server.get("/api/runs/hammer-v3-cac-s2/stages").json()["stages"]
+    assert "with in_place_reward's post hoc coefficient" in stages[-1]["sentence"]
+    page.wait_for_function(
+        "(text) => document.getElementById('stage-sentence').innerText.endsWith(text)",
+        arg=stages[-1]["sentence"],
+    )
+    # A step between two fits shows the one before it, and says so.
     page.locator("#slider").focus()
     page.keyboard.press("ArrowLeft")
     _position_is(page, 495000)
     _terms_source_is(page, "(post hoc: checkpoint 475,000)")
     assert "the latest at or before step 495,000" in page.locator("#terms-split-basis").inner_text()
-    assert page.evaluate(bars)[1][1] == [grasp[name][0] for name in names]
+    assert page.evaluate(bars)[1][1] == [grasp[name][-2] for name in names]
     page.keyboard.press("Home")
     _position_is(page, 5000)
+    # Before the first checkpoint no policy stands for the step: a later one is not shown.
+    assert "checkpoint none yet (first at 25,000)" in page.locator("#position").inner_text()
+    page.wait_for_function(
+        "() => document.getElementById('scene-body').innerText === 'No policy checkpoint this "
+        "early in training: the first is at step 25,000.'"
+    )
     _terms_source_is(page, "(no fit at or before step 5,000)")
     assert not page.locator("#terms-split-plot").is_visible()
-    assert "the first is at step 475,000" in page.locator("#terms-split-basis").inner_text()
+    assert "the first is at step 25,000" in page.locator("#terms-split-basis").inner_text()
     # One term over training: its weights per dimension at the fitted checkpoints.
     page.locator("#terms-term").select_option("in_place_reward")
     in_place = terms["post_hoc"]["terms"]["in_place_reward"]["weights"]
@@ -1089,10 +1124,10 @@ def test_the_reward_terms_card_splits_hammers_weights_by_term_and_follows_the_sl
     )
     assert page.evaluate(
         "() => document.getElementById('terms-timeline-plot').data.map(t => t.x)"
-    ) == [[475000, 500000]] * len(names)
+    ) == [fitted] * len(names)
     timeline_basis = page.locator("#terms-timeline-basis").inner_text()
-    assert timeline_basis.startswith("in_place_reward: 2 fits on each checkpoint's own")
-    assert "N_c = 1,000 transitions each" in timeline_basis and "not over seeds" in timeline_basis
+    assert timeline_basis.startswith("in_place_reward: 20 fits on each checkpoint's own")
+    assert "N_c = 5,000 transitions each" in timeline_basis and "not over seeds" in timeline_basis
     page.keyboard.press("End")
     _position_is(page, 500000)
     page.locator("#terms-card").scroll_into_view_if_needed()
