@@ -5,6 +5,9 @@ the run served."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -220,3 +223,20 @@ def test_a_minari_dataset_by_id_or_folder_is_imported_with_the_task_s_names(tmp_
     assert top_dimension(by_id) == [1, 1, 1, 1]
     with pytest.raises(DatasetFormatError, match="no columns to name or group by"):
         import_dataset(folder, tmp_path / "grouped", group_by="epoch")
+
+
+def test_a_minari_dataset_without_the_data_extra_is_named_in_one_line(tmp_path):
+    folder = tmp_path / "reacher-dataset"
+    (folder / "data").mkdir(parents=True)
+    run_dir = tmp_path / "imported"
+    code = (
+        "import sys; sys.modules['minari'] = None; from cac_explain.cli import main; "
+        f"sys.exit(main(['import-dataset', {str(folder)!r}, {str(run_dir)!r}]))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "cac-explain import-dataset: a Minari dataset needs the [data] extra: "
+        "pip install 'cac-explain[data]'"
+    ]
+    assert not run_dir.exists()
