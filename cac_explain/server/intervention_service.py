@@ -1,5 +1,5 @@
 """Interventional checks for the dashboard (``cac_explain.explain.intervention``), one at a time
-on a `cac_explain.jobs.JobQueue`; results are kept in memory for the server's lifetime.
+on a `cac_explain.jobs.JobQueue`; each result is stored in its run's ``checks/``.
 
 A check rolls out the checkpoint's policy ``episodes x (1 + action dims)`` times (tens of seconds
 for a Meta-World checkpoint), far longer than a request should wait, so a request starts a job
@@ -9,6 +9,7 @@ and the page polls it. The check asked for last runs first. A check stored in th
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -17,6 +18,8 @@ from cac_explain.jobs import Job, JobQueue
 
 if TYPE_CHECKING:
     from cac_explain.explain.intervention import InterventionResult
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -60,13 +63,22 @@ class InterventionService:
 
     def _run(self, job: Job[CheckKey]) -> InterventionResult:
         from cac_explain.explain.intervention import intervention_check
+        from cac_explain.explain.stage_checks import save_check
 
         key = job.key
 
         def progress(done: int, total: int) -> None:
             self._queue.report(job, progress=done / total, detail=f"{done} of {total} rollouts")
 
-        return intervention_check(key.run_path, key.step, progress=progress, **key.settings())
+        result = intervention_check(key.run_path, key.step, progress=progress, **key.settings())
+        # Kept in the run as `cac-explain stage-checks` keeps its checks, so the page shows it
+        # again after a restart; a run folder this server cannot write keeps it in memory only.
+        try:
+            save_check(key.run_path, result, key.max_episode_steps)
+        except OSError as error:
+            log.warning("the check of %s at step %d is not stored: %s", key.run_path, key.step,
+                        error)  # fmt: skip
+        return result
 
     def close(self) -> None:
         """Cancel the queued checks and the running one, which stops after its current rollout

@@ -4,6 +4,7 @@ import json
 import time
 
 import pytest
+from support.server import Server
 
 
 def wait_done(server, path, timeout=180):
@@ -16,7 +17,7 @@ def wait_done(server, path, timeout=180):
     raise AssertionError(f"the check at {path} did not finish in {timeout} s")
 
 
-def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(server):
+def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(server, trained_run):
     path = "/api/runs/reach-cac/interventions?step=400&episodes=2&max_steps=25"
     before = server.get(path)  # not started yet: a state, not a missing resource
     assert before.status == 200 and before.json()["state"] == "not_started"
@@ -33,6 +34,14 @@ def test_a_check_runs_in_the_background_and_sets_effects_beside_the_weights(serv
     for (low, high), effect in zip(result["return_ci"], result["return_effects"], strict=True):
         assert low <= effect <= high
     assert "run_path" not in result
+    # Stored in the run, as `cac-explain stage-checks` stores its checks: a server started
+    # afterwards answers it at once.
+    (stored,) = [p for p in (trained_run / "checks").iterdir() if "-000000400-ep2-" in p.name]
+    assert json.loads(stored.read_text())["return_effects"] == result["return_effects"]
+    with Server(trained_run) as restarted:
+        again = restarted.get(path).json()
+    assert again["state"] == "done" and again["detail"] == "stored in the run"
+    assert again["result"]["return_effects"] == result["return_effects"]
 
     zero = "/api/runs/reach-cac/interventions?step=200&episodes=1&max_steps=10&noise_scale=0"
     server.post(zero)
