@@ -3,11 +3,12 @@
 A `JobQueue` runs jobs one at a time on one daemon thread. The next job is the one with the
 highest priority and, among equals, the one asked for most recently: a dashboard user dragging a
 slider across ten checkpoints wants the one the slider stopped on first, not the first it
-passed. Asking again for a queued job makes it the newest; asking again for a failed one retries
-it; a queued job can be cancelled. With `preempt`, a running job that a newer request outranks
-is put back in the queue at its next progress report and runs after it: the slider's stop does
-not wait for the render of a checkpoint it only passed. Jobs never raise into the caller: a
-failure is `state="failed"` with the error's text.
+passed. Asking again for a queued job makes it the newest; asking again for a failed or
+cancelled one runs it anew; a job can be cancelled (a running one stops at its next progress
+report). With `preempt`, a running job that a newer request outranks is put back in the queue
+at its next progress report and runs after it: the slider's stop does not wait for the render
+of a checkpoint it only passed. Jobs never raise into the caller: a failure is
+`state="failed"` with the error's text.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ class Job(Generic[Key]):
     started: float | None = None
     finished: float | None = None
     sequence: int = 0  # larger: asked for more recently
+    stop_asked: bool = False  # cancelled while running: it stops at its next progress report
 
 
 class JobQueue(Generic[Key]):
@@ -93,6 +95,7 @@ class JobQueue(Generic[Key]):
         with self._condition:
             job = self._jobs.get(key)
             if job is not None and job.state in ("running", "done"):
+                job.stop_asked = False  # asked for again before its cancel took effect
                 return job
             if job is None or job.state in ("failed", "cancelled"):
                 job = Job(key=key, priority=priority)
@@ -121,12 +124,16 @@ class JobQueue(Generic[Key]):
             return fields
 
     def cancel(self, key: Key) -> bool:
-        """Cancel a queued job (a running one finishes); True if it was queued."""
+        """Cancel a queued job, or a running one at its next progress report (what its runner
+        stored before stays stored); True if it was queued or running."""
         with self._condition:
             job = self._jobs.get(key)
-            if job is None or job.state != "queued":
+            if job is None or job.state not in ("queued", "running"):
                 return False
-            job.state, job.finished = "cancelled", time.time()
+            if job.state == "running":
+                job.stop_asked = True
+            else:
+                job.state, job.finished = "cancelled", time.time()
             return True
 
     def report(
@@ -143,6 +150,8 @@ class JobQueue(Generic[Key]):
         with self._condition:
             if self._closed and job.state == "running":
                 raise Preempted(f"{job.key!r} stops: the queue is closing")
+            if job.stop_asked and job.state == "running":
+                raise Preempted(f"{job.key!r} stops: it was cancelled")
             if self._preempt and job.state == "running" and self._ahead(job):
                 raise Preempted(f"{job.key!r} yields to a newer request")
             if progress is not None:
@@ -210,8 +219,9 @@ class JobQueue(Generic[Key]):
                 result = self._run(job)
             except Preempted:
                 with self._condition:
-                    if self._closed:
+                    if self._closed or job.stop_asked:
                         job.state, job.finished = "cancelled", time.time()
+                        job.stop_asked = False
                         self._condition.notify_all()
                     else:
                         job.state, job.started, job.progress, job.phase = "queued", None, 0.0, None

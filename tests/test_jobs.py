@@ -168,3 +168,36 @@ def test_closing_stops_the_running_job_at_its_next_report_and_cancels_it():
     assert reports[-1] == 10  # no report past the one running when the queue closed
     assert queue.snapshot("long")["state"] == "cancelled"
     assert queue.snapshot("queued")["state"] == "cancelled"
+
+
+def test_a_running_job_cancelled_stops_at_its_next_report_unless_asked_for_again():
+    """A slider moved past the checkpoint being rendered: that render stops at its next
+    progress report, cancelled, and the queue goes on; asked for again first, it runs on."""
+    reporting, release = threading.Event(), threading.Event()
+    reports: list[tuple[str, int]] = []
+
+    def run(job):
+        for step in range(20):
+            queue.report(job, progress=step / 20)
+            reports.append((job.key, step))
+            if step == 5:
+                reporting.set()
+                release.wait(10)
+        return job.key
+
+    queue = JobQueue("test-cancel-running", run)
+    queue.submit("passed")
+    assert reporting.wait(10)
+    assert queue.cancel("passed") and queue.snapshot("passed")["state"] == "running"
+    release.set()
+    assert queue.wait("passed", timeout=10).state == "cancelled"
+    assert reports[-1] == ("passed", 5)  # no report past the one running when it was cancelled
+    reporting.clear()
+    release.clear()
+    queue.submit("kept")  # a cancelled job asked for again runs anew; this one is kept
+    assert reporting.wait(10)
+    assert queue.cancel("kept")
+    assert queue.submit("kept").state == "running"  # asked for again before its next report
+    release.set()
+    assert queue.wait("kept", timeout=10).state == "done"
+    queue.close()

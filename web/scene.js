@@ -41,6 +41,7 @@ export class ScenePanel extends Panel {
     this.step = undefined;
     this.frame = 0;
     this.latest = new Latest(); // a newer show() makes older polls and fetches stop
+    this.asked = undefined; // the checkpoint whose render this page asked for, until it is shown
     this.playTimer = null;
     this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
     this.viserPending = null;
@@ -68,6 +69,7 @@ export class ScenePanel extends Panel {
   }
 
   selectRun(runId) {
+    this.dropAsked();
     this.runId = runId;
     this.step = undefined;
     this.latest.cancel(); // polls and fetches of the previous run's scene stop (no scenes/undefined)
@@ -95,6 +97,7 @@ export class ScenePanel extends Panel {
   async show(view) {
     const step = view.checkpoint_step;
     if (step === this.step) return;
+    if (this.asked !== step) this.dropAsked();
     this.stopFrames(); // a playing rollout stops when the slider moves to another checkpoint
     this.step = step;
     const ticket = this.latest.begin();
@@ -134,6 +137,16 @@ export class ScenePanel extends Panel {
     }
   }
 
+  // The render this page asked for and has not seen finish, dropped from the server's queue
+  // once the slider has moved past its checkpoint: only where the slider stops is rendered
+  // (what was recorded and rendered before the cancel stays in the server's cache).
+  dropAsked() {
+    if (this.asked === undefined) return;
+    const url = `${runPath(this.runId)}/scenes/${this.asked}/cancel`;
+    this.asked = undefined;
+    fetch(url, { method: "POST" }).catch(() => {}); // a lost cancel costs one render, no more
+  }
+
   url(suffix) {
     return `${runPath(this.runId)}/scenes/${this.step}${suffix}`;
   }
@@ -159,6 +172,7 @@ export class ScenePanel extends Panel {
         return;
       }
       status = await getJSON(this.url("/render"), { method: "POST" });
+      this.asked = this.step;
       if (!this.latest.isCurrent(ticket)) return;
     }
     this.showProgress(status.job);
@@ -183,6 +197,7 @@ export class ScenePanel extends Panel {
   }
 
   async showRollout(ticket, status) {
+    if (this.asked === this.step) this.asked = undefined;
     let rollout;
     try {
       rollout = await getJSON(this.url("/rollout"));

@@ -76,3 +76,26 @@ def test_the_newest_request_is_rendered_next(tmp_path, worker):
     # Whatever was running when the rest were queued, the others ran newest first.
     queued_after = [i for i in order if i != first_started]
     assert len(queued_after) == 4 and queued_after == sorted(queued_after, reverse=True)
+
+
+def test_a_queued_job_is_dropped_on_request_and_asked_for_again_renders(tmp_path, worker):
+    """The slider moved past a checkpoint whose render waits: that job goes, the one rendering
+    finishes, and asking again brings the dropped one back (a running job's cancel:
+    tests/test_jobs.py)."""
+    run = write_run(tmp_path / "run")
+    RolloutCache(run).record(STEP, max_steps=12)
+    running = worker.submit(run, STEP, width=48, height=32)
+    deadline = time.monotonic() + 120
+    while worker.job_status(running)["state"] == "queued":
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    # Background work (priority < 0) never preempts the running job: it stays queued.
+    waiting = worker.submit(run, STEP, width=56, height=32, priority=-1)
+    assert worker.job_status(waiting)["state"] == "queued"
+    assert worker.cancel(run, STEP, width=56, height=32)
+    assert worker.job_status(waiting)["state"] == "cancelled"
+    assert worker.wait(running, timeout=120)["state"] == "done"
+    assert not worker.cancel(run, STEP, width=48, height=32)  # done: nothing to drop
+    assert not RolloutCache(run).status(STEP, 56, 32)["rendered"]
+    assert worker.submit(run, STEP, width=56, height=32) == waiting
+    assert worker.wait(waiting, timeout=120)["state"] == "done"

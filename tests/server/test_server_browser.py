@@ -720,6 +720,14 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     one_render = time.monotonic() - started
 
     problems = _problems(page)
+    renders_asked: list[int] = []  # the checkpoints of this run the page asked to render
+
+    def note_render(request) -> None:
+        url = request.url
+        if request.method == "POST" and f"/runs/{cac}/scenes/" in url and url.endswith("/render"):
+            renders_asked.append(int(url.split("/scenes/")[1].split("/")[0]))
+
+    page.on("request", note_render)
     page.set_viewport_size({"width": 1400, "height": 900})
     page.goto(f"{server.url}/#run={cac}")
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
@@ -747,6 +755,19 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     passed = [c for c in checkpoints if c > shown]
     finished = [c for c in passed if server.get(f"/api/runs/{cac}/scenes/{c}").json()["rendered"]]
     assert len(finished) <= 1, (shown, finished, stop_to_frame, one_render)
+
+    # The renders the page asked for and moved past were dropped, not left queued behind the
+    # stop (one rendering stops at its next block of frames).
+    def still_wanted() -> list[int]:
+        jobs = {c: server.get(f"/api/runs/{cac}/scenes/{c}").json()["job"] for c in renders_asked}
+        return [c for c, job in jobs.items() if c != shown and job and job["state"] in (
+            "queued", "running")]  # fmt: skip
+
+    assert len(set(renders_asked)) > 1, renders_asked  # the drag asked for several
+    deadline = time.monotonic() + 60
+    while still_wanted():
+        assert time.monotonic() < deadline, still_wanted()
+        time.sleep(0.2)
     assert len(boxes) == 1, boxes
     # The slider and the scene it stopped on share the first screen; the scene plays.
     assert _inside_window(page, "#slider") and _inside_window(page, "#scene-frame")

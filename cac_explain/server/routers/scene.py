@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Response
@@ -85,6 +86,21 @@ def render_scene(scenes: Scenes, entry: Entry, step: CheckpointStep) -> SceneSta
     except RenderingUnavailable as error:
         raise HTTPException(409, str(error)) from error
     return _status(service, entry, step)
+
+
+@router.post(
+    "/cancel",
+    response_model=SceneStatus,
+    responses=ERRORS,
+    summary="drop the checkpoint's render (the page moved past it): a queued one at once, one "
+    "rendering at its next block of frames; asking again renders it",
+)
+def cancel_scene(scenes: Scenes, entry: Entry, step: CheckpointStep) -> SceneStatus:
+    step = checkpoint_step(entry, step)
+    if scenes.why_no_scene(entry.run.task_id) is None:
+        with contextlib.suppress(RenderingUnavailable):
+            scenes.worker().cancel(entry.path, step)
+    return _status(scenes, entry, step)
 
 
 @router.get(
