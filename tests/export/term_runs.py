@@ -3,11 +3,10 @@
 
 from __future__ import annotations
 
-import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
-from support.runs import shipped_run, tiny_reacher_config
+from support.runs import shipped_copy, tiny_reacher_config
 
 from cac_explain.cli import main
 from cac_explain.training import Trainer, TrainingHook
@@ -34,8 +33,7 @@ def fit_post_hoc(path: Path, steps: tuple[int, ...], samples: int) -> Path:
 
 
 def hammer_with_post_hoc_fits(folder: Path) -> Path:
-    """A copy of the shipped hammer-v3-cac-s2 (never the shipped run itself) with its
-    `HAMMER_STEPS` checkpoints fitted post hoc on 1000 transitions each."""
-    copy = folder / "hammer-v3-cac-s2"
-    shutil.copytree(shipped_run("cac", 2), copy)
+    """A copy of the shipped hammer-v3-cac-s2 (never the shipped run itself) with only its
+    `HAMMER_STEPS` checkpoints fitted post hoc, on 1000 transitions each."""
+    copy = shipped_copy("cac", 2, folder / "hammer-v3-cac-s2", term_fits=False)
     return fit_post_hoc(copy, HAMMER_STEPS, samples=1000)

@@ -277,10 +277,15 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     cursor = page.evaluate("() => document.getElementById('exploration-plot').layout.shapes.at(-1)")
     assert cursor["x0"] == 100
     assert page.locator("#observations-plot .bars path").count() > 0
-    _wait_for_frame(page, 200)
+    # Step 100 comes before the first checkpoint: the scene shows no later policy.
+    page.wait_for_function(
+        "() => document.getElementById('scene-body').innerText === 'No policy checkpoint this "
+        "early in training: the first is at step 200.'"
+    )
 
     page.keyboard.press("ArrowRight")
     _position_is(page, 200)
+    _wait_for_frame(page, 200)
     page.locator("#scene-body input[type=range]").fill("120")
     page.wait_for_function("() => document.getElementById('scene-frame').src.endsWith('/120')")
     page.wait_for_function(FRAME_LOADED, arg=[200, None])

@@ -5,11 +5,10 @@ multiplied terms (made while it is served), a run whose task declares none."""
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import pytest
-from support.runs import shipped_run, tiny_reacher_config
+from support.runs import shipped_copy, tiny_reacher_config
 
 from cac_explain import open_run
 from cac_explain.cli import main
@@ -75,8 +74,7 @@ def test_a_runs_training_fits_are_served_per_causal_step_as_the_reader_reads_the
 
 
 def test_post_hoc_fits_of_multiplied_terms_are_served_as_they_are_made(tmp_path, start_server):
-    copy = tmp_path / "hammer-v3-cac-s2"
-    shutil.copytree(shipped_run("cac", 2), copy)
+    copy = shipped_copy("cac", 2, tmp_path / "hammer-v3-cac-s2", term_fits=False)
     _term_weights(copy, "--steps", "475000")
     server = start_server(copy)
     first = server.get("/api/runs/hammer-v3-cac-s2/terms").json()
@@ -107,8 +105,7 @@ def test_post_hoc_fits_of_multiplied_terms_are_served_as_they_are_made(tmp_path,
 def test_a_hand_edited_fit_is_served_with_nulls_where_its_fields_are_not_numbers(
     tmp_path, start_server
 ):
-    copy = tmp_path / "hammer"
-    shutil.copytree(shipped_run("cac", 2), copy)
+    copy = shipped_copy("cac", 2, tmp_path / "hammer", term_fits=False)
     _term_weights(copy, "--steps", "500000")
     path = copy / "posthoc" / "terms-000500000.json"
     stored = json.loads(path.read_text())

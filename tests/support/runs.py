@@ -38,6 +38,17 @@ def shipped_run(algo: str, seed: int = 0) -> Path:
     return SHIPPED_STUDY / f"hammer-v3-{algo}-s{seed}"
 
 
+def shipped_copy(algo: str, seed: int, dest: Path, *, term_fits: bool = True) -> Path:
+    """A copy of a shipped run in `dest` (never the shipped run itself), without the rollouts a
+    server may have rendered into it; `term_fits=False` leaves out its post hoc reward-term
+    fits, for a test that makes its own."""
+    import shutil
+
+    skipped = ("rollouts",) if term_fits else ("rollouts", "terms-*.json")
+    shutil.copytree(shipped_run(algo, seed), dest, ignore=shutil.ignore_patterns(*skipped))
+    return dest
+
+
 # The agent of the untrained policies `RunBuilder.policy` saves: small, so saving one is cheap.
 SMALL_AGENT = SACConfig(hidden_sizes=(32, 32))
 
