@@ -139,21 +139,12 @@ class RenderWorker:
         except UnknownJobError:
             return None
 
-    def cancel(
-        self,
-        run_path: str | os.PathLike[str],
-        step: int,
-        *,
-        episode: int = 0,
-        width: int = DEFAULT_WIDTH,
-        height: int = DEFAULT_HEIGHT,
-        camera: str | None = None,
-    ) -> bool:
-        """Drop this request's job (a slider moved past its checkpoint): a queued one at once,
-        a running one at its next block of frames (its recorded rollout kept). True if it was
-        queued or running."""
-        request = RenderRequest(Path(run_path).resolve(), step, episode, width, height, camera)
-        return self._queue.cancel(request)
+    def cancel(self, job_id: str) -> bool:
+        """Drop a job (a slider moved past its checkpoint): a queued one at once, a running one
+        at its next block of frames (its recorded rollout kept). True if it was queued or
+        running."""
+        request = self._requests.get(job_id)
+        return request is not None and self._queue.cancel(request)
 
     def wait(self, job_id: str, timeout: float | None = None) -> dict[str, Any]:
         """Block until the job has finished (for scripts and tests; the server polls)."""

@@ -92,10 +92,10 @@ def test_a_queued_job_is_dropped_on_request_and_asked_for_again_renders(tmp_path
     # Background work (priority < 0) never preempts the running job: it stays queued.
     waiting = worker.submit(run, STEP, width=56, height=32, priority=-1)
     assert worker.job_status(waiting)["state"] == "queued"
-    assert worker.cancel(run, STEP, width=56, height=32)
+    assert worker.cancel(waiting)
     assert worker.job_status(waiting)["state"] == "cancelled"
     assert worker.wait(running, timeout=120)["state"] == "done"
-    assert not worker.cancel(run, STEP, width=48, height=32)  # done: nothing to drop
+    assert not worker.cancel(running) and not worker.cancel("feedfacefeedface")  # done; unknown
     assert not RolloutCache(run).status(STEP, 56, 32)["rendered"]
     assert worker.submit(run, STEP, width=56, height=32) == waiting
     assert worker.wait(waiting, timeout=120)["state"] == "done"

@@ -99,7 +99,9 @@ def cancel_scene(scenes: Scenes, entry: Entry, step: CheckpointStep) -> SceneSta
     step = checkpoint_step(entry, step)
     if scenes.why_no_scene(entry.run.task_id) is None:
         with contextlib.suppress(RenderingUnavailable):
-            scenes.worker().cancel(entry.path, step)
+            worker = scenes.worker()
+            if (job := worker.find_job(entry.path, step)) is not None:
+                worker.cancel(job["id"])
     return _status(scenes, entry, step)
 
 
