@@ -12,6 +12,7 @@ import { formatNumber, formatStep } from "./format.js";
 import { Latest } from "./latest.js";
 import { ObservationsPanel } from "./observations.js";
 import { ScenePanel } from "./scene.js";
+import { SummaryPanel } from "./summary.js";
 import { TermsPanel } from "./terms.js";
 import { TimelinePanel } from "./timeline.js";
 import { debounce } from "./timers.js";
@@ -81,6 +82,7 @@ const panels = [
   new InterventionPanel($("intervention-card")),
   new GroupPanel($("group-card"), $("intervention-group"), (runId) => guard(inTurn(() => switchRun(runId)), "seed")),
   new ComparePanel($("compare-card")),
+  new SummaryPanel($("summary-card")),
 ];
 
 function steps() {

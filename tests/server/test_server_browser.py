@@ -1178,3 +1178,59 @@ def test_the_reward_terms_card_of_a_run_without_terms_says_why_in_one_line(page,
     assert not page.locator("#terms-body").is_visible()
     assert not page.locator("#terms-term").is_visible()
     assert not problems, problems
+
+
+def test_the_first_screen_says_what_the_study_shows(page, start_server, tmp_path):
+    """The shipped study served: before any card, the summary gives the design in one line, the
+    README's result from the comparison's own numbers (not shown better, P with its interval,
+    the seeds a difference would need), which seed is on screen and why, and how to read a
+    weight, with a way to the seeds card; all on the first screen at 1400x900."""
+    import shutil
+
+    from support.runs import SHIPPED_STUDY
+
+    for path in sorted(SHIPPED_STUDY.glob("hammer-v3-*")):
+        shutil.copytree(
+            path, tmp_path / "study" / path.name, ignore=shutil.ignore_patterns("rollouts")
+        )
+    server = start_server(tmp_path / "study")
+    comparison = server.get("/api/comparison").json()
+    (cac_vs_sac,) = [p for p in comparison["improvement"] if p["variant_x"] == "cac"]
+    problems = _problems(page)
+    page.set_viewport_size({"width": 1400, "height": 900})
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=60_000)
+    page.wait_for_function("() => document.getElementById('summary-card').dataset.ready")
+    design = page.locator("#summary-design").inner_text()
+    assert design == (
+        "6 runs: metaworld/hammer-v3; cac and sac, 3 seeds each; a budget of 500,000 steps."
+    )
+    result = page.locator("#summary-result").inner_text()
+    # The README's numbers, read here from the same computation.
+    assert result.startswith("On 3 and 3 seeds cac is not shown to be better than sac, nor sac")
+    assert f"P(cac > sac) = {cac_vs_sac['probability']:.3f}" == "P(cac > sac) = 0.556"
+    assert "P(cac > sac) = 0.556 [0.167, 1.000]" in result and "under-covers" in result
+    assert "final success (the training-time evaluations' success rate" in result
+    assert "Mean 0.267 against 0.067 (seeds' range [0.000, 0.800] and [0.000, 0.200])" in result
+    assert "Median and IQM are the same numbers here" in result
+    assert "one of 0.1 would need 179 seeds per variant" in result
+    (group,) = [g for g in server.get("/api/groups").json() if g["variant"] == "cac"]
+    shown = page.locator("#summary-shown").inner_text()
+    median = next(
+        r["name"] for r in server.get("/api/runs").json() if r["id"] == group["median_run_id"]
+    )
+    assert shown == (
+        f"On screen: {median}, the median of its 3 seeds by final success (the seeds card picks "
+        "another)."
+    )
+    assert (
+        "1 is uniform; above 1 CAC keeps up the exploration"
+        in page.locator("#summary-card").inner_text()
+    )
+    assert _inside_window(page, "#summary-card")
+    page.locator("#summary-to-seeds").click()
+    page.wait_for_function(
+        "() => { const r = document.getElementById('group-card').getBoundingClientRect();"
+        " return r.top >= 0 && r.top < window.innerHeight; }"
+    )
+    assert not problems, problems
