@@ -34,9 +34,11 @@ function explorationLayout(stages, cursorStep) {
       gridcolor: "#eef0f3", zeroline: false, ticks: "outside", ticklen: 6, tickcolor: "rgba(0,0,0,0)",
     },
     yaxis: { title: { text: "entropy (nats)" }, gridcolor: "#eef0f3", zeroline: false, automargin: true },
+    // Ticks at the powers of ten only, written out: plotly's default log ticks label the
+    // minor ones by their first digit alone ("3, 4, 4" for 0.004-0.89).
     yaxis2: {
       title: { text: "α" }, overlaying: "y", side: "right", type: "log", showgrid: false,
-      zeroline: false, automargin: true,
+      zeroline: false, automargin: true, dtick: 1, exponentformat: "none",
     },
     uirevision: "exploration",
   };

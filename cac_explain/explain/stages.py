@@ -531,6 +531,14 @@ def _term_clause(term_changes: list[TermChange]) -> str | None:
     return ", ".join([f"no term's {coefficient} moved with it beyond noise", *others])
 
 
+def _uncertainty_text(value: float) -> str:
+    """A weight's uncertainty to two decimals, or to two significant digits where two decimals
+    would say "±0.00", which reads as no uncertainty at all."""
+    if value >= 0.005 or value <= 0 or not np.isfinite(value):
+        return f"{value:.2f}"
+    return f"{value:.{int(min(6, 1 - np.floor(np.log10(value))))}f}"
+
+
 def _weight_clause(
     changes: dict[str, tuple[float, float]],
     dominant: list[str],
@@ -547,7 +555,7 @@ def _weight_clause(
         direction = "up" if after > before else "down"
         text = f"{name} {direction} {format_value(before)} -> {format_value(after)}"
         if name in uncertainty:
-            text += f" (±{uncertainty[name]:.2f})"
+            text += f" (±{_uncertainty_text(uncertainty[name])})"
         terms = _term_clause([c for c in term_changes if c.dimension == name])
         if terms is not None:
             text += f", {terms}"

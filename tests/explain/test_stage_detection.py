@@ -305,3 +305,23 @@ def test_exact_segmentation_equals_ruptures_dynamic_programming(seed):
     scaled = (values - values.mean(axis=0)) / noise_scale(values)
     theirs = ruptures.Dynp(model="l2", min_size=3, jump=1).fit(scaled).predict(n_bkps=len(ours))
     assert ours == theirs[:-1]
+
+
+def test_no_shipped_stage_says_its_uncertainty_is_zero():
+    """A weight's uncertainty below 0.005 read "(±0.00)", as if there were none: it is given to
+    two significant digits instead, so a nonzero one never reads as zero."""
+    import re
+
+    from support.runs import SHIPPED_STUDY
+
+    from cac_explain import open_run
+    from cac_explain.explain import detect_stages
+
+    said = [
+        float(found)
+        for path in sorted(SHIPPED_STUDY.glob("hammer-v3-*"))
+        for stage in detect_stages(open_run(path))
+        for found in re.findall(r"\(±([0-9.]+)\)", stage.sentence)
+    ]
+    assert said and min(said) > 0, said
+    assert any(value < 0.005 for value in said)  # the study has such small ones to say
