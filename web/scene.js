@@ -65,6 +65,8 @@ export class ScenePanel extends Panel {
       this.note3d.textContent = "";
       this.viserBox.hidden = !this.show3d.checked || !this.rollout;
       if (this.show3d.checked && this.rollout) this.syncViser(this.frame);
+      // Off, the client is unloaded: its websocket closes and it stops drawing unseen.
+      if (!this.show3d.checked) this.unloadViser();
     });
   }
 
@@ -257,6 +259,11 @@ export class ScenePanel extends Panel {
     this.viserBox.hidden = !this.show3d.checked;
     this.plot.hidden = false; // drawn once shown: plotly sizes a plot by its box
     this.drawPlot();
+  }
+
+  unloadViser() {
+    this.viser.src = "about:blank";
+    delete this.viser.dataset.src;
   }
 
   // The Viser scene lives in the server; ask it to pose the frame, then (once) point the iframe.

@@ -188,12 +188,14 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
 
     blocked = _only_this_machine(page)
     sockets: dict[str, int] = {}  # websocket URL -> frames received
+    closed: list[str] = []
 
     def count_frames(socket) -> None:
         sockets.setdefault(socket.url, 0)
         socket.on(
             "framereceived", lambda _: sockets.__setitem__(socket.url, sockets[socket.url] + 1)
         )
+        socket.on("close", lambda _: closed.append(socket.url))
 
     page.on("websocket", count_frames)
     page.set_viewport_size({"width": 1400, "height": 900})
@@ -306,6 +308,17 @@ def test_dashboard_shows_the_run_and_the_slider_moves_every_panel(page, server, 
     assert set(sockets) == {server.url.replace("http://", "ws://") + "/viser"}, sockets
     assert min(sockets.values()) > 0, sockets
     page.screenshot(path=str(SCREENSHOT), full_page=True)
+    # Turned off, the 3D view lets its connection go: nothing draws a scene no one sees.
+    assert not closed, closed
+    page.locator("#show-3d").uncheck()
+    page.wait_for_function("() => document.getElementById('viser-box').hidden")
+    page.wait_for_timeout(500)
+    assert closed == list(sockets), (closed, sockets)
+    page.locator("#show-3d").check()
+    page.wait_for_function(
+        "() => document.getElementById('viser-frame').src.endsWith('/viser/')"
+        " && !document.getElementById('viser-box').hidden"
+    )
 
     page.goto(server.url + "/docs")
     page.wait_for_selector(".opblock", timeout=30_000)
