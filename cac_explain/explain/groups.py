@@ -111,19 +111,23 @@ class SeedSeries:
     # their episodes that succeeded).
     posthoc: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
 
-    def final(self, metric: str) -> float | None:
-        """The metric's last evaluated value (None if it was never evaluated)."""
+    def final(self, metric: str, budget_step: int | None = None) -> float | None:
+        """The metric's final value as `compare` scores it (`compare.comparison.final_score`):
+        the mean over the evaluations in the last 10 % of `budget_step` (default: this seed's
+        last evaluation), or the last one at or before it where none falls there; None if it was
+        never evaluated."""
+        from cac_explain.compare.comparison import FINAL_WINDOW
+
         values = self.eval_values.get(metric, np.zeros(0))
-        finite = values[np.isfinite(values)]
-        return float(finite[-1]) if len(finite) else None
-
-    @property
-    def final_success(self) -> float | None:
-        return self.final("success_rate")
-
-    @property
-    def final_return(self) -> float | None:
-        return self.final("mean_return")
+        keep = np.isfinite(values)
+        steps, values = self.eval_steps[keep], values[keep]
+        if budget_step is None:
+            budget_step = int(steps[-1]) if len(steps) else 0
+        before = steps <= budget_step
+        if not before.any():
+            return None
+        window = before & (steps > budget_step * (1 - FINAL_WINDOW))
+        return float(values[window].mean() if window.any() else values[before][-1])
 
 
 @dataclass(frozen=True)
@@ -401,14 +405,18 @@ def _sentence(
 
 def median_seed(series: Sequence[SeedSeries]) -> SeedSeries:
     """The seed in the middle by final success, then final return (the lower middle of an even
-    count); runs without evaluations sort first."""
+    count), each scored as `compare` scores a run: over the last 10 % of the step budget, the
+    last evaluation step every evaluated seed reached; runs without evaluations sort first."""
     if not series:
         raise ValueError("a group needs at least one run")
+    lasts = [int(one.eval_steps[-1]) for one in series if len(one.eval_steps)]
+    budget = min(lasts) if lasts else None
 
     def key(one: SeedSeries) -> tuple[float, float]:
+        success, final_return = (one.final(m, budget) for m in ("success_rate", "mean_return"))
         return (
-            -np.inf if one.final_success is None else one.final_success,
-            -np.inf if one.final_return is None else one.final_return,
+            -np.inf if success is None else success,
+            -np.inf if final_return is None else final_return,
         )
 
     ordered = sorted(series, key=key)

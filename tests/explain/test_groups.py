@@ -97,9 +97,21 @@ def test_the_median_seed_is_chosen_by_final_success_then_return(tmp_path):
         evaluated(seeds[2], "mid", 0.5, 0.0),
     ]
     assert median_seed(ranked).run_id == "mid"
-    tied = [evaluated(s, s.run_id, 0.5, s.final_return) for s in ranked[:2]]
+    tied = [evaluated(s, s.run_id, 0.5, s.final("mean_return")) for s in ranked[:2]]
     # Equal success: return decides the order; of two seeds the lower one is the median.
     assert median_seed(tied).run_id == "high"
+    # Final success as `compare` scores it, the mean over the last 10 % of the budget, not the
+    # last evaluation alone: by the last one "late" (0 then 1) would be the highest seed.
+    window = np.array([9500, 10_000])
+
+    def scored(one, run_id, successes):
+        values = {"success_rate": np.array(successes), "mean_return": np.zeros(2)}
+        return dataclasses.replace(one, run_id=run_id, eval_steps=window, eval_values=values)
+
+    windowed = [scored(seeds[0], "late", [0.0, 1.0]), scored(seeds[1], "steady", [0.6, 0.6]),
+                scored(seeds[2], "low", [0.2, 0.2])]  # fmt: skip
+    assert windowed[0].final("success_rate") == 0.5
+    assert median_seed(windowed).run_id == "late"
     with pytest.raises(ValueError, match="at least one run"):
         median_seed([])
 
