@@ -18,6 +18,7 @@ from cac_explain.envs.base import (
 )
 from cac_explain.envs.registry import (
     UnknownTaskError,
+    declared_reward_terms,
     list_tasks,
     make,
     task_spec,
@@ -32,6 +33,7 @@ __all__ = [
     "Task",
     "TaskSpec",
     "UnknownTaskError",
+    "declared_reward_terms",
     "list_tasks",
     "make",
     "task_spec",

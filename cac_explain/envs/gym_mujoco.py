@@ -218,17 +218,7 @@ class GymTask(Task):
 
     @property
     def reward_terms(self) -> RewardTerms | None:
-        env_id = self.task_id.removeprefix(f"{SUITE}/")
-        if env_id not in V5_REWARD_TERMS:
-            return None
-        terms, file = V5_REWARD_TERMS[env_id]
-        constant = V5_REWARD_CONSTANT.get(env_id)
-        return RewardTerms(
-            components={name: name for name in terms},
-            combination=" + ".join(terms) + (f" + {constant:g}" if constant else ""),
-            additive=True,
-            source=f"gymnasium 1.4 envs/mujoco/{file}, step",
-        )
+        return reward_terms(self.task_id.removeprefix(f"{SUITE}/"))
 
     def get_physics_state(self) -> PhysicsState:
         self._require_mujoco()
@@ -244,6 +234,21 @@ class GymTask(Task):
 
     def close(self) -> None:
         self._env.close()
+
+
+def reward_terms(env_id: str) -> RewardTerms | None:
+    """The terms a v5 MuJoCo env reports as info["reward_<term>"] and sums to its reward
+    (`V5_REWARD_TERMS`), without building it; None for the others."""
+    if env_id not in V5_REWARD_TERMS:
+        return None
+    terms, file = V5_REWARD_TERMS[env_id]
+    constant = V5_REWARD_CONSTANT.get(env_id)
+    return RewardTerms(
+        components={name: name for name in terms},
+        combination=" + ".join(terms) + (f" + {constant:g}" if constant else ""),
+        additive=True,
+        source=f"gymnasium 1.4 envs/mujoco/{file}, step",
+    )
 
 
 def make(name: str, *, seed: int | None, render: bool) -> GymTask:

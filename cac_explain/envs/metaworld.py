@@ -173,9 +173,7 @@ class MetaWorldTask(Task):
 
     @property
     def reward_terms(self) -> RewardTerms | None:
-        """The declared terms of the dense reward (`REWARD_TERMS`); a sparse task's reward is its
-        success alone."""
-        return None if self._sparse else REWARD_TERMS.get(self.task_id.removeprefix(f"{SUITE}/"))
+        return reward_terms(self.task_id.removeprefix(f"{SUITE}/"))
 
     def _state_extras(self) -> dict[str, np.ndarray | None]:
         if self._last_observation is None:
@@ -202,6 +200,12 @@ class MetaWorldTask(Task):
 
     def close(self) -> None:
         self._env.close()
+
+
+def reward_terms(name: str) -> RewardTerms | None:
+    """The declared terms of a task's dense reward (`REWARD_TERMS`), without building it; a
+    sparse task's reward is its success alone."""
+    return None if name.endswith(SPARSE_SUFFIX) else REWARD_TERMS.get(name)
 
 
 def make(

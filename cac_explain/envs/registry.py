@@ -6,7 +6,7 @@ import difflib
 import importlib
 from dataclasses import dataclass
 
-from cac_explain.envs.base import TASK_VARIATIONS, Task, TaskSpec
+from cac_explain.envs.base import TASK_VARIATIONS, RewardTerms, Task, TaskSpec
 
 
 @dataclass(frozen=True)
@@ -96,6 +96,17 @@ def task_spec(task_id: str) -> TaskSpec:
         return task.task_spec
     finally:
         task.close()
+
+
+def declared_reward_terms(task_id: str) -> RewardTerms | None:
+    """The reward terms `task_id` declares (`Task.reward_terms`), read from its suite's table
+    without building the task (a suite module's `reward_terms(name)`; a suite without one
+    declares none). UnknownTaskError for an id of no suite."""
+    suite, _, name = task_id.partition("/")
+    if suite not in SUITES or not name:
+        raise _unknown(task_id)
+    terms = getattr(importlib.import_module(SUITES[suite].module), "reward_terms", None)
+    return None if terms is None else terms(name)
 
 
 def listed_task_ids() -> list[str]:

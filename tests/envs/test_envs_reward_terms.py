@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cac_explain.envs import make
+from cac_explain.envs import UnknownTaskError, declared_reward_terms, make
 from cac_explain.envs.gym_mujoco import V5_REWARD_CONSTANT, V5_REWARD_TERMS
 
 STEPS = 60
@@ -62,3 +62,26 @@ def test_a_task_that_declares_no_terms_has_none(task_id):
         assert task.reward_terms is None
     finally:
         task.close()
+
+
+@pytest.mark.parametrize(
+    "task_id", ["metaworld/hammer-v3", "metaworld/hammer-v3-sparse", "metaworld/reach-v3",
+                "gym/HalfCheetah-v5", "dmc/cheetah-run"],
+)  # fmt: skip
+def test_the_suite_tables_declare_what_the_built_task_declares(task_id):
+    """`declared_reward_terms` reads the suite's table without building the task (the server
+    asks it before any simulator may load): the same declaration the task gives once built."""
+    task = make(task_id)
+    try:
+        built = task.reward_terms
+    finally:
+        task.close()
+    declared = declared_reward_terms(task_id)
+    assert (declared is None) == (built is None)
+    if built is not None:
+        assert declared.to_record() == built.to_record()
+
+
+def test_an_unknown_suite_has_no_declaration_to_read():
+    with pytest.raises(UnknownTaskError):
+        declared_reward_terms("nope/task-v0")

@@ -1183,8 +1183,10 @@ def test_the_reward_terms_card_of_a_run_without_terms_says_why_in_one_line(page,
     page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
     empty = page.locator("#terms-empty")
     empty.wait_for(state="visible")
-    assert empty.inner_text().startswith("No reward terms: the run's task declares none, or")
-    assert empty.locator("code").inner_text() == "cac-explain term-weights RUN"
+    assert empty.inner_text() == (
+        "No reward terms: metaworld/reach-v3 declares none (docs/causal.md names the tasks that "
+        "do)."
+    )
     # One line on the screen too: every piece of the sentence starts at the same height.
     tops = page.evaluate(LINE_TOPS, "#terms-empty")
     assert len(tops) == 1, tops

@@ -12,7 +12,6 @@ from support.runs import shipped_copy, tiny_reacher_config
 
 from cac_explain import open_run
 from cac_explain.cli import main
-from cac_explain.server.routers.terms import NO_DECLARATION
 from cac_explain.training import Trainer
 
 
@@ -130,10 +129,27 @@ def test_a_hand_edited_fit_is_served_with_nulls_where_its_fields_are_not_numbers
 
 def test_a_run_without_terms_says_why_in_one_line(server):
     terms = server.get("/api/runs/reach-cac/terms").json()
-    assert terms["declared"] is None and terms["reason"] == NO_DECLARATION
-    assert "`cac-explain term-weights RUN`" in terms["reason"]
+    # reach-v3 declares no terms (hammer-v3 is the Meta-World task that does): said as such.
+    assert terms["declared"] is None
+    assert terms["reason"] == (
+        "No reward terms: metaworld/reach-v3 declares none (docs/causal.md names the tasks that "
+        "do)."
+    )
     assert terms["training"]["steps"] == [] and terms["post_hoc"]["steps"] == []
     assert terms["training"]["terms"] == {}
+
+
+def test_a_run_recorded_before_terms_on_a_task_that_declares_them_says_how_to_fit_them(
+    tmp_path, start_server
+):
+    copy = shipped_copy("cac", 0, tmp_path / "hammer", term_fits=False)
+    terms = start_server(copy).get("/api/runs/hammer/terms").json()
+    assert terms["declared"] is None  # its run.json predates the declaration
+    assert terms["reason"] == (
+        "No reward-term fits yet: metaworld/hammer-v3 declares grasp_reward, in_place_reward, "
+        "reward_quat, but the run's causal steps recorded no fit of them and it has no post hoc "
+        "fit; `cac-explain term-weights RUN` makes them at its checkpoints."
+    )
 
 
 def test_a_run_before_its_first_causal_step_names_its_declared_terms(tmp_path, start_server):

@@ -35,12 +35,32 @@ _ACTION_FIELDS = {
 }
 _SHARE_FIELDS = ("variance_share", "variance_share_lo", "variance_share_hi")
 NOT_FITTED = "no fit of this term recorded at this step"
-# Whether the task declares no terms or the run predates them cannot be told from the run, and
-# building the task to ask would import its simulator before the scenes' GL backend is chosen.
-NO_DECLARATION = (
-    "No reward terms: the run's task declares none, or the run predates them and has no post hoc "
-    "fit (`cac-explain term-weights RUN` makes them)."
-)
+
+
+def no_fits_reason(task_id: str, recorded: RewardTermsDeclared | None) -> str:
+    """Why a run shows no reward-term fits, told apart as the run and its task's table tell it
+    (`envs.declared_reward_terms` reads the suite's table without building the task, so no
+    simulator loads before the scenes' GL backend is chosen)."""
+    from cac_explain.envs import UnknownTaskError, declared_reward_terms
+
+    if recorded is not None:
+        names = recorded.names
+    else:
+        try:
+            declared = declared_reward_terms(task_id)
+        except UnknownTaskError:
+            return f"No reward terms: {task_id} is no task known here, and the run records none."
+        if declared is None:
+            return (
+                f"No reward terms: {task_id} declares none (docs/causal.md names the tasks that "
+                "do)."
+            )
+        names = list(declared.names)
+    return (
+        f"No reward-term fits yet: {task_id} declares {', '.join(names)}, but the run's causal "
+        "steps recorded no fit of them and it has no post hoc fit; `cac-explain term-weights RUN` "
+        "makes them at its checkpoints."
+    )
 
 
 def _number(value: Any) -> float | None:
@@ -148,13 +168,7 @@ def get_terms(entry: Entry) -> RewardTermsView:
     ]
     reason = None
     if not training and not post_hoc:
-        reason = NO_DECLARATION
-        if declared is not None:
-            reason = (
-                f"No reward-term fits yet: {entry.run.task_id} declares {', '.join(order)}, but "
-                "the run's causal steps recorded no fit of them and it has no post hoc fit; "
-                "`cac-explain term-weights RUN` makes them at its checkpoints."
-            )
+        reason = no_fits_reason(entry.run.task_id, declared)
     return RewardTermsView(
         action_names=names,
         declared=declared,
