@@ -43,6 +43,9 @@ class CheckpointReplay:
     exploration_noise: float  # `Run.exploration_noise`: the unit of a deterministic policy's noise
     policy: Policy
     task: Task
+    # How the checkpoint stores its weights ("float16" for a shipped run's): a replay of rounded
+    # weights can play an episode other than the one the full-precision policy played.
+    stored_dtype: str | None = None
 
     def reset_seed(self, episode: int) -> int:
         """The reset seed of the run's evaluation episode `episode` (0: the first of each)."""
@@ -65,13 +68,16 @@ def replay_checkpoint(
         run = open_run(run)
     step = checkpoint_step_of(run, step)
     tensors, metadata = run.load_policy_tensors(step)
+    stored = {str(t.dtype).removeprefix("torch.")
+              for t in tensors.values() if t.is_floating_point()}  # fmt: skip
     policy = Policy.from_state_dict(tensors, metadata["policy"])
     noise = run.exploration_noise
     task = make(run.task_id, **run.task_options(evaluation=True))
     try:
         yield CheckpointReplay(
-            run=run, step=step, exploration_noise=noise, policy=policy, task=task
-        )
+            run=run, step=step, exploration_noise=noise, policy=policy, task=task,
+            stored_dtype="/".join(sorted(stored)) or None,
+        )  # fmt: skip
     finally:
         task.close()
 

@@ -17,6 +17,29 @@ const VISER_PAGE_WIDTH = 640; // the width the Viser client lays its page out fo
 
 // WebGL drawn by the CPU (SwiftShader, llvmpipe: a machine without a GPU, CI) holds the whole
 // page back; the 3D view then starts off until the user turns it on.
+// What the shown episode is and, where the evaluation at the same checkpoint played another one,
+// that it did and how the two differ: the replay runs the stored checkpoint from the seed of the
+// evaluation's first episode, the evaluation ran the training-time policy.
+function replayLine(status, evaluation) {
+  const outcome = status.succeeded === null ? "" : status.succeeded ? " · success" : " · no success";
+  const how = [status.policy_dtype && `${status.policy_dtype} weights`, "deterministic",
+    status.reset_seed !== null && `reset seed ${status.reset_seed}`].filter(Boolean).join(", ");
+  let line = `${status.n_frames} frames · return ${formatNumber(status.episode_return, 4)}${outcome} ` +
+    `(the saved checkpoint replayed: ${how})`;
+  if (!evaluation || evaluation.step !== status.checkpoint_step) return line;
+  const evalSuccess = evaluation.success_rate;
+  const differs = (status.succeeded !== null && evalSuccess !== null && status.succeeded !== evalSuccess > 0) ||
+    Math.abs(evaluation.mean_return - status.episode_return) > 0.01 * Math.max(1, Math.abs(evaluation.mean_return));
+  if (differs) {
+    const success = evalSuccess === null ? "" : `, success ${formatNumber(evalSuccess, 2)}`;
+    const saved = status.policy_dtype ? `the saved ${status.policy_dtype} weights` : "the saved checkpoint";
+    line += ` · the evaluation at this step, from the same seed, returned ` +
+      `${formatNumber(evaluation.mean_return, 4)}${success}: it ran the training-time policy, not ` +
+      `${saved}, and played another episode`;
+  }
+  return line;
+}
+
 function softwareWebGL() {
   try {
     const gl = document.createElement("canvas").getContext("webgl");
@@ -41,6 +64,7 @@ export class ScenePanel extends Panel {
     this.step = undefined;
     this.frame = 0;
     this.latest = new Latest(); // a newer show() makes older polls and fetches stop
+    this.evaluation = null; // the interval view's latest evaluation: the replay is set beside it
     this.asked = undefined; // the checkpoint whose render this page asked for, until it is shown
     this.playTimer = null;
     this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
@@ -98,6 +122,7 @@ export class ScenePanel extends Panel {
 
   async show(view) {
     const step = view.checkpoint_step;
+    this.evaluation = view.evaluation; // the latest at or before the slider's step
     if (step === this.step) return;
     if (this.asked !== step) this.dropAsked();
     this.stopFrames(); // a playing rollout stops when the slider moves to another checkpoint
@@ -209,9 +234,7 @@ export class ScenePanel extends Panel {
     }
     if (!this.latest.isCurrent(ticket)) return;
     this.rollout = rollout;
-    const success = status.succeeded === null ? "" : status.succeeded ? " · success" : " · no success";
-    this.status.textContent =
-      `${status.n_frames} frames · return ${formatNumber(status.episode_return, 4)}${success}`;
+    this.status.textContent = replayLine(status, this.evaluation);
     this.showExports();
     this.buildPanel();
     this.setFrame(Math.min(this.frame, rollout.n_frames - 1));

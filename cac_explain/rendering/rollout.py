@@ -62,6 +62,7 @@ class Rollout:
     states: dict[str, np.ndarray]  # PhysicsState field -> (T, ...) float64
     terminated: bool
     truncated: bool
+    policy_dtype: str | None = None  # the checkpoint's stored weights (None: recorded before kept)
 
     @property
     def length(self) -> int:
@@ -103,6 +104,7 @@ class Rollout:
             "episode": self.episode,
             "run_seed": self.run_seed,
             "reset_seed": self.reset_seed,
+            "policy_dtype": self.policy_dtype,
             "length": self.length,
             "action_names": list(self.action_names),
             "reward_component_names": sorted(self.reward_components),
@@ -197,6 +199,7 @@ class Rollout:
             episode=int(info["episode"]),
             run_seed=int(info["run_seed"]),
             reset_seed=int(info["reset_seed"]),
+            policy_dtype=info.get("policy_dtype"),
             action_names=action_names,
             observations=tensors["observations"],
             actions=tensors["actions"],
@@ -297,6 +300,7 @@ def record_rollout(
             states=_stack_states(states),
             terminated=terminated,
             truncated=truncated,
+            policy_dtype=replay.stored_dtype,
         )
 
 

@@ -305,6 +305,12 @@ class SceneStatus(BaseModel):
     height: int | None = None
     episode_return: float | None = None
     succeeded: bool | None = None
+    reset_seed: int | None = Field(
+        None, description="the episode's reset seed: the run's first evaluation episode's"
+    )
+    policy_dtype: str | None = Field(
+        None, description="how the replayed checkpoint stores its weights (null: not recorded)"
+    )
     job: RenderJob | None = Field(None, description="the background job, while not rendered")
 
 

@@ -165,3 +165,19 @@ def test_cache_records_atomically_and_reads_back(tmp_path):
     np.testing.assert_array_equal(rerecorded.actions[:5], recorded.actions)
     assert cache.nearest_step(1400) == 1000 and cache.nearest_step(1600) == 2000
     assert cache.nearest_step(10**9) == 2000
+
+
+def test_a_rollout_says_how_its_checkpoint_stores_the_weights(tmp_path, rollout):
+    """The scene sets its replay beside the training-time evaluation: a shipped checkpoint's
+    weights are stored in float16, a run's own in float32; a rollout recorded before the field
+    was kept reads as unknown."""
+    from support.runs import shipped_run
+
+    assert rollout.policy_dtype == "float32"
+    shipped = record_rollout(shipped_run("cac", 1), 400_000, max_steps=2)
+    assert shipped.policy_dtype == "float16"
+    rollout.to_files(tmp_path / "old")
+    info = json.loads((tmp_path / "old" / INFO_FILE).read_text())
+    del info["policy_dtype"]
+    (tmp_path / "old" / INFO_FILE).write_text(json.dumps(info))
+    assert Rollout.from_files(tmp_path / "old").policy_dtype is None

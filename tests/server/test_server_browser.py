@@ -767,6 +767,25 @@ def test_a_newcomer_walk_on_the_shipped_runs(page, start_server, tmp_path):
     _wait_for_frame(page, shown)
     stop_to_frame = time.monotonic() - stopped
     print(f"one render {one_render:.1f} s; slider stop to its frame {stop_to_frame:.1f} s")
+    # The scene says what it replays, and where the evaluation at its checkpoint played another
+    # episode, that it did and why the two can differ.
+    scene = server.get(f"/api/runs/{cac}/scenes/{shown}").json()
+    said = page.locator("#scene-status").inner_text()
+    assert (
+        f"(the saved checkpoint replayed: float16 weights, deterministic, reset seed "
+        f"{scene['reset_seed']})" in said
+    ), said
+    evaluation = server.get(f"/api/runs/{cac}/intervals/{step}").json()["evaluation"]
+    differs = (
+        evaluation is not None
+        and evaluation["step"] == shown
+        and (
+            (evaluation["success_rate"] > 0) != scene["succeeded"]
+            or abs(evaluation["mean_return"] - scene["episode_return"])
+            > 0.01 * max(1.0, abs(evaluation["mean_return"]))
+        )
+    )
+    assert ("it ran the training-time policy, not the saved float16 weights" in said) == differs
     # The checkpoint stopped on went next, before those the drag passed: at most the one being
     # rendered as the drag reached it can have finished (a render takes seconds, these reads
     # less). A bound on the time itself would measure the machine, not the queue.

@@ -58,6 +58,8 @@ def _status(service: SceneService, entry: ServedRun, step: int) -> SceneStatus:
         height=status["height"],
         episode_return=summary.get("episode_return"),
         succeeded=summary.get("succeeded"),
+        reset_seed=summary.get("reset_seed"),
+        policy_dtype=summary.get("policy_dtype"),
         job=job,
     )
 
