@@ -63,3 +63,9 @@ export const runStages = {
     stagesByRun.clear();
   },
 };
+
+// Whether a run (its GET /api/runs entry) was imported without a policy (a log of transitions,
+// weights only): it never has one to replay or check, where a run in training has none yet.
+export function withoutPolicy(run) {
+  return Boolean(run && run.provenance && !run.training && run.checkpoints === 0);
+}

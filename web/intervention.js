@@ -2,7 +2,7 @@
 // perturb one action dimension at a time with noise at the policy's own scale and set the change
 // in return beside that stage's causal weights, with their Spearman rank correlation.
 
-import { getJSON, runPath } from "./api.js";
+import { getJSON, runPath, withoutPolicy } from "./api.js";
 import { FONT, PLOT_CONFIG, categoryTicks } from "./charts.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
 import { Panel } from "./panel.js";
@@ -16,11 +16,13 @@ export class InterventionPanel extends Panel {
     this.title = card.querySelector("#intervention-title");
     this.status = card.querySelector("#intervention-status");
     this.firstCheckpoint = null; // the run's first checkpoint: what a step before it waits for
+    this.summaries = new Map(); // run id -> its GET /api/runs entry
     this.button = card.querySelector("#intervention-run");
     this.episodes = card.querySelector("#intervention-episodes");
     this.plot = card.querySelector("#intervention-plot");
     this.runId = null;
-    this.step = null;
+    // The checkpoint shown: undefined before a view, null for an interval before any checkpoint.
+    this.step = undefined;
     this.schedulePoll = debounce(() => this.followCheck().catch((error) => {
       this.status.textContent = error.message;
     }), POLL_MS);
@@ -41,9 +43,13 @@ export class InterventionPanel extends Panel {
     return `${runPath(this.runId)}/interventions?step=${this.step}${episodes}`;
   }
 
+  runsListed(runs) {
+    this.summaries = new Map(runs.map((run) => [run.id, run]));
+  }
+
   selectRun(runId) {
     this.runId = runId;
-    this.step = null;
+    this.step = undefined;
   }
 
   show(view) {
@@ -59,9 +65,10 @@ export class InterventionPanel extends Panel {
     this.plot.hidden = true; // no empty axes until there is a result to draw
     if (step === null) {
       this.title.textContent = "";
-      this.status.textContent = this.firstCheckpoint === null
-        ? "no checkpoint yet"
-        : `no checkpoint at or before this step (the first is at ${formatStep(this.firstCheckpoint)})`;
+      this.status.textContent = withoutPolicy(this.summaries.get(this.runId))
+        ? "no policy to perturb: the run was imported without one"
+        : this.firstCheckpoint === null ? "no checkpoint yet"
+          : `no checkpoint at or before this step (the first is at ${formatStep(this.firstCheckpoint)})`;
       this.button.disabled = true;
       return;
     }
@@ -71,7 +78,7 @@ export class InterventionPanel extends Panel {
   }
 
   async start() {
-    if (this.runId === null || this.step === null) return;
+    if (this.runId === null || this.step === null || this.step === undefined) return;
     this.button.disabled = true;
     try {
       await getJSON(this.url(), { method: "POST" });

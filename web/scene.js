@@ -1,7 +1,7 @@
 // The scene panel: the rollout of the checkpoint nearest the slider, as frames and per-step plot.
 // Rollouts not rendered yet get a background job; the panel shows its progress and polls.
 
-import { ApiError, getJSON, runPath } from "./api.js";
+import { ApiError, getJSON, runPath, withoutPolicy } from "./api.js";
 import { PLOT_CONFIG_BARE } from "./charts.js";
 import { downloadLink, slowDownloadLink } from "./exports.js";
 import { dimensionColor, formatNumber, formatStep } from "./format.js";
@@ -66,6 +66,7 @@ export class ScenePanel extends Panel {
     this.latest = new Latest(); // a newer show() makes older polls and fetches stop
     this.evaluation = null; // the interval view's latest evaluation: the replay is set beside it
     this.asked = undefined; // the checkpoint whose render this page asked for, until it is shown
+    this.summaries = new Map(); // run id -> its GET /api/runs entry
     this.playTimer = null;
     this.viserBusy = false; // one pose request at a time; the newest waiting frame goes next
     this.viserPending = null;
@@ -92,6 +93,10 @@ export class ScenePanel extends Panel {
       // Off, the client is unloaded: its websocket closes and it stops drawing unseen.
       if (!this.show3d.checked) this.unloadViser();
     });
+  }
+
+  runsListed(runs) {
+    this.summaries = new Map(runs.map((run) => [run.id, run]));
   }
 
   selectRun(runId) {
@@ -134,7 +139,9 @@ export class ScenePanel extends Panel {
       this.status.textContent = "";
       const first = view.first_checkpoint_step;
       if (first === null) {
-        this.message("No policy checkpoint yet: the scene appears with the first one.");
+        this.message(withoutPolicy(this.summaries.get(this.runId))
+          ? "No policy: the run was imported without one, so there is no rollout to show."
+          : "No policy checkpoint yet: the scene appears with the first one.");
         return;
       }
       // Whether the run has a scene at all, asked of its first checkpoint (nothing renders).

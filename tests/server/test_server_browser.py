@@ -1268,3 +1268,35 @@ def test_the_first_screen_says_what_the_study_shows(page, start_server, tmp_path
         " return r.top >= 0 && r.top < window.innerHeight; }"
     )
     assert not problems, problems
+
+
+def test_an_imported_log_shows_its_order_and_says_it_has_no_policy(page, start_server, tmp_path):
+    """A log of transitions imported as a run: the timeline's axis counts its transitions, and
+    the scene and the interventional check say the run has no policy rather than "not yet"."""
+    import numpy as np
+
+    from cac_explain.importers.dataset import import_dataset
+
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(3000, 2))
+    log = {"observations": rng.normal(size=(3000, 2)), "actions": actions,
+           "rewards": 1.5 * actions[:, 0] + rng.laplace(scale=0.1, size=3000)}  # fmt: skip
+    np.savez(tmp_path / "log.npz", **log)
+    import_dataset(tmp_path / "log.npz", tmp_path / "runs" / "log", window=1000)
+    server = start_server(tmp_path / "runs")
+    problems = _problems(page)
+    page.goto(server.url + "/")
+    page.wait_for_selector("body[data-ready=true]", state="attached", timeout=30_000)
+    page.locator("#intervention-status", has_text="no policy").wait_for(
+        state="attached", timeout=30_000
+    )
+    assert page.locator("#intervention-status").inner_text() == (
+        "no policy to perturb: the run was imported without one"
+    )
+    assert page.locator("#scene-body").inner_text() == (
+        "No policy: the run was imported without one, so there is no rollout to show."
+    )
+    axis = page.evaluate("() => document.getElementById('timeline-plot').layout.xaxis.title.text")
+    assert axis == "transitions (the data's order)"
+    assert page.locator("#intervention-run").is_disabled()
+    assert not problems, problems
