@@ -7,7 +7,7 @@
 // band) and over seeds (light, dotted).
 
 import { getJSON, runPath, runStages } from "./api.js";
-import { FONT, PLOT_CONFIG } from "./charts.js";
+import { FONT, PLOT_CONFIG, cursorShape } from "./charts.js";
 import { bandColor, dimensionColor, formatStepShort } from "./format.js";
 import { downloadLink } from "./exports.js";
 import { Latest } from "./latest.js";
@@ -40,6 +40,8 @@ export class GroupPanel extends Panel {
     this.stages = card.querySelector("#group-stages");
     this.files = card.querySelector("#group-files");
     this.groups = [];
+    this.marks = []; // the group's stage marks on its weights plot
+    this.step = null; // the slider's step, marked on that plot
     this.names = new Map(); // run id -> its name, as the page's run picker lists it
     this.shown = null; // the group id on screen
     this.latest = new Latest(); // a newer selection wins over a slower earlier response
@@ -101,7 +103,7 @@ export class GroupPanel extends Panel {
     this.shown = group.id;
     const seeds = group.run_ids.length;
     this.title.textContent = `${group.task_id} · ${group.variant} · ${seeds} seeds, ` +
-      `mean with its band (${view.interval})`;
+      `mean with its band (${view.interval}); each seed's own lines: click it in the legend`;
     await this.drawWeights(view);
     await this.drawProgress(view);
     this.checksBox.hidden = false;
@@ -152,13 +154,24 @@ export class GroupPanel extends Panel {
       xref: "x", yref: "paper", x: stage.start_step, y: 1, yanchor: "bottom", showarrow: false,
       text: `${stage.seeds_showing} of ${stage.n_seeds}`, font: { size: 10, color: "#4a5160" },
     }));
+    this.marks = marks;
     const layout = {
       font: FONT, margin: MARGIN, paper_bgcolor: "rgba(0,0,0,0)", plot_bgcolor: "#fff",
       xaxis: { title: { text: "env step" }, gridcolor: "#eef0f3" },
       yaxis: { title: { text: "weight" }, gridcolor: "#eef0f3", zeroline: false },
-      legend: { orientation: "h", y: -0.25 }, shapes: marks, annotations: labels,
+      legend: { orientation: "h", y: -0.25 }, shapes: this.shapes(), annotations: labels,
     };
     return Plotly.react(this.plot, traces, layout, PLOT_CONFIG);
+  }
+
+  // The group's stage marks and, as on the timeline, the slider's step.
+  shapes() {
+    return this.step === null ? this.marks : [...this.marks, cursorShape(this.step)];
+  }
+
+  moveTo(step) {
+    this.step = step;
+    if (this.plot.data) Plotly.relayout(this.plot, { shapes: this.shapes() });
   }
 
   // A run in no group: its own stage checks (one seed's stages), or one line saying none are

@@ -616,6 +616,18 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     assert "no per-dimension entropy" in page.locator("#exploration-empty").inner_text()
     assert "raw, not standardized" in page.locator("#observations-title").inner_text()
     assert "3 seeds" in page.locator("#group-title").inner_text()
+    assert (
+        "each seed's own lines: click it in the legend" in page.locator("#group-title").inner_text()
+    )
+    # The slider's step is marked over the seeds as on the timeline, and follows the slider.
+    cursor = "() => document.getElementById('group-plot').layout.shapes.at(-1)"
+    step = int(page.evaluate("() => new URLSearchParams(location.hash.slice(1)).get('step')"))
+    assert page.evaluate(cursor)["x0"] == step
+    page.locator("#slider").focus()
+    page.keyboard.press("Home")
+    page.wait_for_function(f"() => {cursor}().x0 < {step}")
+    page.keyboard.press("End")
+    page.wait_for_function(f"() => {cursor}().x0 === {step}")
     bands = page.evaluate(
         "() => document.getElementById('group-plot').data.filter(t => t.fill === 'tonexty').length"
     )
