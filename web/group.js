@@ -107,11 +107,13 @@ export class GroupPanel extends Panel {
     await this.drawWeights(view);
     await this.drawProgress(view);
     this.checksBox.hidden = false;
+    // The group's stages are cut on the mean over seeds: named "group stage k", never taken
+    // for the shown run's "Stage k" under the slider.
     await this.drawChecks(view.checks, view.stages,
-      `${view.group.variant}, ${view.group.run_ids.length} seeds`);
-    this.stages.replaceChildren(...view.stages.map((stage) => {
+      `${view.group.variant}, ${view.group.run_ids.length} seeds`, "group stage");
+    this.stages.replaceChildren(...view.stages.map((stage, i) => {
       const item = document.createElement("li");
-      item.textContent = stage.sentence;
+      item.textContent = `Group stage ${i + 1}: ${stage.sentence}`;
       return item;
     }));
     // The group for a paper: what `cac-explain export RUN --what group` writes.
@@ -186,7 +188,7 @@ export class GroupPanel extends Panel {
     await this.drawChecks(own.checks, stages, "this run's stages, one seed");
   }
 
-  drawChecks(checks, stages, title) {
+  drawChecks(checks, stages, title, kind = "stage") {
     this.checksTitle.textContent = title +
       (checks.weights_applied === false ? " · weights recorded, not applied" : "");
     if (checks.done === 0) {
@@ -203,7 +205,7 @@ export class GroupPanel extends Panel {
     // Numbered from 1, as the timeline's "Stage k of n" numbers them.
     const label = (index) => {
       const stage = stages[index];
-      return `stage ${index + 1}<br>${formatStepShort(stage.start_step)}-${formatStepShort(stage.end_step)}`;
+      return `${kind} ${index + 1}<br>${formatStepShort(stage.start_step)}-${formatStepShort(stage.end_step)}`;
     };
     const traces = seeds.map((runId, s) => {
       const pairs = rated.filter((pair) => pair.run_id === runId);

@@ -650,6 +650,8 @@ def test_a_group_of_seeds_shows_its_band_stages_across_seeds_and_a_seed_picker(
     assert success_axis == [-0.03, 1.05]
     stages = page.locator("#group-stages li").all_inner_texts()
     assert len(stages) == 3 and all(s.endswith("in 3 of 3 seeds") for s in stages[1:])
+    # Named for what they are: the group's, cut on the mean, not the shown run's "Stage k".
+    assert [s.split(":")[0] for s in stages] == ["Group stage 1", "Group stage 2", "Group stage 3"]
     # The group for a paper, as `cac-explain export RUN --what group` writes it.
     files = page.evaluate(DOWNLOAD_ALL, "#group-files a[download]")
     assert [href.rsplit("/", 1)[1] for href, _, _ in files] == [
