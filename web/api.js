@@ -47,6 +47,9 @@ function sharedResource(path) {
 
 // A sweep's trials name their runs, with each one's status and step.
 export const sweeps = sharedResource("/api/sweeps");
+// The served runs compared (GET /api/comparison): the compare card and the summary read the same
+// one, forgotten whenever a run grows or joins.
+export const comparison = sharedResource("/api/comparison");
 
 // A run's stages (GET /api/runs/{id}/stages): the slider, the timeline and the check card all
 // number stages by them, so they are fetched once per run and forgotten when it grows.

@@ -2,7 +2,7 @@
 // position (a causal interval) drives every card; the cards are the `panels` list below, each
 // driven only through the Panel protocol (panel.js).
 
-import { getJSON, runPath, runStages, sweeps } from "./api.js";
+import { comparison, getJSON, runPath, runStages, sweeps } from "./api.js";
 import { ComparePanel } from "./compare.js";
 import { ExplorationPanel } from "./exploration.js";
 import { ExportMenu } from "./exports.js";
@@ -357,8 +357,9 @@ function onKey(event) {
 
 function onRunGrew(message) {
   const summary = remember(JSON.parse(message.data).run);
-  // The sweeps list each trial's status and step: any run that grows or joins changes them.
+  // The sweeps (each trial's status and step) and the comparison change with any run that grows.
   sweeps.forget();
+  comparison.forget();
   runStages.forget(summary.id);
   const known = state.runs.findIndex((r) => r.id === summary.id);
   if (known >= 0) state.runs[known] = summary;
@@ -385,6 +386,7 @@ function listen() {
   events.addEventListener("run", onRunGrew);
   events.addEventListener("runs", () => {
     sweeps.forget();
+    comparison.forget();
     runStages.forgetAll();
     guard(inTurn(onRunsChanged), "run list");
   });

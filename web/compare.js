@@ -2,7 +2,7 @@
 // learning curves with bootstrap bands over seeds, the paper's Fig. 4 aggregates, Fig. 8's
 // training time, and the sweeps that made the runs (GET /api/sweeps).
 
-import { ApiError, getJSON, sweeps } from "./api.js";
+import { ApiError, comparison, sweeps } from "./api.js";
 import { FONT, PLOT_CONFIG } from "./charts.js";
 import { bandColor, count, dimensionColor, formatNumber, formatStep } from "./format.js";
 import { Panel } from "./panel.js";
@@ -61,7 +61,7 @@ export class ComparePanel extends Panel {
         this.card.dataset.ready = "true";
         return;
       }
-      const [view, sweepList] = await Promise.all([getJSON("/api/comparison"), sweeps.get()]);
+      const [view, sweepList] = await Promise.all([comparison.get(), sweeps.get()]);
       this.view = view;
       this.renderStatus();
       this.renderTasks();

@@ -3,7 +3,7 @@
 // which run is on screen and why, and how to read a weight. It reads GET /api/comparison, the
 // compare card's own source, so the two never disagree.
 
-import { ApiError, getJSON } from "./api.js";
+import { ApiError, comparison, getJSON } from "./api.js";
 import { count, formatNumber, formatStep } from "./format.js";
 import { Panel } from "./panel.js";
 import { coalesce } from "./timers.js";
@@ -65,7 +65,7 @@ export class SummaryPanel extends Panel {
       return;
     }
     try {
-      const view = await getJSON("/api/comparison");
+      const view = await comparison.get();
       this.design.textContent = designLine(view);
       this.result.textContent = resultLines(view).join(" ");
     } catch (error) {

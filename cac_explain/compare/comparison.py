@@ -276,13 +276,22 @@ def final_score(run: Run, metric: str, budget_step: int) -> float:
     """The mean of ``metric`` over the run's evaluations in the last ``FINAL_WINDOW`` of the
     budget (at least its last evaluation at or before the budget); NaN when it has none."""
     evaluations = _evaluations(run, metric)
-    evaluations = evaluations[evaluations["step"] <= budget_step]
-    if evaluations.empty:
+    return final_window_mean(
+        evaluations["step"].to_numpy(dtype=np.int64),
+        evaluations[metric].to_numpy(dtype=float),
+        budget_step,
+    )
+
+
+def final_window_mean(steps: np.ndarray, values: np.ndarray, budget_step: int) -> float:
+    """`final_score` on arrays of evaluation steps (increasing) and their finite values: the
+    mean over the last ``FINAL_WINDOW`` of the budget, else the last value at or before it; NaN
+    when none is."""
+    before = steps <= budget_step
+    if not before.any():
         return math.nan
-    window = evaluations[evaluations["step"] > budget_step * (1 - FINAL_WINDOW)]
-    if window.empty:
-        window = evaluations.tail(1)
-    return float(window[metric].mean())
+    window = before & (steps > budget_step * (1 - FINAL_WINDOW))
+    return float(values[window].mean() if window.any() else values[before][-1])
 
 
 def final_training_success(run: Run, budget_step: int) -> float:

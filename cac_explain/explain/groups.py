@@ -116,18 +116,15 @@ class SeedSeries:
         the mean over the evaluations in the last 10 % of `budget_step` (default: this seed's
         last evaluation), or the last one at or before it where none falls there; None if it was
         never evaluated."""
-        from cac_explain.compare.comparison import FINAL_WINDOW
+        from cac_explain.compare.comparison import final_window_mean
 
         values = self.eval_values.get(metric, np.zeros(0))
         keep = np.isfinite(values)
         steps, values = self.eval_steps[keep], values[keep]
         if budget_step is None:
             budget_step = int(steps[-1]) if len(steps) else 0
-        before = steps <= budget_step
-        if not before.any():
-            return None
-        window = before & (steps > budget_step * (1 - FINAL_WINDOW))
-        return float(values[window].mean() if window.any() else values[before][-1])
+        score = final_window_mean(steps, values, budget_step)
+        return None if np.isnan(score) else score
 
 
 @dataclass(frozen=True)
